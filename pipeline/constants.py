@@ -14,7 +14,12 @@ import math
 OBS_IMAGE_BASE = "observation.images.base"
 OBS_IMAGE_WRIST = "observation.images.wrist"
 OBS_STATE = "observation.state"
-ACTION = "action"
+ACTION = "action"  # per frame: the world-frame target at t + CHUNK_DT (WORLD_ACTION_NAMES)
+# Project features that stock LeRobot policies ignore (neither observation.* nor action.*):
+TARGET_CHUNK = "target.action_chunk"  # (CHUNK_LEN, ACTION_DIM) the paper's a_{t,0..9}, trained form
+TARGET_CHUNK_PAD = "target.action_chunk_is_pad"  # (CHUNK_LEN,) bool, True = held final state
+ANCHOR_POSE = "anchor.base_pose"  # (4,) measured [x, y, z, psi] at t: the chunk's one anchor
+ROBOT_TYPE = "uam_quadrotor_3dof_arm"  # LeRobot's robot_type of the datasets written here
 
 # --- 8-D proprioception z_t (paper, section IV) -----------------------------
 STATE_NAMES = (
@@ -41,6 +46,20 @@ ACTION_NAMES = (
     "dpsi",
 )
 ACTION_DIM = len(ACTION_NAMES)
+# The per-frame ``action`` feature: absolute targets in the world frame, so that
+# a stock LeRobot policy can chunk it with delta_timestamps and the project's
+# processor re-anchors the chunk exactly (pipeline/data/encoding.py).
+WORLD_ACTION_NAMES = (
+    "theta_star_1",
+    "theta_star_2",
+    "theta_star_3",
+    "gripper",
+    "p_x",
+    "p_y",
+    "p_z",
+    "psi",
+)
+BASE_POSE_NAMES = ("x", "y", "z", "psi")
 CHUNK_LEN = 10  # k = 0..9
 CHUNK_DT = 0.25  # s_k = (k + 1) * CHUNK_DT
 GRIPPER_CLOSE_THRESHOLD = 0.5  # g > 0.5 means close
