@@ -1,9 +1,9 @@
 # The pipeline DAG: scenes -> plan -> render -> export -> train -> bundle -> evaluate.
-# Stages arrive with their issues; `demo` (the foundation demo) stays until plan
-# and render replace it.  Each stage is `stages/<name>.py`; its deps are that file
-# plus the library code it uses (the stage's CODE) and its inputs; its params are
-# the leaf keys of params.yaml it reads (the stage's PARAMS); every path here is
-# the config's `paths.*` (tests/test_dvc.py checks all three agree).
+# Stages arrive with their issues.  Each stage is `stages/<name>.py`; its deps are that
+# file plus the library code it uses (the stage's CODE) and its inputs; its params are
+# the leaf keys of params.yaml it reads (the stage's PARAMS); every path here is the
+# config's `paths.*` (tests/test_dvc.py checks all three agree).  The sharded outputs
+# are `persist: true`: finished shards survive an interrupted run and are reused.
 # params.yaml is generated: `python -m pipeline.config --write-params`.
 stages:
   scenes:
@@ -21,32 +21,76 @@ stages:
       - task.skills
     outs:
       - data/scenes:
-          persist: true  # sharded: finished scenes survive an interrupted run
+          persist: true
       - metrics/scenes.json:
           cache: false
-  demo:
-    cmd: python -m stages.demo
+  plan:
+    cmd: python -m stages.plan
     deps:
-      - stages/demo.py
+      - stages/plan.py
       - pipeline/constants.py
-      - pipeline/demo.py
-      - pipeline/demo_report.py
-      - pipeline/mj.py
       - pipeline/robot
       - pipeline/scene
+      - pipeline/mj.py
+      - pipeline/planning
       - pipeline/sim
       - pipeline/tasks
+      - data/scenes
     params:
-      - demo.task
-      - demo.seed
-      - demo.cruise_speed
+      - task.skills
+      - planner.name
+      - planner.record_every
+      - planner.settle
+    outs:
+      - data/rollouts:
+          persist: true
+      - metrics/plan.json:
+          cache: false
+  render:
+    cmd: python -m stages.render
+    deps:
+      - stages/render.py
+      - pipeline/constants.py
+      - pipeline/robot
+      - pipeline/scene
+      - pipeline/mj.py
+      - pipeline/planning
+      - pipeline/sim
+      - pipeline/tasks
+      - pipeline/sim/render.py
+      - pipeline/sim/replay.py
+      - pipeline/data/encoding.py
+      - pipeline/data/windows.py
+      - pipeline/data/frames.py
+      - data/rollouts
+    params:
       - render.preset
       - render.width
       - render.height
     outs:
-      - data/demo
-      - metrics/demo.json:
+      - data/frames:
+          persist: true
+      - metrics/render.json:
+          cache: false
+  export:
+    cmd: python -m stages.export
+    deps:
+      - stages/export.py
+      - pipeline/constants.py
+      - pipeline/atomic.py
+      - pipeline/data
+      - data/frames
+    params:
+      - dataset.repo_id
+      - dataset.target_windows
+      - dataset.fps
+      - dataset.vcodec
+    outs:
+      - data/dataset
+      - metrics/export.json:
           cache: false
 metrics:
   - metrics/scenes.json
-  - metrics/demo.json
+  - metrics/plan.json
+  - metrics/render.json
+  - metrics/export.json

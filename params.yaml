@@ -21,14 +21,17 @@ task:
   - store_fan_block
 planner:
   name: wholebody
-  max_iterations: 200
+  record_every: 25
+  settle: 0.5
 render:
   preset: fast
-  width: 224
-  height: 224
+  width: 128
+  height: 128
 dataset:
-  target_windows: 2000
+  repo_id: local/uam-wholebody
+  target_windows: null
   fps: 4
+  vcodec: libsvtav1
 policy:
   name: tiny
   lora_rank_language: 16
@@ -64,7 +67,9 @@ executor:
   ray_address: null
 paths:
   scenes: data/scenes
-  demo: data/demo
+  rollouts: data/rollouts
+  frames: data/frames
+  dataset: data/dataset
   metrics: metrics
 demo:
   task: grasp_bottle

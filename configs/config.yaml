@@ -21,11 +21,13 @@ defaults:
 
 # Where the stages read and write; dvc.yaml names the same paths (a test checks).
 paths:
-  scenes: data/scenes
-  demo: data/demo
+  scenes: data/scenes  # USD task scenes + index.json (stage scenes)
+  rollouts: data/rollouts  # expert rollouts, kept or rejected, + index.json (stage plan)
+  frames: data/frames  # base/wrist images and windows per episode + index.json (stage render)
+  dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
   metrics: metrics
 
-# The foundation demo (scripted grasp + transfer), in the DAG until plan/render replace it.
+# The foundation demo (scripted grasp + transfer): `make demo`, outside the DAG.
 demo:
   task: grasp_bottle  # one of pipeline.constants.SKILLS
   seed: 7

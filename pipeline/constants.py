@@ -91,6 +91,7 @@ STORE_MAX_DY = 0.22  # m
 STORE_MAX_SPEED = 0.15  # m/s
 
 GRAVITY = 9.81
+PHYSICS_TIMESTEP = 0.002  # s (500 Hz); the controller runs at this rate too
 
 # --- scene vocabulary ---------------------------------------------------------
 ASSET_CATEGORIES = (

@@ -1,4 +1,4 @@
-"""The foundation demo (``make repro`` until the DVC pipeline lands).
+"""The foundation demo (``make demo``; outside the DVC pipeline).
 
 Samples a task scene with the seeded randomiser, writes it as USD, compiles it
 to MuJoCo and flies a scripted mission with the whole-body controller: a side
@@ -169,11 +169,11 @@ def run_demo(cfg: Config, out: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, help="output folder (default: paths.demo)")
+    parser.add_argument("--out", type=Path, default=Path("outputs/demo"), help="output folder")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. demo.seed=3")
     args = parser.parse_args(argv)
     cfg = load_config(args.overrides)
-    summary = run_demo(cfg, args.out or Path(cfg.paths.demo))
+    summary = run_demo(cfg, args.out)
     print(json.dumps(summary, indent=2))
     return 0
 

@@ -1,3 +1,4 @@
-# Placeholder until the plan stage lands: the expert whole-body MINCO planner.
+# The expert whole-body MINCO planner and its verification in MuJoCo (stage plan).
 name: wholebody
-max_iterations: 200
+record_every: 25  # physics steps (2 ms) between recorded states: 50 ms, so 0.25 s windows fall on it
+settle: 0.5  # s held at the final reference after the plan ends

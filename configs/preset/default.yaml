@@ -3,8 +3,9 @@
 preset: default
 scene:
   n_per_skill: 10
-dataset:
-  target_windows: 2000
+render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
+  width: 128
+  height: 128
 policy:
   name: tiny
 train:

@@ -6,8 +6,6 @@ scene:
 render:
   width: 64
   height: 64
-dataset:
-  target_windows: 40
 policy:
   name: tiny
 train:

@@ -38,7 +38,9 @@ class PathsConfig:
     """Where the stages read and write (relative to the repository root, as in dvc.yaml)."""
 
     scenes: str
-    demo: str
+    rollouts: str
+    frames: str
+    dataset: str
     metrics: str
 
     def metrics_file(self, stage: str) -> str:
@@ -92,10 +94,22 @@ class SceneConfig:
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Expert whole-body planner (the plan stage's issue fills this in)."""
+    """Expert whole-body planner and its MuJoCo execution (the plan stage)."""
 
     name: Literal["wholebody"]
-    max_iterations: int
+    record_every: int  # physics steps between recorded states; must divide the 0.25 s window
+    settle: float  # s held at the final reference after the plan ends
+
+    def __post_init__(self) -> None:
+        _positive("planner", record_every=self.record_every)
+        if self.settle < 0:
+            raise ConfigError(f"planner.settle must be >= 0, got {self.settle!r}")
+        steps = C.CHUNK_DT / (self.record_every * C.PHYSICS_TIMESTEP)
+        if abs(steps - round(steps)) > 1e-9:
+            raise ConfigError(
+                f"planner.record_every ({self.record_every} steps of {C.PHYSICS_TIMESTEP} s) must "
+                f"divide the window spacing of {C.CHUNK_DT} s, e.g. 5, 25 or 125"
+            )
 
 
 @dataclass(frozen=True)
@@ -112,10 +126,23 @@ class RenderConfig:
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    """LeRobot export (the export stage's issue fills this in)."""
+    """The LeRobot v3.0 export: repository id, window budget, frame rate, video codec."""
 
-    target_windows: int  # the paper trains on 39,200 windows
-    fps: int
+    repo_id: str  # "<user or org>/<name>": the local id, and the hub's when published
+    target_windows: int | None  # whole episodes in order until this many windows (None: all)
+    fps: int  # must be 1 / CHUNK_DT: one frame per window
+    vcodec: Literal["libsvtav1", "h264", "libx264"]
+
+    def __post_init__(self) -> None:
+        if self.repo_id.count("/") != 1 or not all(self.repo_id.split("/")):
+            raise ConfigError(f"dataset.repo_id must look like 'owner/name', got {self.repo_id!r}")
+        if self.target_windows is not None:
+            _positive("dataset", target_windows=self.target_windows)
+        if abs(self.fps * C.CHUNK_DT - 1.0) > 1e-9:
+            raise ConfigError(
+                f"dataset.fps must be {round(1 / C.CHUNK_DT)} (one frame per {C.CHUNK_DT} s "
+                f"window), got {self.fps}"
+            )
 
 
 @dataclass(frozen=True)
@@ -189,7 +216,7 @@ class ExecutorConfig:
 
 @dataclass(frozen=True)
 class DemoConfig:
-    """The foundation demo (scripted grasp and transfer), until plan/render replace it."""
+    """The foundation demo (scripted grasp and transfer): ``make demo``, outside the DAG."""
 
     task: str
     seed: int

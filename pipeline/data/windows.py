@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline import constants as C
+from pipeline.data.encoding import encode_chunk, proprio, wrap_angle, yaw_of
 
 # Fields of a rollout record (pipeline/sim/rollouts.py) that windows are built from.
 RECORD_FIELDS = {
@@ -71,4 +72,73 @@ def build_windows(
     value, when the time grid does not contain every window time, or when
     the rollout is shorter than one window.
     """
-    raise NotImplementedError
+    rec = _checked_record(record, name)
+    t = rec["t"]
+    n = int(np.floor(t[-1] / dt + 1e-9))
+    if n < 1:
+        raise ValueError(f"{name}: field 't' spans {t[-1]:.6g} s, shorter than one window ({dt} s)")
+    times = np.arange(n, dtype=np.float64) * dt
+    rows = _grid_rows(t, np.arange(n + 1, dtype=np.float64) * dt, name)
+    now, nxt = rows[:-1], rows[1:]  # the record rows of t_i and t_i + dt
+    state = proprio(rec["base_quat"][now], rec["base_vel"][now], rec["theta"][now])
+    base_pose = np.concatenate([rec["base_pos"][now], yaw_of(rec["base_quat"][now])[:, None]], 1)
+    action = _world_action(rec, nxt)
+    state, base_pose, action = (a.astype(np.float32) for a in (state, base_pose, action))
+    k = np.arange(C.CHUNK_LEN)
+    frame = np.arange(n)[:, None] + k[None, :]  # the frame LeRobot gathers for entry k
+    chunk = encode_chunk(action[np.minimum(frame, n - 1)], base_pose, state[:, 0:3])
+    return EpisodeWindows(
+        times=times,
+        record_index=now.astype(np.int64),
+        state=state,
+        base_pose=base_pose,
+        action=action,
+        chunk=chunk,
+        chunk_is_pad=frame > n - 1,
+    )
+
+
+def _world_action(rec: Mapping[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """The plan's reference at ``rows`` as world targets (constants.WORLD_ACTION_NAMES)."""
+    parts = [
+        rec["ref_theta"][rows],
+        rec["ref_grip"][rows, None],
+        rec["ref_pos"][rows],
+        wrap_angle(rec["ref_yaw"][rows])[:, None],
+    ]
+    return np.concatenate(parts, axis=1)
+
+
+def _checked_record(record: Mapping[str, np.ndarray], name: str) -> dict[str, np.ndarray]:
+    """The RECORD_FIELDS of ``record`` as finite float64 arrays of one common length."""
+    out: dict[str, np.ndarray] = {}
+    for field, shape in RECORD_FIELDS.items():
+        if field not in record:
+            raise ValueError(f"{name}: record has no field {field!r}")
+        try:
+            a = np.asarray(record[field], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: field {field!r} is not numeric ({exc})") from exc
+        if a.ndim != 1 + len(shape) or a.shape[1:] != shape:
+            raise ValueError(f"{name}: field {field!r} has shape {a.shape}, expected (n, *{shape})")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: field {field!r} contains NaN or inf")
+        out[field] = a
+    n_rows = out["t"].shape[0]
+    for field, a in out.items():
+        if a.shape[0] != n_rows:
+            raise ValueError(f"{name}: field {field!r} has {a.shape[0]} rows, 't' has {n_rows}")
+    if n_rows < 2 or np.any(np.diff(out["t"]) <= 0):
+        raise ValueError(f"{name}: field 't' must hold at least two increasing times")
+    return out
+
+
+def _grid_rows(t: np.ndarray, wanted: np.ndarray, name: str, tol: float = 1e-6) -> np.ndarray:
+    """Row of ``t`` at each wanted time; ValueError when one is not a grid point within tol."""
+    hi = np.clip(np.searchsorted(t, wanted), 1, t.size - 1)
+    rows = np.where(np.abs(t[hi - 1] - wanted) <= np.abs(t[hi] - wanted), hi - 1, hi)
+    off = np.abs(t[rows] - wanted)
+    if np.any(off > tol):
+        bad = float(wanted[int(np.argmax(off))])
+        raise ValueError(f"{name}: field 't' has no grid point at window time {bad:.6g} s")
+    return rows

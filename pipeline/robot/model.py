@@ -24,7 +24,7 @@ from pipeline import constants as C
 from pipeline.mj import mujoco
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 
-PHYSICS_TIMESTEP = 0.002  # s (500 Hz); the controller runs at this rate too
+PHYSICS_TIMESTEP = C.PHYSICS_TIMESTEP  # s (500 Hz); the controller runs at this rate too
 HOVER_HEIGHT = 1.0
 HOVER_ARM = (0.5, 0.6, 0.0)
 

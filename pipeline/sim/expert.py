@@ -40,7 +40,7 @@ class ExecutionOptions:
     """How a plan is run: settle time after it, recording rate, stopping rules."""
 
     settle: float = 0.5  # s held at the final reference after the plan ends
-    record_every: int = 10  # physics steps between recorded states (20 ms)
+    record_every: int = 25  # physics steps between recorded states (50 ms: 0.25 s windows on it)
     stop_on_collision: bool = True
     stop_after_success: float | None = None  # s after success to stop (None: run the plan)
     timeout: float | None = None  # s; default the skill's time limit
@@ -143,6 +143,11 @@ def _recorded(runner, source: _TableSource, plan: WholeBodyPlan) -> dict[str, np
     tr = runner.trace.arrays()
     idx = np.array([source.index(t) for t in tr["t"]], dtype=int)
     out = {k: tr[k] for k in ("t", "qpos", "qvel", "act", "ctrl")}
+    uam = runner.uam  # the robot's own columns, so the dataset needs no MuJoCo model
+    qa, va = uam.base_qadr, uam.base_vadr
+    out["base_pos"], out["base_quat"] = tr["qpos"][:, qa : qa + 3], tr["qpos"][:, qa + 3 : qa + 7]
+    out["base_vel"], out["base_omega"] = tr["qvel"][:, va : va + 3], tr["qvel"][:, va + 3 : va + 6]
+    out["theta"], out["theta_dot"] = tr["qpos"][:, uam.arm_qadr], tr["qvel"][:, uam.arm_vadr]
     out.update({f"ref_{k}": source.table[k][idx] for k in REF_KEYS})
     out.update({f"plan_{k}": v for k, v in plan.arrays().items()})
     return out
@@ -181,6 +186,7 @@ def execute_plan(
     captures: list[tuple[float, object]] = []
     for t in capture_times if capture is not None else ():
         runner.clock.schedule(t, lambda now: captures.append((now, capture(runner.data))))
+    runner.record(source(0.0))  # the record grid starts at t = 0 (the first window)
     warning = None
     try:
         for _ in range(round(horizon / dt)):

@@ -129,9 +129,10 @@ class EpisodeRunner:
                 if monitor is not None:
                     monitor.update(info)
         if self.clock.steps % self.record_every == 0:
-            self._record(ref)
+            self.record(ref)
 
-    def _record(self, ref: WholeBodyReference) -> None:
+    def record(self, ref: WholeBodyReference) -> None:
+        """Append the current state (and ``ref``) to the trace; ``step`` calls it on its grid."""
         d, tr = self.data, self.trace
         tr.t.append(self.clock.t)
         tr.qpos.append(d.qpos.copy())

@@ -7,7 +7,8 @@ stage compiled to MuJoCo, and the rollout of :func:`~.expert.execute_plan`.
 Each seed gives an :class:`EpisodeRecord`: kept or rejected with a reason
 (collision with a named pair, predicate not met, planning failed, MuJoCo
 warning), wall-clock planning and execution times and, for kept rollouts,
-the recorded physical states (qpos/qvel every ``record_every`` steps), the
+the recorded physical states (qpos/qvel and the robot's own columns every
+``record_every`` steps from t = 0), the
 plan's references at those times, the plan's coefficients and its gripper
 events as plain numpy arrays, which :func:`save_record` writes as safetensors
 (arrays plus JSON metadata) for the dataset stage to replay.
@@ -53,6 +54,7 @@ class EpisodeRecord:
     sim_duration: float
     success_time: float | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    instruction: str | None = None  # the language instruction, where one was drawn
 
     @property
     def kept(self) -> bool:
@@ -71,6 +73,7 @@ class EpisodeRecord:
             "execution_s": round(self.execution_s, 4),
             "sim_duration": round(self.sim_duration, 4),
             "success_time": self.success_time,
+            "instruction": self.instruction,
         }
 
 

@@ -1,0 +1,196 @@
+"""Replay kept rollouts and render the base and wrist cameras at every window (paper, Sec. IV).
+
+The render stage's library call.  :func:`render_episode` is a pure function
+from one episode spec (its rollout record, its USD stage, the image size and
+render preset) to one shard ``<root>/<skill>/<seed>/``: it builds the
+episode's windows (:func:`pipeline.data.windows.build_windows`), compiles the
+scene, sets the *recorded* physical state of each window time (the whole
+``qpos``: robot, arm, fingers and every free object) and renders both cameras
+from exactly that state with :class:`~.render.MultiViewRenderer`, then writes
+images and windows with :func:`pipeline.data.frames.write_frames_shard`.
+Nothing is re-simulated, so the images are the rollout's own states.
+
+Workers: each shard runs in an executor worker (a local process pool, or
+Ray), and a worker keeps one renderer at a time (the GL context is tied to the
+compiled scene, so it is rebuilt per episode and closed after it).  Shards
+are cached by the hash of the rollout, the render settings and the code.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import constants as C
+from pipeline.atomic import write_json, write_with
+from pipeline.data.frames import read_frames_shard, write_frames_shard
+from pipeline.data.windows import build_windows
+from pipeline.executor import Executor, Task
+from pipeline.mj import mujoco
+from pipeline.scene.batch import INDEX_FILE
+from pipeline.scene.compiler import compile_stage
+from pipeline.shards import ShardJob, build_shard, code_fingerprint, prune, shard_hash, split_cached
+from pipeline.sim.render import MultiViewRenderer
+from pipeline.sim.rollouts import ROLLOUT_CODE
+from pipeline.sim.synthesis import load_record
+
+PREVIEW_FILE = "preview.png"  # a contact sheet of the first episode of every skill
+# The code a rendered shard depends on (dvc.yaml lists the same paths as the render deps).
+FRAMES_CODE = (
+    *ROLLOUT_CODE,
+    "pipeline/sim/render.py",
+    "pipeline/sim/replay.py",
+    *(f"pipeline/data/{m}.py" for m in ("encoding", "windows", "frames")),
+)
+
+
+@dataclass(frozen=True)
+class FrameSetReport:
+    """What one render stage run did: the index and how many shards were built or reused."""
+
+    index: list[dict]
+    built: int
+    cached: int
+    pruned: int
+    seconds: float
+
+    @property
+    def n_windows(self) -> int:
+        return sum(e["n_windows"] for e in self.index)
+
+
+def render_states(model, qpos: np.ndarray, width: int, height: int, preset: str):
+    """(base, wrist) uint8 arrays (n, H, W, 3) rendered from each row of ``qpos``."""
+    data = mujoco.MjData(model)
+    base, wrist = [], []
+    with MultiViewRenderer(model, width, height, preset) as renderer:
+        for row in qpos:
+            data.qpos[:] = row
+            images = renderer.render(data)
+            base.append(images[C.CAMERA_BASE])
+            wrist.append(images[C.CAMERA_WRIST])
+    return np.stack(base), np.stack(wrist)
+
+
+def render_episode(folder: Path, inputs: Mapping) -> dict:
+    """Render one kept rollout's windows into the shard ``folder`` (module doc)."""
+    name = f"{inputs['task']}/{inputs['seed']}"
+    meta, record = load_record(Path(inputs["rollout"]))
+    if (meta["task"], int(meta["seed"])) != (inputs["task"], int(inputs["seed"])):
+        raise ValueError(f"{name}: rollout file holds {meta['task']}/{meta['seed']}")
+    if "qpos" not in record:
+        raise ValueError(f"{name}: rollout record has no field 'qpos'")
+    windows = build_windows(record, name=name)
+    width, height = inputs["width"], inputs["height"]
+    scene = compile_stage(Path(inputs["stage"]), offscreen=(width, height))
+    qpos = np.asarray(record["qpos"], dtype=float)[windows.record_index]
+    if qpos.shape[1] != scene.model.nq:
+        raise ValueError(
+            f"{name}: qpos has {qpos.shape[1]} columns, the scene has {scene.model.nq}"
+        )
+    t0 = time.perf_counter()
+    base, wrist = render_states(scene.model, qpos, width, height, inputs["preset"])
+    render_s = time.perf_counter() - t0
+    shard_meta = {
+        "task": inputs["task"], "seed": int(inputs["seed"]), "instruction": meta["instruction"],
+        "width": width, "height": height, "preset": inputs["preset"],
+    }  # fmt: skip
+    record_out = dict(write_frames_shard(folder, windows, base, wrist, shard_meta))
+    return {**record_out, "n_windows": len(windows), "render_s": round(render_s, 4)}
+
+
+def frame_jobs(
+    rollout_index: list[dict], rollouts_root: Path, root: Path, render
+) -> list[ShardJob]:
+    """One shard job per kept rollout of the plan stage's index, in its order."""
+    fingerprint = code_fingerprint(FRAMES_CODE)
+    jobs = []
+    for entry in rollout_index:
+        if not entry["kept"]:
+            continue
+        marker = json.loads((Path(rollouts_root) / entry["key"] / "shard.json").read_text())
+        inputs = {
+            "task": entry["task"],
+            "seed": int(entry["seed"]),
+            "rollout": str(Path(rollouts_root) / entry["key"] / entry["file"]),
+            "rollout_hash": entry["hash"],
+            "stage": marker["inputs"]["stage"],
+            "width": render.width,
+            "height": render.height,
+            "preset": render.preset,
+        }
+        jobs.append(
+            ShardJob(
+                str(root), entry["key"], shard_hash(inputs, fingerprint), inputs, render_episode
+            )
+        )
+    return jobs
+
+
+def load_rollout_index(rollouts_root: Path) -> list[dict]:
+    """The plan stage's index, with a clear error when the stage has not run."""
+    path = Path(rollouts_root) / INDEX_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: run the plan stage first (dvc repro plan)")
+    return json.loads(path.read_text(encoding="utf-8"))["episodes"]
+
+
+def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor) -> FrameSetReport:
+    """Render (or reuse) every kept rollout under ``rollouts_root`` into ``root``."""
+    t0 = time.perf_counter()
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / INDEX_FILE).unlink(missing_ok=True)  # never a stale index beside new shards
+    jobs = frame_jobs(load_rollout_index(rollouts_root), rollouts_root, root, render)
+    removed = prune(root, [j.key for j in jobs], keep_files=[INDEX_FILE, PREVIEW_FILE])
+    todo, cached = split_cached(jobs)
+    tasks = [Task(job.key, (job,)) for job in todo]
+    built = dict(
+        zip([j.key for j in todo], executor.run(build_shard, tasks, "render"), strict=True)
+    )
+    firsts = {j.inputs["task"]: j.key for j in reversed(jobs)}  # first episode of each skill
+    contact_sheet(
+        [read_frames_shard(root / k) for k in reversed(firsts.values())], root / PREVIEW_FILE
+    )
+    markers = {**cached, **built}
+    index = [
+        {"key": j.key, "task": j.inputs["task"], "seed": j.inputs["seed"], "hash": j.hash,
+         **markers[j.key]["result"]}
+        for j in jobs
+    ]  # fmt: skip
+    write_json(root / INDEX_FILE, {"episodes": index})
+    return FrameSetReport(index, len(built), len(cached), len(removed), time.perf_counter() - t0)
+
+
+def load_frame_index(frames_root: Path) -> list[dict]:
+    """The render stage's index, with a clear error when the stage has not run."""
+    path = Path(frames_root) / INDEX_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: run the render stage first (dvc repro render)")
+    return json.loads(path.read_text(encoding="utf-8"))["episodes"]
+
+
+def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:
+    """A PNG grid to look at: per episode (a row), ``per_episode`` windows, base | wrist each."""
+    from PIL import Image, ImageDraw
+
+    rows = []
+    if not shards:
+        raise ValueError("contact_sheet: no episodes to show")
+    for shard in shards:
+        n = len(shard)
+        picks = np.unique(np.linspace(0, n - 1, per_episode).round().astype(int))
+        cells = [np.concatenate(shard.images(int(i)), axis=1) for i in picks]
+        cells += [np.zeros_like(cells[0])] * (per_episode - len(cells))
+        rows.append(np.concatenate(cells, axis=1))
+    sheet = Image.fromarray(np.concatenate(rows, axis=0))
+    draw = ImageDraw.Draw(sheet)
+    h = rows[0].shape[0] if rows else 0
+    for r, shard in enumerate(shards):
+        draw.text((3, r * h + 2), shard.name, fill=(255, 255, 0))
+    return write_with(Path(path), lambda tmp: sheet.save(tmp, format="PNG"))

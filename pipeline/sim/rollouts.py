@@ -1,0 +1,170 @@
+"""Expert rollouts of a scene set: the plan stage's library call (paper, Sec. IV).
+
+For every scene of the scenes stage's index (``<scenes>/index.json``) one
+shard ``<root>/<skill>/<seed>/`` is built by :func:`plan_episode`: the USD
+stage is read back, the language instruction drawn (seeded by the scene),
+the whole-body expert planned and executed in MuJoCo, and the rollout kept
+or rejected (:mod:`.expert`).  A kept rollout's record is
+``rollout.safetensors`` (:func:`~.synthesis.save_record`: states and plan
+references every ``record_every`` physics steps from t = 0, the robot's own
+columns, the plan's arrays); a rejected one leaves only its shard marker
+with the reason.  Shards are cached by the hash of the scene, the planner
+settings and the code (:mod:`pipeline.shards`), so an interrupted stage
+resumes and nothing finished is planned again.  ``<root>/index.json`` lists
+every episode in the scenes' order with its outcome, and the rejections
+counted by reason.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import write_json
+from pipeline.executor import Executor, Task
+from pipeline.robot.params import DEFAULT_PARAMS
+from pipeline.scene.batch import INDEX_FILE, SCENE_CODE
+from pipeline.scene.compiler import compile_stage
+from pipeline.scene.stage import read_stage
+from pipeline.shards import ShardJob, build_shard, code_fingerprint, prune, shard_hash, split_cached
+from pipeline.sim.expert import ExecutionOptions, classify, execute_plan
+from pipeline.sim.synthesis import EpisodeRecord, plan_for, save_record
+from pipeline.tasks.skills import instruction
+
+ROLLOUT_FILE = "rollout.safetensors"
+# The code a rollout depends on (dvc.yaml lists the same paths as the plan stage's deps;
+# tests/test_dvc.py checks that they cover every module the stage imports).  The sim
+# files are named one by one so that a change to the rendering never re-plans.
+ROLLOUT_CODE = (
+    *SCENE_CODE,
+    "pipeline/mj.py",
+    "pipeline/planning",
+    "pipeline/tasks",
+    *(f"pipeline/sim/{m}.py" for m in ("clock", "runner", "episode", "expert", "synthesis")),
+    "pipeline/sim/rollouts.py",
+)
+_INSTRUCTION_STREAM = 0x1A57  # seeds the instruction's rng apart from the scene's own draws
+
+
+@dataclass(frozen=True)
+class RolloutSetReport:
+    """What one plan stage run did: the index and how many shards were built or reused."""
+
+    index: list[dict]
+    built: int
+    cached: int
+    pruned: int
+    seconds: float
+
+    @property
+    def kept(self) -> list[dict]:
+        return [e for e in self.index if e["kept"]]
+
+
+def plan_episode(folder: Path, inputs: Mapping) -> dict:
+    """Plan and execute one scene (``inputs``: task, seed, stage path, planner settings)."""
+    layout = read_stage(inputs["stage"])
+    rng = np.random.default_rng([int(inputs["seed"]), _INSTRUCTION_STREAM])
+    text = instruction(layout, rng)
+    plan, error, t_plan = plan_for(layout, DEFAULT_PARAMS, None)
+    if error is not None:
+        outcome = classify(planning_error=error)
+        rec = EpisodeRecord(inputs["task"], inputs["seed"], outcome, t_plan, 0.0, 0.0)
+        return _summary(rec, text)
+    options = ExecutionOptions(settle=inputs["settle"], record_every=inputs["record_every"])
+    scene = compile_stage(Path(inputs["stage"]), offscreen=(64, 64))
+    t0 = time.perf_counter()
+    rollout = execute_plan(scene, plan, options)
+    res = rollout.result
+    rec = EpisodeRecord(
+        inputs["task"], inputs["seed"], rollout.outcome, t_plan, time.perf_counter() - t0,
+        res.duration, res.success_time if res.success else None,
+        rollout.arrays if rollout.kept else {}, instruction=text,
+    )  # fmt: skip
+    if rollout.kept:
+        save_record(rec, folder / ROLLOUT_FILE)
+    return _summary(rec, text)
+
+
+def _summary(rec: EpisodeRecord, text: str) -> dict:
+    meta = rec.meta()
+    meta["reason_key"] = meta.pop("key")
+    n = int(rec.arrays["t"].size) if rec.kept else 0
+    return {**meta, "instruction": text, "n_records": n, "file": ROLLOUT_FILE if rec.kept else None}
+
+
+def rollout_jobs(scene_index: list[dict], scenes_root: Path, root: Path, planner) -> list[ShardJob]:
+    """One shard job per scene of the index, in its order."""
+    fingerprint = code_fingerprint(ROLLOUT_CODE)
+    jobs = []
+    for entry in scene_index:
+        inputs = {
+            "task": entry["skill"],
+            "seed": int(entry["seed"]),
+            "stage": str(Path(scenes_root) / entry["stage"]),
+            "scene_hash": entry["hash"],
+            "record_every": planner.record_every,
+            "settle": planner.settle,
+        }
+        key = f"{entry['skill']}/{entry['seed']}"
+        jobs.append(ShardJob(str(root), key, shard_hash(inputs, fingerprint), inputs, plan_episode))
+    return jobs
+
+
+def load_scene_index(scenes_root: Path) -> list[dict]:
+    """The scenes stage's index, with a clear error when the stage has not run."""
+    path = Path(scenes_root) / INDEX_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: run the scenes stage first (dvc repro scenes)")
+    return json.loads(path.read_text(encoding="utf-8"))["scenes"]
+
+
+def build_rollout_set(
+    scenes_root: Path, root: Path, planner, executor: Executor
+) -> RolloutSetReport:
+    """Plan (or reuse) the rollout of every scene under ``scenes_root`` into ``root``."""
+    t0 = time.perf_counter()
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / INDEX_FILE).unlink(missing_ok=True)  # never a stale index beside new shards
+    jobs = rollout_jobs(load_scene_index(scenes_root), scenes_root, root, planner)
+    removed = prune(root, [j.key for j in jobs], keep_files=[INDEX_FILE])
+    todo, cached = split_cached(jobs)
+    tasks = [Task(job.key, (job,)) for job in todo]
+    built = dict(zip([j.key for j in todo], executor.run(build_shard, tasks, "plan"), strict=True))
+    markers = {**cached, **built}
+    index = [{"key": j.key, **markers[j.key]["result"], "hash": j.hash} for j in jobs]
+    write_json(root / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
+    return RolloutSetReport(index, len(built), len(cached), len(removed), time.perf_counter() - t0)
+
+
+def rollout_metrics(report: RolloutSetReport, skills) -> dict:
+    """The plan stage's metrics: yield overall and per skill, mean timings, shard counts."""
+    index = report.index
+    n = max(len(index), 1)
+    metrics = {
+        "n_attempted": len(index),
+        "n_kept": len(report.kept),
+        "yield": round(len(report.kept) / n, 4),
+        "planning_s_mean": round(sum(e["planning_s"] for e in index) / n, 3),
+        "execution_s_mean": round(sum(e["execution_s"] for e in index) / n, 3),
+        "sim_seconds_kept": round(sum(e["sim_duration"] for e in report.kept), 2),
+        "n_built": report.built,
+        "n_cached": report.cached,
+    }
+    for skill in skills:
+        entries = [e for e in index if e["task"] == skill]
+        kept = sum(e["kept"] for e in entries)
+        metrics[f"yield_{skill}"] = round(kept / max(len(entries), 1), 4)
+    return metrics
+
+
+def failure_summary(index: list[dict]) -> dict[str, int]:
+    """Rejected episodes counted by coarse reason, most frequent first."""
+    return dict(Counter(e["reason_key"] for e in index if not e["kept"]).most_common())
