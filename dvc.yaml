@@ -11,6 +11,7 @@ stages:
     deps:
       - stages/scenes.py
       - pipeline/constants.py
+      - pipeline/mj.py
       - pipeline/robot
       - pipeline/scene
     params:
@@ -29,12 +30,17 @@ stages:
     deps:
       - stages/plan.py
       - pipeline/constants.py
+      - pipeline/mj.py
       - pipeline/robot
       - pipeline/scene
-      - pipeline/mj.py
       - pipeline/planning
-      - pipeline/sim
       - pipeline/tasks
+      - pipeline/sim/clock.py
+      - pipeline/sim/runner.py
+      - pipeline/sim/episode.py
+      - pipeline/sim/expert.py
+      - pipeline/sim/synthesis.py
+      - pipeline/sim/rollouts.py
       - data/scenes
     params:
       - task.skills
@@ -51,12 +57,17 @@ stages:
     deps:
       - stages/render.py
       - pipeline/constants.py
+      - pipeline/mj.py
       - pipeline/robot
       - pipeline/scene
-      - pipeline/mj.py
       - pipeline/planning
-      - pipeline/sim
       - pipeline/tasks
+      - pipeline/sim/clock.py
+      - pipeline/sim/runner.py
+      - pipeline/sim/episode.py
+      - pipeline/sim/expert.py
+      - pipeline/sim/synthesis.py
+      - pipeline/sim/rollouts.py
       - pipeline/sim/render.py
       - pipeline/sim/replay.py
       - pipeline/data/encoding.py
@@ -77,7 +88,6 @@ stages:
     deps:
       - stages/export.py
       - pipeline/constants.py
-      - pipeline/atomic.py
       - pipeline/data
       - data/frames
     params:

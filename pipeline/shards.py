@@ -45,9 +45,15 @@ def code_fingerprint(paths: Iterable[str]) -> str:
     return h.hexdigest()[:16]
 
 
-def shard_hash(inputs: Mapping[str, Any], fingerprint: str) -> str:
-    """The cache key of one shard: its inputs (canonical JSON) and the code fingerprint."""
-    blob = json.dumps({"inputs": inputs, "code": fingerprint}, sort_keys=True, default=str)
+def shard_hash(inputs: Mapping[str, Any], fingerprint: str, ignore: Iterable[str] = ()) -> str:
+    """The cache key of one shard: its inputs (canonical JSON) and the code fingerprint.
+
+    ``ignore`` names inputs left out of the key, such as the paths of upstream
+    files whose content hash is already an input (moving a folder keeps the cache).
+    """
+    skip = set(ignore)
+    kept = {k: v for k, v in inputs.items() if k not in skip}
+    blob = json.dumps({"inputs": kept, "code": fingerprint}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -60,6 +60,55 @@ def test_dvc_yaml_agrees_with_the_config_and_the_stage_module(name):
     assert outs[metrics] == {"cache": False} and metrics in DVC_YAML["metrics"]
 
 
+# Workflow scaffolding a stage imports that never changes what it computes.
+INFRA = {
+    "atomic",
+    "executor",
+    "executor_ray",
+    "progress",
+    "shards",
+    "tracking",
+    "workflow",
+    "config",
+}
+
+
+def _pipeline_imports(module: str) -> set[Path]:
+    """Files of the pipeline modules ``module`` imports, transitively (static, from the AST)."""
+    seen: set[str] = set()
+    todo = [module]
+    while todo:
+        name = todo.pop()
+        path = REPO / (name.replace(".", "/") + ".py")
+        if not path.is_file():
+            path = REPO / name.replace(".", "/") / "__init__.py"
+        if name in seen or not path.is_file():
+            continue
+        seen.add(name)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                todo += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                todo += [a.name for a in node.names]
+    files = set()
+    for name in seen:
+        parts = name.split(".")
+        if parts[0] != "pipeline" or len(parts) == 1 or parts[1] in INFRA:
+            continue
+        path = REPO / (name.replace(".", "/") + ".py")
+        files.add(path if path.is_file() else REPO / name.replace(".", "/") / "__init__.py")
+    return {f.relative_to(REPO) for f in files}
+
+
+@pytest.mark.parametrize("name", sorted(STAGES))
+def test_a_stage_depends_on_every_pipeline_module_it_imports(name):
+    code = [Path(c) for c in importlib.import_module(f"stages.{name}").CODE]
+    for f in _pipeline_imports(f"stages.{name}"):
+        if f.name == "__init__.py" and f.parent == Path("pipeline"):
+            continue
+        assert any(f == c or c in f.parents for c in code), f"stage {name}: CODE misses {f}"
+
+
 def _code_strings(path: Path) -> list[str]:
     """String literals of a module, docstrings left out."""
     tree = ast.parse(path.read_text())
@@ -152,8 +201,9 @@ def smoke_repo(tmp_path_factory) -> Path:
 def test_the_whole_dag_runs_on_smoke_and_a_second_repro_does_nothing(smoke_repo):
     lock = yaml.safe_load((smoke_repo / "dvc.lock").read_text())
     assert set(lock["stages"]) == set(STAGES)
-    assert (smoke_repo / "data/scenes/index.json").is_file()
-    assert (smoke_repo / "data/demo/summary.json").is_file()
+    for out in ("scenes", "rollouts", "frames"):
+        assert (smoke_repo / "data" / out / "index.json").is_file()
+    assert (smoke_repo / "data/dataset/meta/info.json").is_file()
     shown = json.loads(dvc(smoke_repo, "metrics", "show", "--json"))
     metrics = shown[""]["data"]["metrics/scenes.json"]["data"]
     assert metrics["n_scenes"] == 6
@@ -162,7 +212,7 @@ def test_the_whole_dag_runs_on_smoke_and_a_second_repro_does_nothing(smoke_repo)
     assert "Running stage" not in again
 
 
-def test_both_stages_are_child_runs_of_one_pipeline_run(smoke_repo):
+def test_every_stage_is_a_child_run_of_one_pipeline_run(smoke_repo):
     uri = f"sqlite:///{smoke_repo / 'mlruns.db'}"
     from mlflow import MlflowClient
 
@@ -178,7 +228,10 @@ def test_both_stages_are_child_runs_of_one_pipeline_run(smoke_repo):
     for name in STAGES:
         assert runs[name].data.tags["git.commit"] == commit
         assert runs[name].data.tags["mlflow.parentRunId"] == runs["parent"].info.run_id
-    assert runs["parent"].data.metrics["demo.predicate_success"] == 1.0
+    assert runs["parent"].data.metrics["plan.n_kept"] >= 5
+    assert (
+        runs["parent"].data.metrics["export.n_windows"] == runs["render"].data.metrics["n_windows"]
+    )
     assert runs["scenes"].data.metrics["n_scenes"] == 6.0
 
 
@@ -195,30 +248,47 @@ def _changed_after(repo: Path, path: str, old: str, new: str) -> set[str]:
 
 
 def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
+    data = {"scenes", "plan", "render", "export"}
     assert _changed_after(smoke_repo, "params.yaml", "n_per_skill: 1", "n_per_skill: 2") == {
         "scenes"
     }
-    assert _changed_after(smoke_repo, "params.yaml", "cruise_speed: 0.8", "cruise_speed: 0.7") == {
-        "demo"
+    assert _changed_after(smoke_repo, "params.yaml", "settle: 0.5", "settle: 0.6") == {"plan"}
+    assert _changed_after(smoke_repo, "params.yaml", "width: 64", "width: 96") == {"render"}
+    assert _changed_after(smoke_repo, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
+        "export"
     }
-    assert _changed_after(smoke_repo, "params.yaml", "width: 64", "width: 96") == {"demo"}
     untracked = "train:\n  steps: 4"  # no stage reads train yet
     assert _changed_after(smoke_repo, "params.yaml", untracked, "train:\n  steps: 5") == set()
     doc = '"""Seeded scene randomiser'
-    both = _changed_after(
-        smoke_repo, "pipeline/scene/randomiser.py", doc, '"""Seeded  scene randomiser'
-    )
-    assert both == {"scenes", "demo"}
-    sim = '"""'
-    assert _changed_after(smoke_repo, "pipeline/sim/clock.py", sim, '"""Edited. ') == {"demo"}
+    edited = '"""Seeded  scene randomiser'
+    assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == data - {
+        "export"
+    }
+    render = '"""Synchronized offscreen'  # rendering code: render only, never a re-plan
+    assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {"render"}
     assert json.loads(dvc(smoke_repo, "status", "--json")) == {}
+
+
+def test_a_render_change_reruns_render_and_export_and_reuses_scenes_and_plan(smoke_repo):
+    file = smoke_repo / "params.yaml"
+    text = file.read_text()
+    file.write_text(text.replace("width: 64", "width: 48", 1))
+    try:
+        out = dvc(smoke_repo, "repro")
+        ran = {s for s in ("scenes", "plan", "render", "export") if f"Running stage '{s}'" in out}
+        assert ran == {"render", "export"}
+        info = json.loads((smoke_repo / "data/dataset/meta/info.json").read_text())
+        assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
+    finally:
+        file.write_text(text)
+        dvc(smoke_repo, "repro")  # back to the committed state (cached outputs are restored)
 
 
 def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(smoke_repo):
     out = dvc(
         smoke_repo, "exp", "run", "-S", "preset=smoke", "-S", "scene.n_per_skill=2", "-n", "two"
     )
-    assert "Running stage 'scenes'" in out and "Running stage 'demo'" not in out
+    assert "Running stage 'scenes'" in out and "Running stage 'export'" in out
     assert load_params(smoke_repo / "params.yaml").scene.n_per_skill == 2
     shown = json.loads(dvc(smoke_repo, "exp", "show", "--json"))
     exps = [e for rev in shown for e in (rev.get("experiments") or [])]

@@ -1,7 +1,8 @@
 # @package _global_
 # The paper's full scale (meant for a GPU): 39,200 windows at 224x224, the
-# pi0.5 LoRA recipe for 30,000 updates, ten trials per cell.  The number of
-# scenes per skill is an estimate that the export stage will tune to the windows.
+# pi0.5 LoRA recipe for 30,000 updates, ten trials per cell.  200 scenes per
+# skill give about 55,000 windows (about 46 per episode, yield about 99 %); the
+# export takes whole episodes round-robin over the skills up to 39,200.
 preset: paper
 scene:
   n_per_skill: 200

@@ -129,7 +129,7 @@ class DatasetConfig:
     """The LeRobot v3.0 export: repository id, window budget, frame rate, video codec."""
 
     repo_id: str  # "<user or org>/<name>": the local id, and the hub's when published
-    target_windows: int | None  # whole episodes in order until this many windows (None: all)
+    target_windows: int | None  # at most this many, whole episodes in order (None: all)
     fps: int  # must be 1 / CHUNK_DT: one frame per window
     vcodec: Literal["libsvtav1", "h264", "libx264"]
 

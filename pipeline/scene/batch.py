@@ -23,7 +23,7 @@ from pipeline.shards import ShardJob, build_shard, code_fingerprint, prune, shar
 
 INDEX_FILE = "index.json"
 # The code a scene depends on (dvc.yaml lists the same folders as the stage's deps).
-SCENE_CODE = ("pipeline/constants.py", "pipeline/robot", "pipeline/scene")
+SCENE_CODE = ("pipeline/constants.py", "pipeline/mj.py", "pipeline/robot", "pipeline/scene")
 
 
 @dataclass(frozen=True)

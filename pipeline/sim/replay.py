@@ -124,11 +124,8 @@ def frame_jobs(
             "height": render.height,
             "preset": render.preset,
         }
-        jobs.append(
-            ShardJob(
-                str(root), entry["key"], shard_hash(inputs, fingerprint), inputs, render_episode
-            )
-        )
+        digest = shard_hash(inputs, fingerprint, ignore=("rollout", "stage"))  # not locations
+        jobs.append(ShardJob(str(root), entry["key"], digest, inputs, render_episode))
     return jobs
 
 
@@ -165,14 +162,6 @@ def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor)
     ]  # fmt: skip
     write_json(root / INDEX_FILE, {"episodes": index})
     return FrameSetReport(index, len(built), len(cached), len(removed), time.perf_counter() - t0)
-
-
-def load_frame_index(frames_root: Path) -> list[dict]:
-    """The render stage's index, with a clear error when the stage has not run."""
-    path = Path(frames_root) / INDEX_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: run the render stage first (dvc repro render)")
-    return json.loads(path.read_text(encoding="utf-8"))["episodes"]
 
 
 def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:

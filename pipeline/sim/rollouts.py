@@ -43,7 +43,6 @@ ROLLOUT_FILE = "rollout.safetensors"
 # files are named one by one so that a change to the rendering never re-plans.
 ROLLOUT_CODE = (
     *SCENE_CODE,
-    "pipeline/mj.py",
     "pipeline/planning",
     "pipeline/tasks",
     *(f"pipeline/sim/{m}.py" for m in ("clock", "runner", "episode", "expert", "synthesis")),
@@ -113,7 +112,8 @@ def rollout_jobs(scene_index: list[dict], scenes_root: Path, root: Path, planner
             "settle": planner.settle,
         }
         key = f"{entry['skill']}/{entry['seed']}"
-        jobs.append(ShardJob(str(root), key, shard_hash(inputs, fingerprint), inputs, plan_episode))
+        digest = shard_hash(inputs, fingerprint, ignore=("stage",))  # content, not location
+        jobs.append(ShardJob(str(root), key, digest, inputs, plan_episode))
     return jobs
 
 

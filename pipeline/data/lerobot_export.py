@@ -1,0 +1,292 @@
+"""The export stage's library: render shards -> a LeRobot v3.0 dataset, written with LeRobot's API.
+
+One LeRobot episode per shard and one frame per window (fps = 1 / CHUNK_DT = 4, so the
+frame timestamps are the window times).  Features (:func:`dataset_features`):
+
+* ``observation.images.base`` / ``observation.images.wrist`` (video), ``observation.state``
+  z_t and ``action`` (the per-frame world-frame target at t + CHUNK_DT): what a stock
+  policy sees; it can chunk ``action`` with ``delta_timestamps`` and the project's
+  processor (:func:`pipeline.data.encoding.chunk_from_stock`) re-anchors that chunk into
+  ``target.action_chunk`` bit for bit;
+* ``target.action_chunk``, ``target.action_chunk_is_pad``, ``anchor.base_pose``: the
+  trained form, kept under prefixes that ``dataset_to_policy_features`` skips.
+
+``meta/stats.json`` gets exact statistics (:mod:`pipeline.data.stats`) for the state,
+the action, the anchor and the chunk (over its non-padded entries only); LeRobot's
+image statistics are kept.  The export is atomic: it is built in a hidden temporary
+sibling of ``root`` and renamed over it only when complete.  LeRobot is imported
+lazily (about 10 s), so importing this module is cheap.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import json
+import shutil
+import sys
+import time
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from pipeline import constants as C
+from pipeline.atomic import replace_dir
+from pipeline.progress import quiet
+from pipeline.data.frames import FramesShard, read_frames_shard
+from pipeline.data.stats import exact_stats, write_stats
+
+IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
+# Streaming encodes during add_frame (no PNG round trip): measured faster on this CPU.
+STREAMING_ENCODING = True
+
+
+def dataset_features(width: int, height: int) -> dict:
+    """The LeRobot feature spec of the datasets written here (module doc)."""
+    image = {
+        "dtype": "video",
+        "shape": (height, width, 3),
+        "names": ["height", "width", "channels"],
+    }
+    return {
+        C.OBS_IMAGE_BASE: dict(image),
+        C.OBS_IMAGE_WRIST: dict(image),
+        C.OBS_STATE: {"dtype": "float32", "shape": (C.STATE_DIM,), "names": list(C.STATE_NAMES)},
+        C.ACTION: {"dtype": "float32", "shape": (8,), "names": list(C.WORLD_ACTION_NAMES)},
+        C.TARGET_CHUNK: {
+            "dtype": "float32",
+            "shape": (C.CHUNK_LEN, C.ACTION_DIM),
+            "names": ["k", "action"],  # per axis, like the images; action axis = ACTION_NAMES
+        },
+        C.TARGET_CHUNK_PAD: {
+            "dtype": "bool",
+            "shape": (C.CHUNK_LEN,),
+            "names": [f"k{k}" for k in range(C.CHUNK_LEN)],
+        },
+        C.ANCHOR_POSE: {"dtype": "float32", "shape": (4,), "names": list(C.BASE_POSE_NAMES)},
+    }
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What an export wrote: counts, size on disk, wall time and the exact stats it stored."""
+
+    root: Path
+    episodes: tuple[str, ...]  # task/seed of each exported episode, in order
+    n_episodes: int
+    n_windows: int
+    n_bytes: int
+    seconds: float  # wall time of the export itself (LeRobot's import excluded)
+    stats: dict  # feature -> {stat -> np.ndarray}, as written to meta/stats.json
+
+    def record(self) -> dict:
+        """A small JSON-able summary (no stats arrays) for metrics files."""
+        return {
+            "n_episodes": self.n_episodes,
+            "n_windows": self.n_windows,
+            "n_bytes": self.n_bytes,
+            "seconds": round(self.seconds, 3),
+        }
+
+
+def select_episodes(shards: Sequence[FramesShard], max_windows: int | None) -> list[FramesShard]:
+    """Whole episodes in the given order while the window total stays <= ``max_windows``.
+
+    Stops at the first episode that would exceed it (never splits or skips one);
+    ``None`` takes all.  Raises ValueError when not even the first episode fits.
+    """
+    if max_windows is None:
+        return list(shards)
+    chosen, total = [], 0
+    for shard in shards:
+        if total + len(shard) > max_windows:
+            break
+        chosen.append(shard)
+        total += len(shard)
+    if not chosen:
+        raise ValueError(f"max_windows={max_windows} is smaller than the first episode")
+    return chosen
+
+
+def round_robin(shards: Sequence[FramesShard]) -> list[FramesShard]:
+    """Episode j of every task (in first-seen task order), then j + 1, ...; order kept within.
+
+    So a window budget (:func:`select_episodes`) cuts every skill alike instead of
+    dropping the last skills of a skill-by-skill index.
+    """
+    by_task: dict[str, list[FramesShard]] = {}
+    for s in shards:
+        by_task.setdefault(str(s.meta["task"]), []).append(s)
+    depth = max((len(v) for v in by_task.values()), default=0)
+    return [v[j] for j in range(depth) for v in by_task.values() if j < len(v)]
+
+
+def exact_feature_stats(shards: Sequence[FramesShard]) -> dict[str, dict[str, np.ndarray]]:
+    """Exact stats of state, action, anchor and the non-padded chunk entries of ``shards``."""
+    fields = ("state", "action", "base_pose", "chunk", "chunk_is_pad")
+    cat = {f: np.concatenate([getattr(s.windows, f) for s in shards]) for f in fields}
+    return {
+        C.OBS_STATE: exact_stats(cat["state"], C.OBS_STATE),
+        C.ACTION: exact_stats(cat["action"], C.ACTION),
+        C.TARGET_CHUNK: exact_stats(cat["chunk"][~cat["chunk_is_pad"]], C.TARGET_CHUNK),
+        C.ANCHOR_POSE: exact_stats(cat["base_pose"], C.ANCHOR_POSE),
+    }
+
+
+def export_dataset(
+    shards: Sequence[FramesShard | str | Path],
+    root: str | Path,
+    *,
+    repo_id: str,
+    fps: int = 4,
+    vcodec: str = "libsvtav1",
+    max_windows: int | None = None,
+    progress: bool = True,
+    streaming: bool = STREAMING_ENCODING,
+) -> ExportReport:
+    """Write ``shards`` (one episode each, in order) as a LeRobot v3.0 dataset at ``root``.
+
+    Every shard is read and validated first; images must all have the first shard's size
+    and window times must be i / fps.  On any error the temporary folder is removed and
+    an existing ``root`` is left untouched.
+    """
+    importlib.import_module("lerobot.datasets.lerobot_dataset")  # ~10 s once: not timed
+    t0 = time.perf_counter()
+    root = Path(root)
+    loaded = [s if isinstance(s, FramesShard) else read_frames_shard(s) for s in shards]
+    if not loaded:
+        raise ValueError("export_dataset: no shards given")
+    _check_consistent(loaded, fps)
+    chosen = select_episodes(loaded, max_windows)
+    stats = exact_feature_stats(chosen)
+    n_windows = sum(len(s) for s in chosen)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = root.parent / f".{root.name}.tmp-{uuid.uuid4().hex[:8]}"
+    try:
+        _write_lerobot(
+            chosen,
+            tmp,
+            repo_id=repo_id,
+            fps=fps,
+            vcodec=vcodec,
+            progress=progress,
+            streaming=streaming,
+        )
+        write_stats(tmp, stats)
+        with contextlib.suppress(OSError):
+            (tmp / "images").rmdir()  # LeRobot leaves it behind, empty
+        n_bytes = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
+        replace_dir(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return ExportReport(
+        root=root,
+        episodes=tuple(s.name for s in chosen),
+        n_episodes=len(chosen),
+        n_windows=n_windows,
+        n_bytes=int(n_bytes),
+        seconds=time.perf_counter() - t0,
+        stats=stats,
+    )
+
+
+def _check_consistent(shards: Sequence[FramesShard], fps: int) -> None:
+    if not isinstance(fps, int) or fps < 1:
+        raise ValueError(f"export_dataset: fps must be a positive int, got {fps!r}")
+    first = shards[0]
+    for s in shards:
+        if s.size != first.size:
+            raise ValueError(
+                f"{s.name}: images are {s.size[1]}x{s.size[0]}, but the first episode "
+                f"{first.name} has {first.size[1]}x{first.size[0]}"
+            )
+        expected = np.arange(len(s)) / fps
+        if not np.allclose(s.windows.times, expected, rtol=0.0, atol=1e-6):
+            raise ValueError(f"{s.name}: field 'times' is not i / fps for fps={fps}")
+
+
+def _write_lerobot(shards, tmp: Path, *, repo_id, fps, vcodec, progress, streaming) -> None:
+    """Create, fill and finalize the LeRobot dataset in ``tmp`` (a path that must not exist)."""
+    from lerobot.configs import RGBEncoderConfig
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.utils.utils import SuppressProgressBars
+
+    height, width = shards[0].size
+    ds = LeRobotDataset.create(
+        repo_id,
+        fps,
+        dataset_features(width, height),
+        root=tmp,
+        robot_type=C.ROBOT_TYPE,
+        use_videos=True,
+        video_backend="pyav",
+        rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
+        streaming_encoding=streaming,
+    )
+    total = sum(len(s) for s in shards)
+    bar = tqdm(total=total, unit="window", desc="export", disable=not progress or quiet())
+    try:
+        with SuppressProgressBars():  # datasets' per-episode "Map" bars; ours counts windows
+            for shard in shards:
+                _add_episode(ds, shard, bar)
+            ds.finalize()
+    except BaseException:
+        _abandon(ds)
+        raise
+    finally:
+        bar.close()
+
+
+def _add_episode(ds, shard: FramesShard, bar) -> None:
+    """One shard as one LeRobot episode: a frame per window, then ``save_episode``."""
+    w = shard.windows
+    for i, (base, wrist) in enumerate(shard.iter_images()):
+        ds.add_frame(
+            {
+                C.OBS_IMAGE_BASE: base,
+                C.OBS_IMAGE_WRIST: wrist,
+                C.OBS_STATE: w.state[i],
+                C.ACTION: w.action[i],
+                C.TARGET_CHUNK: w.chunk[i],
+                C.TARGET_CHUNK_PAD: w.chunk_is_pad[i],
+                C.ANCHOR_POSE: w.base_pose[i],
+                "task": shard.instruction,
+            }
+        )
+        bar.update(1)
+    ds.save_episode()
+
+
+def _abandon(ds) -> None:
+    """Stop a half-written dataset's encoders and writers, so nothing writes into it later."""
+    with contextlib.suppress(Exception):
+        ds.writer.cancel_pending_videos()
+    with contextlib.suppress(Exception):
+        ds.writer.clear_episode_buffer(delete_images=True)
+    with contextlib.suppress(Exception):
+        ds.finalize()  # idempotent; otherwise the writer's __del__ would do it at random later
+
+
+def read_info(root: str | Path) -> dict:
+    """``meta/info.json`` of a dataset."""
+    return json.loads((Path(root) / "meta" / "info.json").read_text(encoding="utf-8"))
+
+
+def load_dataset(root: str | Path, repo_id: str, chunk: bool = False, **kwargs):
+    """A stock ``LeRobotDataset`` of the local dataset at ``root`` (PyAV video decoding).
+
+    With ``chunk=True``, ``action`` is gathered at k / fps for k = 0..CHUNK_LEN-1 (with
+    LeRobot's ``action_is_pad``), the input of ``encoding.chunk_from_stock``.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    if chunk:
+        fps = read_info(root)["fps"]
+        kwargs.setdefault("delta_timestamps", {C.ACTION: [k / fps for k in range(C.CHUNK_LEN)]})
+    kwargs.setdefault("video_backend", "pyav")
+    return LeRobotDataset(repo_id, root=Path(root), **kwargs)

@@ -1,0 +1,63 @@
+"""DVC stage ``export``: the LeRobot v3.0 dataset, with exact quantile statistics.
+
+Reads ``<paths.frames>/index.json`` and its shards; writes ``<paths.dataset>/``
+with LeRobot's own API (``LeRobotDataset.create`` / ``add_frame`` /
+``save_episode`` / ``finalize``; AV1 or H.264 videos through PyAV), then
+replaces the numeric entries of ``meta/stats.json`` with exact global
+statistics over exactly what the policy trains on.  The dataset is built in a
+temporary folder and renamed into place, so it is either whole or absent.
+Publishing is separate: ``python -m pipeline.data.publish``.
+
+    python -m stages.export                      # reads params.yaml (what dvc repro runs)
+    python -m stages.export preset=smoke
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.data.frames import load_frame_index, read_frames_shard
+from pipeline.data.lerobot_export import export_dataset, round_robin
+from pipeline.workflow import stage_main
+
+STAGE = "export"
+PARAMS = ("dataset",)  # config keys read (dvc.yaml params: their leaf keys)
+CODE = ("pipeline/constants.py", "pipeline/data")  # library code (dvc.yaml: the same deps)
+
+
+def inputs(cfg) -> list[str]:
+    """Data this stage reads (dvc.yaml deps beyond code)."""
+    return [cfg.paths.frames]
+
+
+def outputs(cfg) -> list[str]:
+    """Data folders this stage writes (dvc.yaml outs), besides its metrics file."""
+    return [cfg.paths.dataset]
+
+
+def run(cfg, tracker) -> dict:
+    """Export the rendered episodes and return the dataset's figures."""
+    frames = Path(cfg.paths.frames)
+    shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
+    ds = cfg.dataset
+    report = export_dataset(
+        shards, Path(cfg.paths.dataset), repo_id=ds.repo_id, fps=ds.fps, vcodec=ds.vcodec,
+        max_windows=ds.target_windows, progress=True,
+    )  # fmt: skip
+    tracker.log_artifact(Path(cfg.paths.dataset) / "meta" / "stats.json")
+    tracker.log_artifact(Path(cfg.paths.dataset) / "meta" / "info.json")
+    return {
+        "n_episodes": report.n_episodes,
+        "n_windows": report.n_windows,
+        "mb_on_disk": round(report.n_bytes / 1e6, 3),
+        "mb_per_1000_windows": round(report.n_bytes / 1e3 / max(report.n_windows, 1), 3),
+        "windows_per_second": round(report.n_windows / max(report.seconds, 1e-9), 2),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    return stage_main(STAGE, PARAMS, run, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
