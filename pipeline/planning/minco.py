@@ -19,6 +19,9 @@ propagation, GCOPTER's ``propagateGrad``): for any cost ``C(c, T)``
 because differentiating the row "``p_i^(j)(T_i)``" with respect to ``T_i``
 gives ``p_i^(j+1)(T_i)``.  The private ``_``-functions are the allocation-lean
 fast path the optimiser calls; :class:`Minco` is the validated public face.
+Each of them runs the numba kernels of :mod:`._minco_jit` (a port of the
+same LAPACK banded routines, with the same pivoting) unless :mod:`._jit`
+switches them off; the numpy code below each dispatch is the reference.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import lapack
 
+from pipeline.planning import _jit
 from pipeline.planning.poly import PolyTrajectory, check_array, check_durations, deriv_factors
 from pipeline.planning.sampling import power_tables
 
@@ -113,19 +117,66 @@ def layout(s: int, n_pieces: int) -> _Layout:
     )  # fmt: skip
 
 
+# The kernels do no bounds checks: the JIT branches below check every shape they rely on.
+
+
+def _bad_table(t: np.ndarray, n_pieces: int, n_cols: int) -> bool:
+    return t.ndim != 2 or t.shape[0] != n_pieces or t.shape[1] < n_cols
+
+
+def _table_error(n_pieces: int, n_cols: int, *tables: np.ndarray) -> ValueError:
+    got = [t.shape for t in tables]
+    return ValueError(f"power tables must be ({n_pieces}, >= {n_cols}), got {got}")
+
+
+def _singular(info: int) -> ValueError:
+    return ValueError(f"MINCO system is singular (pivot {info}); check the durations")
+
+
+def _band(lay: _Layout, lu: np.ndarray, piv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (n, ldab) C view of LAPACK-layout factors and int32 pivots, shapes checked."""
+    n = 2 * lay.s * lay.n_pieces
+    if lu.shape != (3 * lay.band + 1, n) or piv.shape != (n,):
+        raise ValueError(f"LU factors {lu.shape} / pivots {piv.shape} do not fit this layout")
+    return np.ascontiguousarray(lu.T), np.ascontiguousarray(piv, dtype=np.int32)
+
+
 def _factor(lay: _Layout, tp: np.ndarray):
-    """LU factors of M(T) from the powers ``tp`` (N, 2s) of the durations."""
+    """LU factors of M(T) from the powers ``tp`` (N, >= 2s) of the durations.
+
+    Both paths return LAPACK's band storage ((ldab, n), column-major) and
+    0-based int32 pivots, so factors from either work with either solve.
+    """
+    k = _jit.kernels()
+    if k is not None:
+        if _bad_table(tp, lay.n_pieces, 2 * lay.s):
+            raise _table_error(lay.n_pieces, 2 * lay.s, tp)
+        n = 2 * lay.s * lay.n_pieces
+        ab, piv = np.empty((n, 3 * lay.band + 1)), np.empty(n, np.int32)
+        info = k.band_factor(np.ascontiguousarray(tp), lay.s, deriv_factors(2 * lay.s), ab, piv)
+        if info != 0:
+            raise _singular(info)
+        return ab.T, piv
+    tp = tp[:, : 2 * lay.s]
     ab = lay.template.copy()
     ab.reshape(-1)[lay.var_flat] = lay.var_fac * tp.reshape(-1)[lay.var_pow]
     lu, piv, info = lapack.dgbtrf(ab.T, lay.band, lay.band, overwrite_ab=1)
     if info != 0:
-        raise ValueError(f"MINCO system is singular (pivot {info}); check the durations")
+        raise _singular(info)
     return lu, piv
 
 
 def _solve(lay: _Layout, lu, piv, fixed: np.ndarray) -> np.ndarray:
     """Coefficients (m, N, 2s) for ``fixed`` = [head; waypoints; tail] stacked, (2s + N - 1, m)."""
     m = fixed.shape[1]
+    if fixed.shape[0] != lay.fixed_rows.size:
+        raise ValueError(f"fixed rows must be ({lay.fixed_rows.size}, m), got {fixed.shape}")
+    k = _jit.kernels()
+    if k is not None:
+        ab, piv = _band(lay, lu, piv)
+        out = np.empty((m, lay.n_pieces, 2 * lay.s))
+        k.band_solve(ab, piv, lay.fixed_rows, np.ascontiguousarray(fixed, dtype=float), out)
+        return out
     bt = np.zeros((m, 2 * lay.s * lay.n_pieces))
     bt[:, lay.fixed_rows] = fixed.T
     x, _ = lapack.dgbtrs(lu, lay.band, lay.band, bt.T, piv)
@@ -143,6 +194,23 @@ def _propagate(lay: _Layout, lu, piv, chat, tinv, grad_c, grad_t):
     one selection table serves every piece.
     """
     s, n_c, m = lay.s, 2 * lay.s, chat.shape[0]
+    k = _jit.kernels()
+    if k is not None:
+        n_p = lay.n_pieces
+        if chat.shape != (m, n_p, n_c) or grad_c.shape != chat.shape:
+            raise ValueError(f"chat and grad_c must both be (m, {n_p}, {n_c})")
+        if _bad_table(tinv, n_p, n_c):
+            raise _table_error(n_p, n_c, tinv)
+        if np.shape(grad_t) != (n_p,):  # as numpy would broadcast it, or raise
+            grad_t = np.broadcast_to(grad_t, (n_p,))
+        ab, piv = _band(lay, lu, piv)
+        g_fix, g_t = np.empty((m, lay.fixed_rows.size)), np.empty(n_p)
+        c = np.ascontiguousarray
+        k.propagate(
+            ab, piv, c(chat), c(tinv), c(grad_c), c(grad_t, dtype=float), lay.end_sel,
+            lay.end_order, lay.fixed_rows, g_fix, g_t,
+        )  # fmt: skip
+        return g_fix, g_t
     lam, _ = lapack.dgbtrs(lu, lay.band, lay.band, grad_c.reshape(m, -1).T, piv, trans=1)
     lt = lam.T  # (m, n)
     pad = np.zeros((m, lt.shape[1]))
@@ -151,6 +219,12 @@ def _propagate(lay: _Layout, lu, piv, chat, tinv, grad_c, grad_t):
     ends = chat @ lay.end_sel  # (m, N, 2s): F[j_r + 1] . chat per slot r
     dots = np.einsum("mir,mir,ir->i", pad.reshape(chat.shape), ends, tinv[:, lay.end_order])
     return lt[:, lay.fixed_rows], grad_t - dots
+
+
+@lru_cache(maxsize=8)
+def _fac_row(s: int) -> np.ndarray:
+    """F[s, s:] of :func:`deriv_factors` (2s), the s-th derivative factors of t^s..t^(2s-1)."""
+    return deriv_factors(2 * s)[s, s:]
 
 
 @lru_cache(maxsize=8)
@@ -169,11 +243,22 @@ def _energy(chat: np.ndarray, tp: np.ndarray, tinv: np.ndarray, s: int):
     ``tp``/``tinv`` need at least 2s columns.  Returns (J, dJ/dc
     (m, N, 2s), dJ/dT (N,)).
     """
+    k = _jit.kernels()
+    if k is not None:
+        if chat.ndim != 3 or chat.shape[2] != 2 * s:
+            raise ValueError(f"chat must be (m, N, {2 * s}), got {chat.shape}")
+        n_p = chat.shape[1]
+        if _bad_table(tp, n_p, 2 * s) or _bad_table(tinv, n_p, 2 * s):
+            raise _table_error(n_p, 2 * s, tp, tinv)
+        grad, g_t = np.empty(chat.shape), np.empty(chat.shape[1])
+        c = np.ascontiguousarray
+        j = k.energy(c(chat), c(tp), c(tinv), _energy_table(s), _fac_row(s), grad, g_t)
+        return j, grad, g_t
     hi = chat[..., s:]
     t2 = (hi @ _energy_table(s)) * (2.0 * tinv[:, 2 * s - 1])[:, None]
     grad = np.zeros(chat.shape)
     grad[..., s:] = t2 * tp[:, s : 2 * s]
-    end = (hi @ deriv_factors(2 * s)[s, s:]) * tinv[:, s]  # p^(s)(T), (m, N)
+    end = (hi @ _fac_row(s)) * tinv[:, s]  # p^(s)(T), (m, N)
     return 0.5 * float(np.vdot(t2, hi)), grad, (end * end).sum(0)
 
 
