@@ -99,8 +99,48 @@ stages:
       - data/dataset
       - metrics/export.json:
           cache: false
+  train:
+    cmd: python -m stages.train
+    deps:
+      - stages/train.py
+      - pipeline/constants.py
+      - pipeline/data
+      - pipeline/policy
+      - pipeline/train
+      - data/dataset
+    params:
+      - dataset.repo_id
+      - policy.name
+      - policy.lora_rank_language
+      - policy.lora_rank_action_expert
+      - policy.flow_steps
+      - policy.d_model
+      - policy.expert_layers
+      - policy.expert_heads
+      - policy.pretrained
+      - policy.dtype
+      - policy.gradient_checkpointing
+      - train.steps
+      - train.batch_size
+      - train.lr_peak
+      - train.lr_final
+      - train.warmup_steps
+      - train.weight_decay
+      - train.grad_clip_norm
+      - train.final_step
+      - train.holdout_every
+      - train.mixed_precision
+      - train.log_every
+      - train.ckpt_every
+      - train.device
+      - train.seed
+    outs:
+      - models/policy
+      - metrics/train.json:
+          cache: false
 metrics:
   - metrics/scenes.json
   - metrics/plan.json
   - metrics/render.json
   - metrics/export.json
+  - metrics/train.json

@@ -33,15 +33,29 @@ dataset:
   fps: 4
   vcodec: libsvtav1
 policy:
-  name: tiny
+  name: compact
   lora_rank_language: 16
   lora_rank_action_expert: 32
+  flow_steps: 10
+  d_model: 128
+  expert_layers: 2
+  expert_heads: 4
+  pretrained: null
+  dtype: float32
+  gradient_checkpointing: false
 train:
-  steps: 300
-  batch_size: 8
-  lr_peak: 2.5e-05
-  lr_final: 2.5e-06
-  warmup_steps: 30
+  steps: 800
+  batch_size: 16
+  lr_peak: 0.001
+  lr_final: 0.0001
+  warmup_steps: 50
+  weight_decay: 0.01
+  grad_clip_norm: 1.0
+  final_step: null
+  holdout_every: 7
+  mixed_precision: auto
+  log_every: 20
+  ckpt_every: null
   device: cpu
   seed: 0
 runtime:
@@ -70,6 +84,7 @@ paths:
   rollouts: data/rollouts
   frames: data/frames
   dataset: data/dataset
+  policy: models/policy
   metrics: metrics
 demo:
   task: grasp_bottle

@@ -90,6 +90,7 @@ def main() -> None:
     workdir = Path(tempfile.mkdtemp(prefix="bench_dataset_"))
     try:
         eps = episodes(workdir)
+        measure(eps[:1], 32, workdir / "warmup")  # first-use costs (codecs, lazy imports)
         print(f"{len(eps)} expert episodes; rates are windows/s on one core")
         for size in (128, 224):
             m = measure(eps, size, workdir)

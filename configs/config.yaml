@@ -10,7 +10,7 @@ defaults:
   - planner: wholebody
   - render: fast
   - dataset: lerobot
-  - policy: pi05_lora
+  - policy: pi05
   - train: lora
   - runtime: mpar
   - eval: local_skills
@@ -25,6 +25,7 @@ paths:
   rollouts: data/rollouts  # expert rollouts, kept or rejected, + index.json (stage plan)
   frames: data/frames  # base/wrist images and windows per episode + index.json (stage render)
   dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
+  policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
   metrics: metrics
 
 # The foundation demo (scripted grasp + transfer): `make demo`, outside the DAG.

@@ -122,16 +122,20 @@ class StageRun:
     parent_id: str
     stage: str
 
-    def log_metrics(self, metrics: Mapping[str, float]) -> None:
-        """Numeric metrics on the child run, and as ``<stage>.<name>`` on the parent."""
+    def log_metrics(self, metrics: Mapping[str, float], step: int | None = None) -> None:
+        """Numeric metrics on the child run, and as ``<stage>.<name>`` on the parent.
+
+        With ``step`` (a training curve), only on the child run, at that step.
+        """
         from mlflow.entities import Metric
 
         now = _now_ms()
         numeric = {k: float(v) for k, v in metrics.items() if _is_number(v)}
-        child = [Metric(k, v, now, 0) for k, v in numeric.items()]
-        parent = [Metric(f"{self.stage}.{k}", v, now, 0) for k, v in numeric.items()]
+        child = [Metric(k, v, now, step or 0) for k, v in numeric.items()]
         self.client.log_batch(self.run_id, metrics=child)
-        self.client.log_batch(self.parent_id, metrics=parent)
+        if step is None:
+            parent = [Metric(f"{self.stage}.{k}", v, now, 0) for k, v in numeric.items()]
+            self.client.log_batch(self.parent_id, metrics=parent)
 
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
         """A small file (stats, plots, sample images) on the child run."""
@@ -143,7 +147,7 @@ class NullRun:
 
     run_id = parent_id = ""
 
-    def log_metrics(self, metrics: Mapping[str, float]) -> None:
+    def log_metrics(self, metrics: Mapping[str, float], step: int | None = None) -> None:
         pass
 
     def log_artifact(self, path, artifact_path=None) -> None:

@@ -257,8 +257,11 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     assert _changed_after(smoke_repo, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
         "export"
     }
-    untracked = "train:\n  steps: 4"  # no stage reads train yet
-    assert _changed_after(smoke_repo, "params.yaml", untracked, "train:\n  steps: 5") == set()
+    assert _changed_after(
+        smoke_repo, "params.yaml", "train:\n  steps: 4", "train:\n  steps: 5"
+    ) == {"train"}
+    untracked = "trials_per_cell: 1"  # no stage reads eval yet
+    assert _changed_after(smoke_repo, "params.yaml", untracked, "trials_per_cell: 2") == set()
     doc = '"""Seeded scene randomiser'
     edited = '"""Seeded  scene randomiser'
     assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == data - {
@@ -269,14 +272,14 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     assert json.loads(dvc(smoke_repo, "status", "--json")) == {}
 
 
-def test_a_render_change_reruns_render_and_export_and_reuses_scenes_and_plan(smoke_repo):
+def test_a_render_change_reruns_render_and_what_follows_and_reuses_scenes_and_plan(smoke_repo):
     file = smoke_repo / "params.yaml"
     text = file.read_text()
     file.write_text(text.replace("width: 64", "width: 48", 1))
     try:
         out = dvc(smoke_repo, "repro")
-        ran = {s for s in ("scenes", "plan", "render", "export") if f"Running stage '{s}'" in out}
-        assert ran == {"render", "export"}
+        ran = {s for s in STAGES if f"Running stage '{s}'" in out}
+        assert ran == {"render", "export", "train"}
         info = json.loads((smoke_repo / "data/dataset/meta/info.json").read_text())
         assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
     finally:

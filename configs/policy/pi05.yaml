@@ -1,5 +1,12 @@
-# pi0.5 with rank-16 LoRA on the PaliGemma language module and rank-32 on the
-# action expert (paper, Sec. IV).  Placeholder until the train stage lands.
+# pi0.5 through LeRobot with rank-16 LoRA on the PaliGemma language model and rank-32
+# on the action expert (paper, Sec. IV); the rest frozen.  GPU: see docs/pi05.md.
 name: pi05
 lora_rank_language: 16
 lora_rank_action_expert: 32
+flow_steps: 10
+d_model: 128  # compact only
+expert_layers: 2  # compact only
+expert_heads: 4  # compact only
+pretrained: lerobot/pi05_base  # a local folder or a hub id (null: tiny random, for tests)
+dtype: bfloat16
+gradient_checkpointing: true

@@ -1,4 +1,6 @@
 # @package _global_
+defaults:
+  - override /policy: compact
 # The README's main job (`make repro`) on one 2-core CPU machine, well under an hour.
 preset: default
 scene:
@@ -6,12 +8,13 @@ scene:
 render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
   width: 128
   height: 128
-policy:
-  name: tiny
-train:
-  steps: 300
-  batch_size: 8
-  warmup_steps: 30
+train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores
+  steps: 800
+  batch_size: 16
+  lr_peak: 1.0e-3
+  lr_final: 1.0e-4
+  warmup_steps: 50
+  log_every: 20
   device: cpu
 eval:
   trials_per_cell: 2

@@ -11,8 +11,6 @@ render:
   height: 224
 dataset:
   target_windows: 39200
-policy:
-  name: pi05
 train:
   steps: 30000
   batch_size: 32

@@ -1,4 +1,6 @@
 # @package _global_
+defaults:
+  - override /policy: compact
 # Tests and CI: one scene per skill, tiny images, a few training steps, serial.
 preset: smoke
 scene:
@@ -6,12 +8,14 @@ scene:
 render:
   width: 64
   height: 64
-policy:
-  name: tiny
 train:
   steps: 4
   batch_size: 2
+  lr_peak: 1.0e-3
+  lr_final: 1.0e-4
   warmup_steps: 1
+  holdout_every: 3  # 2 of the 6 episodes held out
+  log_every: 1
   device: cpu
 eval:
   trials_per_cell: 1

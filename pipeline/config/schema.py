@@ -41,6 +41,7 @@ class PathsConfig:
     rollouts: str
     frames: str
     dataset: str
+    policy: str
     metrics: str
 
     def metrics_file(self, stage: str) -> str:
@@ -147,30 +148,76 @@ class DatasetConfig:
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    """The VLA: pi0.5 with LoRA on the language module and the action expert (paper, Sec. IV)."""
+    """The VLA (paper, Sec. IV): ``pi05`` (LoRA 16 on PaliGemma, 32 on the action expert)
+    or ``compact`` (MiniLM + EfficientNet-Lite0 + a flow-matching expert, for the CPU).
 
-    name: Literal["pi05", "tiny"]
+    ``lora_rank_language`` is MiniLM's LoRA rank for ``compact``; the ``d_model`` /
+    ``expert_*`` sizes are ``compact``'s, ``pretrained`` / ``dtype`` /
+    ``gradient_checkpointing`` are ``pi05``'s (:func:`pipeline.policy.settings.policy_kwargs`).
+    """
+
+    name: Literal["compact", "pi05"]
     lora_rank_language: int
     lora_rank_action_expert: int
+    flow_steps: int  # Euler steps of flow sampling
+    d_model: int
+    expert_layers: int
+    expert_heads: int
+    pretrained: str | None  # pi05: local checkpoint folder or hub id (None: tiny random)
+    dtype: Literal["float32", "bfloat16"]
+    gradient_checkpointing: bool
+
+    def __post_init__(self) -> None:
+        _positive(
+            "policy", lora_rank_language=self.lora_rank_language,
+            lora_rank_action_expert=self.lora_rank_action_expert, flow_steps=self.flow_steps,
+            d_model=self.d_model, expert_layers=self.expert_layers, expert_heads=self.expert_heads,
+        )  # fmt: skip
+        if self.d_model % self.expert_heads:
+            raise ConfigError(
+                f"policy.d_model ({self.d_model}) must be a multiple of policy.expert_heads "
+                f"({self.expert_heads})"
+            )
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Fine-tuning recipe: AdamW, cosine decay after a linear warm-up (paper, Sec. IV)."""
+    """Fine-tuning recipe: AdamW, cosine decay after a linear warm-up (paper, Sec. IV).
+
+    The final checkpoint is the fixed ``final_step`` (None: ``steps - 1``, the paper's
+    step 29,999), never one picked by evaluation.  Every ``holdout_every``-th episode
+    is held out for the offline action-prediction error (0: none).
+    """
 
     steps: int
     batch_size: int
     lr_peak: float
     lr_final: float
     warmup_steps: int
+    weight_decay: float
+    grad_clip_norm: float | None
+    final_step: int | None
+    holdout_every: int
+    mixed_precision: Literal["auto", "no", "bf16"]
+    log_every: int
+    ckpt_every: int | None
     device: Literal["cpu", "cuda"]
     seed: int
 
     def __post_init__(self) -> None:
         _positive("train", steps=self.steps, batch_size=self.batch_size, lr_peak=self.lr_peak)
+        _positive("train", log_every=self.log_every)
         if self.warmup_steps >= self.steps:
             raise ConfigError(
                 f"train.warmup_steps ({self.warmup_steps}) must be < train.steps ({self.steps})"
+            )
+        if self.final_step is not None and not 0 <= self.final_step < self.steps:
+            raise ConfigError(
+                f"train.final_step ({self.final_step}) must be in [0, train.steps - 1]"
+            )
+        if self.holdout_every < 0 or self.holdout_every == 1:
+            raise ConfigError(
+                f"train.holdout_every must be 0 (none) or >= 2, got {self.holdout_every}"
             )
 
 

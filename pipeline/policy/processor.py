@@ -35,8 +35,10 @@ _VERSION = 1
 def _vec(stats: dict, feature: str, key: str, dim: int, where: str) -> np.ndarray:
     try:
         v = np.asarray(stats[feature][key], dtype=np.float64).reshape(-1)
-    except KeyError:
+    except (KeyError, TypeError):
         raise ValueError(f"{where}: stats have no {feature!r} {key!r}") from None
+    except ValueError:
+        raise ValueError(f"{where}: {feature!r} {key!r} is not numeric") from None
     if v.shape != (dim,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{where}: {feature!r} {key!r} must be {dim} finite values, got {v}")
     return v
@@ -52,15 +54,32 @@ class ChunkProcessor:
     chunk_q99: np.ndarray
     image_size: tuple[int, int]  # (H, W) of both cameras
 
+    def __post_init__(self) -> None:
+        pairs = (
+            ("state", self.state_q01, self.state_q99),
+            ("chunk", self.chunk_q01, self.chunk_q99),
+        )
+        for name, lo, hi in pairs:
+            if np.any(hi < lo):
+                bad = np.flatnonzero(hi < lo).tolist()
+                raise ValueError(f"{name} quantiles: q99 < q01 in dimensions {bad}")
+        size = self.image_size
+        if len(size) != 2 or any(isinstance(v, bool) or int(v) != v or v < 1 for v in size):
+            raise ValueError(f"image_size must be two positive ints (H, W), got {size}")
+
     @classmethod
     def from_stats(cls, stats: dict, image_size, where: str = "stats") -> ChunkProcessor:
         """From a ``meta/stats.json`` mapping (feature -> stat -> list)."""
+        try:
+            size = (int(image_size[0]), int(image_size[1]))
+        except (TypeError, ValueError, IndexError):
+            raise ValueError(f"{where}: image_size must be (H, W), got {image_size!r}") from None
         return cls(
             _vec(stats, C.OBS_STATE, "q01", C.STATE_DIM, where),
             _vec(stats, C.OBS_STATE, "q99", C.STATE_DIM, where),
             _vec(stats, C.TARGET_CHUNK, "q01", C.ACTION_DIM, where),
             _vec(stats, C.TARGET_CHUNK, "q99", C.ACTION_DIM, where),
-            (int(image_size[0]), int(image_size[1])),
+            size,
         )
 
     @classmethod
@@ -105,6 +124,8 @@ class ChunkProcessor:
         """A raw dataset batch -> the policy's batch (see ``pipeline/policy/base.py``)."""
         out = dict(batch)
         for key in (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST):
+            if key not in batch:  # e.g. a batch carrying precomputed frozen features instead
+                continue
             img = batch[key]
             if tuple(img.shape[-2:]) != self.image_size:
                 raise ValueError(
@@ -137,8 +158,12 @@ class ChunkProcessor:
 
     @classmethod
     def from_json(cls, data: dict, where: str = PROCESSOR_FILE) -> ChunkProcessor:
-        if data.get("version") != _VERSION:
-            raise ValueError(f"{where}: processor version {data.get('version')!r} != {_VERSION}")
+        if not isinstance(data, dict) or data.get("version") != _VERSION:
+            found = data.get("version") if isinstance(data, dict) else type(data).__name__
+            raise ValueError(f"{where}: processor version {found!r} != {_VERSION}")
+        missing = [k for k in ("stats", "image_size") if k not in data]
+        if missing:
+            raise ValueError(f"{where}: processor has no {missing}")
         return cls.from_stats(data["stats"], data["image_size"], where=where)
 
     def save(self, directory: str | Path) -> Path:

@@ -1,0 +1,12 @@
+# The CPU policy: MiniLM (rank-16 LoRA on attention) + frozen EfficientNet-Lite0 +
+# a flow-matching transformer over the 10 action tokens (pipeline/policy/compact/).
+name: compact
+lora_rank_language: 16
+lora_rank_action_expert: 32  # pi05 only
+flow_steps: 10
+d_model: 128
+expert_layers: 2
+expert_heads: 4
+pretrained: null  # pi05 only
+dtype: float32  # pi05 only
+gradient_checkpointing: false  # pi05 only

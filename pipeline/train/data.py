@@ -1,0 +1,258 @@
+"""Training data: the export stage's LeRobot dataset, split by episode, cached, sampled.
+
+* Loading goes through LeRobot (``LeRobotDataset`` with the PyAV backend, no
+  ``delta_timestamps``: the chunk is the per-frame feature ``target.action_chunk``).
+* :func:`split_episodes`: episode ``e`` is held out iff ``e % k == k - 1``
+  (``k = train.holdout_every``; 0 holds none out), so evaluation never sees a training
+  episode.  The export orders episodes round-robin over the skills, so a ``k`` coprime
+  with the number of skills (7 with the six skills) holds out every skill alike.
+* :class:`FrameCache`: every frame decoded once (one pass per episode and camera through
+  LeRobot's ``decode_video_frames``) into uint8 tensors in memory; batches come from it.
+  Memory is ``frames x 2 x H x W x 3`` bytes: 2,500 x 2 x 128 x 128 x 3 = 246 MB (235 MiB)
+  for the default preset, 39,200 x 2 x 224 x 224 x 3 = 11.8 GB for the paper's.
+  Images are served as float32 ``uint8 / 255``, bit for bit what ``LeRobotDataset``
+  returns.
+* Frozen-feature hook (:func:`feature_hook`): a policy with
+  ``precompute_features(images_base, images_wrist)`` (both (B, 3, H, W) float32 in
+  [0, 1], on the policy's device, called under ``torch.no_grad``) returning a (B, ...)
+  tensor gets that tensor, computed once per frame by :meth:`FrameCache.attach_features`
+  and kept on the CPU in float32, under :data:`FEATURES_KEY` in every batch *instead of*
+  the two images.  The policy's ``forward`` and ``sample_chunk`` must then accept a batch
+  without the image keys.  The compact policy's form, ``vision_features(batch)`` with
+  ``config.freeze_vision`` true, is taken as the same hook.
+* :class:`BatchSampler`: seeded epoch permutations (``torch.Generator``); its state is
+  (epoch, position), stored in the checkpoint, so batch order resumes exactly.
+
+A raw batch holds OBS_IMAGE_BASE/OBS_IMAGE_WRIST (B, 3, H, W) float32 (or FEATURES_KEY),
+OBS_STATE (B, 8), TARGET_CHUNK (B, 10, 8), TARGET_CHUNK_PAD (B, 10) bool, ANCHOR_POSE
+(B, 4), "task" list[str], "episode_index" and "index" (the dataset row) (B,) int64; the
+policy's processor normalises it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline import constants as C
+
+FEATURES_KEY = "features.vision"
+IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
+_ARRAY_KEYS = (C.OBS_STATE, C.TARGET_CHUNK, C.TARGET_CHUNK_PAD, C.ANCHOR_POSE)
+
+
+@dataclass(frozen=True)
+class EpisodeSplit:
+    """Episode indices used for training and held out for offline evaluation."""
+
+    train: tuple[int, ...]
+    held_out: tuple[int, ...]
+
+
+def split_episodes(n_episodes: int, holdout_every: int) -> EpisodeSplit:
+    """Episode ``e`` is held out iff ``e % k == k - 1`` (module doc); k = 0 holds none out."""
+    if holdout_every < 0 or holdout_every == 1:
+        raise ValueError(f"holdout_every must be 0 or >= 2, got {holdout_every}")
+    eps = range(n_episodes)
+    k = holdout_every
+    held = tuple(e for e in eps if k and e % k == k - 1)
+    train = tuple(e for e in eps if e not in set(held))
+    if not train:
+        raise ValueError(f"no training episode among {n_episodes} with holdout_every={k}")
+    return EpisodeSplit(train, held)
+
+
+def feature_hook(policy):
+    """``(images_base, images_wrist) -> features`` of a policy with frozen vision, or None."""
+    fn = getattr(policy, "precompute_features", None)
+    if callable(fn):
+        return fn
+    vf = getattr(policy, "vision_features", None)
+    if callable(vf) and getattr(getattr(policy, "config", None), "freeze_vision", False) is True:
+        return lambda base, wrist: vf({C.OBS_IMAGE_BASE: base, C.OBS_IMAGE_WRIST: wrist})
+    return None
+
+
+class FrameCache:
+    """Every frame of a dataset in memory: uint8 images and the per-frame features."""
+
+    def __init__(self, images: dict, arrays: dict, tasks: list[str], episode: torch.Tensor):
+        self.images = images  # key -> (N, 3, H, W) uint8
+        self.arrays = arrays  # key -> (N, ...) tensor
+        self.tasks = tasks  # per frame
+        self.episode = episode  # (N,) int64
+        self.features: torch.Tensor | None = None
+
+    @classmethod
+    def from_dataset(cls, ds) -> FrameCache:
+        """Decode a ``LeRobotDataset`` once: one PyAV pass per episode and camera."""
+        from lerobot.datasets.video_utils import decode_video_frames
+
+        cols = ds.hf_dataset.with_format("numpy")[:]
+        episode = torch.as_tensor(np.asarray(cols["episode_index"], dtype=np.int64))
+        if not torch.equal(episode, torch.sort(episode, stable=True).values):
+            raise ValueError(f"{ds.root}: frames are not grouped by episode")
+        arrays = {k: torch.as_tensor(np.asarray(cols[k])) for k in _ARRAY_KEYS}
+        names = {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
+        tasks = [names[int(i)] for i in cols["task_index"]]
+        images = {}
+        for key in IMAGE_KEYS:
+            parts = []
+            for ep in torch.unique(episode).tolist():
+                rows = np.flatnonzero(episode.numpy() == ep)
+                start = float(ds.meta.episodes[ep][f"videos/{key}/from_timestamp"])
+                ts = [start + float(t) for t in np.asarray(cols["timestamp"])[rows]]
+                path = Path(ds.root) / ds.meta.get_video_file_path(ep, key)
+                frames = decode_video_frames(path, ts, ds.tolerance_s, "pyav", return_uint8=True)
+                parts.append(frames.reshape(len(rows), *frames.shape[-3:]))
+            images[key] = torch.cat(parts).contiguous()
+        return cls(images, arrays, tasks, episode)
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return tuple(self.images[C.OBS_IMAGE_BASE].shape[-2:])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held: images (uint8), arrays and any cached features."""
+        tensors = [*self.images.values(), *self.arrays.values()]
+        if self.features is not None:
+            tensors.append(self.features)
+        return sum(t.element_size() * t.nelement() for t in tensors)
+
+    def rows_of(self, episodes) -> np.ndarray:
+        """Frame rows of the given episodes, in dataset order."""
+        return np.flatnonzero(np.isin(self.episode.numpy(), np.asarray(list(episodes))))
+
+    def attach_features(self, policy, batch_size: int = 64) -> bool:
+        """Cache the policy's frozen features per frame (module doc); False if it has no hook.
+
+        Replaces any features cached for another policy (and drops them for a policy
+        without the hook), so batches always match the policy being trained or evaluated.
+        """
+        fn = feature_hook(policy)
+        self.features = None
+        if fn is None:
+            return False
+        device = next(iter(policy.parameters())).device
+        out = []
+        with torch.no_grad():
+            for i in range(0, len(self), batch_size):
+                base, wrist = (self.images[k][i : i + batch_size].to(device) for k in IMAGE_KEYS)
+                feats = fn(base.float() / 255.0, wrist.float() / 255.0)
+                out.append(feats.detach().float().cpu())
+        self.features = torch.cat(out)
+        if self.features.shape[0] != len(self):
+            raise ValueError(
+                f"precompute_features gave {self.features.shape[0]} rows, not {len(self)}"
+            )
+        return True
+
+    def batch(self, rows) -> dict:
+        """The raw batch (module doc) of the given frame rows."""
+        idx = torch.as_tensor(np.asarray(rows, dtype=np.int64))
+        out = {k: v.index_select(0, idx) for k, v in self.arrays.items()}  # (20x [idx] speed)
+        if self.features is not None:
+            out[FEATURES_KEY] = self.features.index_select(0, idx)
+        else:
+            for k in IMAGE_KEYS:
+                out[k] = self.images[k].index_select(0, idx).float().div_(255.0)
+        out["task"] = [self.tasks[i] for i in idx.tolist()]
+        out["episode_index"] = self.episode[idx]
+        out["index"] = idx  # the frame's row in the dataset (LeRobot's "index")
+        return out
+
+
+class BatchSampler:
+    """Seeded batches of rows: epoch ``e`` is a permutation drawn from ``(seed, e)``.
+
+    A batch that runs past the end of an epoch continues into the next one, so every
+    batch is full and every row is seen once per epoch.  :meth:`state_dict` is
+    ``{"epoch", "position"}`` (plus the checks below): all it takes to resume.
+    """
+
+    def __init__(self, rows, batch_size: int, seed: int):
+        self.rows = np.asarray(rows, dtype=np.int64)
+        if len(self.rows) == 0:
+            raise ValueError("BatchSampler: no rows")
+        self.batch_size, self.seed = int(batch_size), int(seed)
+        self.epoch, self.position = 0, 0
+        self._perm = self._permutation(0)
+
+    def _permutation(self, epoch: int) -> np.ndarray:
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
+        return self.rows[torch.randperm(len(self.rows), generator=g).numpy()]
+
+    def next_batch(self) -> np.ndarray:
+        out = []
+        while len(out) < self.batch_size:
+            take = min(self.batch_size - len(out), len(self._perm) - self.position)
+            out.extend(self._perm[self.position : self.position + take].tolist())
+            self.position += take
+            if self.position == len(self._perm):
+                self.epoch, self.position = self.epoch + 1, 0
+                self._perm = self._permutation(self.epoch)
+        return np.asarray(out, dtype=np.int64)
+
+    def state_dict(self) -> dict:
+        return {
+            "epoch": self.epoch,
+            "position": self.position,
+            "seed": self.seed,
+            "batch_size": self.batch_size,
+            "n_rows": len(self.rows),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        for key, mine in (
+            ("seed", self.seed),
+            ("batch_size", self.batch_size),
+            ("n_rows", len(self.rows)),
+        ):
+            if state.get(key) != mine:
+                raise ValueError(f"sampler state has {key}={state.get(key)!r}, this run {mine!r}")
+        self.epoch, self.position = int(state["epoch"]), int(state["position"])
+        self._perm = self._permutation(self.epoch)
+
+
+@dataclass
+class TrainData:
+    """A cached dataset and its episode split: what the loop and offline evaluation read."""
+
+    cache: FrameCache
+    split: EpisodeSplit
+    root: Path | None = None
+
+    @classmethod
+    def load(cls, root: str | Path, repo_id: str, *, holdout_every: int) -> TrainData:
+        """Open the dataset at ``root`` with LeRobot, decode it once, split its episodes."""
+        from pipeline.data.lerobot_export import load_dataset
+
+        ds = load_dataset(root, repo_id)
+        cache = FrameCache.from_dataset(ds)
+        return cls(cache, split_episodes(int(ds.meta.total_episodes), holdout_every), Path(root))
+
+    @property
+    def train_rows(self) -> np.ndarray:
+        return self.cache.rows_of(self.split.train)
+
+    @property
+    def held_out_rows(self) -> np.ndarray:
+        return self.cache.rows_of(self.split.held_out)
+
+    def check_processor(self, processor) -> None:
+        """Refuse a processor (hence a policy) made for another image size."""
+        if tuple(processor.image_size) != self.cache.image_size:
+            raise ValueError(
+                f"dataset {self.root or ''} has {self.cache.image_size} (H, W) images, the "
+                f"policy's processor expects {tuple(processor.image_size)}"
+            )
+
+    def sampler(self, batch_size: int, seed: int) -> BatchSampler:
+        return BatchSampler(self.train_rows, batch_size, seed)

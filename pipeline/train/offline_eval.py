@@ -1,0 +1,117 @@
+"""Offline action-prediction error on held-out episodes (no simulation).
+
+For every window of the held-out episodes (:func:`pipeline.train.data.split_episodes`)
+the policy samples one normalised chunk (flow noise from one seeded ``torch.Generator``,
+windows in dataset order, so the numbers are reproducible for a given batch size); the
+processor decodes it against the window's measured anchor pose and theta_t into world
+targets, and the expert's stored ``target.action_chunk`` is decoded the same way.  Over
+the chunk entries that are not padding:
+
+* ``pos_l2_m``: mean Euclidean distance of the base-position targets (m), and per entry
+  k in ``pos_l2_m_by_k`` (errors grow along the chunk; None where k is always padding);
+* ``yaw_err_rad``: mean absolute wrapped yaw difference;
+* ``joint_err_rad``: mean Euclidean norm of the three joint-target differences;
+* ``gripper_acc``: share of entries whose close command (g > 0.5) agrees;
+* ``chunk_l2``: mean norm of the whole 8-D world-target difference (yaw wrapped; mixes
+  metres and radians, the single "mean L2 of the decoded chunk against the expert's").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from pipeline import constants as C
+from pipeline.data.encoding import decode_chunk, wrap_angle
+from pipeline.policy.processor import ChunkProcessor
+from pipeline.train.data import TrainData
+from pipeline.train.loop import prepare_batch
+
+
+def _policy_device(policy) -> torch.device:
+    p = next(iter(policy.parameters()), None)
+    return p.device if p is not None else torch.device("cpu")
+
+
+def predict_world(
+    policy,
+    processor: ChunkProcessor,
+    data: TrainData,
+    rows,
+    *,
+    batch_size: int = 32,
+    seed: int = 0,
+    num_steps: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(predicted, expert) world targets (N, 10, 8) float64 and the padding mask (N, 10)."""
+    device = _policy_device(policy)
+    gen = torch.Generator(device=device).manual_seed(int(seed))
+    preds, experts, pads = [], [], []
+    was_training = policy.training
+    policy.eval()
+    try:
+        with torch.no_grad():
+            for i in range(0, len(rows), batch_size):
+                raw = data.cache.batch(rows[i : i + batch_size])
+                batch = prepare_batch(processor, raw, device)
+                batch.pop(C.TARGET_CHUNK, None)  # the policy must not see the answer
+                batch.pop(C.TARGET_CHUNK_PAD, None)
+                chunk = policy.sample_chunk(batch, generator=gen, num_steps=num_steps)
+                anchor = raw[C.ANCHOR_POSE].double().numpy()
+                theta = raw[C.OBS_STATE][:, 0:3].double().numpy()
+                preds.append(processor.decode(chunk.float(), anchor, theta))
+                experts.append(decode_chunk(raw[C.TARGET_CHUNK].double().numpy(), anchor, theta))
+                pads.append(raw[C.TARGET_CHUNK_PAD].numpy())
+    finally:
+        policy.train(was_training)
+    return np.concatenate(preds), np.concatenate(experts), np.concatenate(pads)
+
+
+def chunk_errors(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray) -> dict:
+    """The module doc's metrics of decoded world targets (N, K, 8) over ``~pad`` entries."""
+    keep = ~np.asarray(pad, dtype=bool)
+    if not keep.any():
+        raise ValueError("chunk_errors: every entry is padding")
+    diff = pred - expert
+    diff[..., 7] = wrap_angle(diff[..., 7])
+    pos = np.linalg.norm(diff[..., 4:7], axis=-1)
+    by_k = [
+        float(pos[:, k][keep[:, k]].mean()) if keep[:, k].any() else None
+        for k in range(pos.shape[1])
+    ]  # None: entry k is padding in every window
+    close_pred = pred[..., 3] > C.GRIPPER_CLOSE_THRESHOLD
+    close_exp = expert[..., 3] > C.GRIPPER_CLOSE_THRESHOLD
+    return {
+        "pos_l2_m": float(pos[keep].mean()),
+        "pos_l2_m_by_k": by_k,
+        "yaw_err_rad": float(np.abs(diff[..., 7])[keep].mean()),
+        "joint_err_rad": float(np.linalg.norm(diff[..., 0:3], axis=-1)[keep].mean()),
+        "gripper_acc": float((close_pred == close_exp)[keep].mean()),
+        "chunk_l2": float(np.linalg.norm(diff, axis=-1)[keep].mean()),
+        "n_windows": int(pred.shape[0]),
+        "n_entries": int(keep.sum()),
+    }
+
+
+def offline_eval(
+    policy,
+    processor: ChunkProcessor,
+    data: TrainData,
+    *,
+    episodes=None,
+    batch_size: int = 32,
+    seed: int = 0,
+    num_steps: int | None = None,
+) -> dict:
+    """The module doc's errors over ``episodes`` (default: the held-out ones)."""
+    episodes = data.split.held_out if episodes is None else tuple(episodes)
+    if not episodes:
+        raise ValueError("offline_eval: no held-out episodes (train.holdout_every = 0?)")
+    rows = data.cache.rows_of(episodes)
+    data.cache.attach_features(policy)  # frozen features, if the policy has the hook
+    pred, expert, pad = predict_world(
+        policy, processor, data, rows, batch_size=batch_size, seed=seed, num_steps=num_steps
+    )
+    out = chunk_errors(pred, expert, pad)
+    out["episodes"] = [int(e) for e in episodes]
+    return out

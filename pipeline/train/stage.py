@@ -1,0 +1,64 @@
+"""The train stage's library call: dataset -> trained policy at the fixed final step -> metrics.
+
+Builds the policy of the ``policy`` group with the dataset's processor (quantile
+stats of ``meta/stats.json``), trains it (:func:`.loop.train`) into
+``<out>/checkpoints/``, reloads the checkpoint of the configured ``final_step``
+(never one picked by evaluation) and measures its offline action-prediction error
+on the held-out episodes (:func:`.offline_eval.offline_eval`).  The final
+checkpoint is also copied to ``<out>/final/``: what the bundle stage ships.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import torch
+
+from pipeline.atomic import replace_dir
+from pipeline.policy.processor import ChunkProcessor
+from pipeline.policy.registry import load_policy, make_policy
+from pipeline.policy.settings import policy_kwargs
+from pipeline.train.checkpoint import final_checkpoint
+from pipeline.train.data import TrainData
+from pipeline.train.loop import train
+from pipeline.train.offline_eval import offline_eval
+from pipeline.train.settings import TrainSettings
+
+FINAL_DIR = "final"
+
+
+def train_stage(cfg, out: Path, tracker=None) -> dict:
+    """Train ``cfg.policy`` on ``cfg.paths.dataset`` into ``out``; the stage's metrics."""
+    out = Path(out)
+    if out.exists():
+        shutil.rmtree(out)  # a fresh run (DVC removes it too); resume is train(resume_from=)
+    settings = TrainSettings.from_config(cfg.train)
+    torch.manual_seed(settings.seed)
+    processor = ChunkProcessor.from_dataset(cfg.paths.dataset)
+    data = TrainData.load(
+        cfg.paths.dataset, cfg.dataset.repo_id, holdout_every=settings.holdout_every
+    )
+    name, kwargs = policy_kwargs(cfg.policy)
+    policy = make_policy(name, kwargs, processor)
+    report = train(policy, processor, data, settings, out_dir=out, tracker=tracker)
+    final = final_checkpoint(out)
+    tmp = out / f".{FINAL_DIR}.tmp"
+    shutil.copytree(final, tmp)
+    replace_dir(tmp, out / FINAL_DIR)
+    policy, processor = load_policy(out / FINAL_DIR, device="cpu")
+    metrics = {k: v for k, v in report.metrics.items() if not k.startswith("train_loss_")}
+    metrics.pop("train_samples_per_s", None)  # reported below, rounded
+    n = max(1, min(settings.log_every, len(report.losses)))  # means over log_every updates
+    metrics.update(
+        loss_start=float(sum(report.losses[:n]) / n),
+        loss_end=float(sum(report.losses[-n:]) / n),
+        samples_per_s=round(report.samples_per_s, 3),
+        final_step=int(final.name),
+        n_train_episodes=len(data.split.train),
+        n_heldout_episodes=len(data.split.held_out),
+    )
+    if data.split.held_out:
+        ev = offline_eval(policy, processor, data, seed=settings.seed)
+        metrics.update({f"offline_{k}": v for k, v in ev.items() if isinstance(v, int | float)})
+    return metrics

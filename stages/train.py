@@ -1,0 +1,47 @@
+"""DVC stage ``train``: the whole-body VLA fine-tuned on the exported dataset.
+
+Reads ``<paths.dataset>`` (LeRobot v3.0, through LeRobot's loader); writes
+``<paths.policy>/`` (``checkpoints/<step>/``: weights as safetensors, config,
+processor with the quantile stats, optimizer and trainer state; ``final/``: the
+checkpoint of the fixed ``train.final_step``; ``history.json``,
+``loss_curve.png``).  Metrics: loss at start and end, samples/s, and the offline
+action-prediction error of the final checkpoint on held-out episodes.
+
+    python -m stages.train                       # reads params.yaml (what dvc repro runs)
+    python -m stages.train preset=smoke train.steps=8
+    accelerate launch --multi_gpu --num_processes 4 -m stages.train preset=paper
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.train.stage import train_stage
+from pipeline.workflow import stage_main
+
+STAGE = "train"
+PARAMS = ("policy", "train", "dataset.repo_id")  # config keys read (dvc.yaml: leaf keys)
+CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
+
+
+def inputs(cfg) -> list[str]:
+    """Data this stage reads (dvc.yaml deps beyond code)."""
+    return [cfg.paths.dataset]
+
+
+def outputs(cfg) -> list[str]:
+    """Data folders this stage writes (dvc.yaml outs), besides its metrics file."""
+    return [cfg.paths.policy]
+
+
+def run(cfg, tracker) -> dict:
+    """Train, keep the fixed final checkpoint, and return the training metrics."""
+    return train_stage(cfg, Path(cfg.paths.policy), tracker)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return stage_main(STAGE, PARAMS, run, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

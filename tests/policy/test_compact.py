@@ -1,0 +1,288 @@
+"""The ``compact`` policy: config, training loss, sampling, backbones, LoRA, feature cache."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline import constants as C
+from pipeline.policy.compact import (
+    FEATURES_VISION,
+    FLOW_NOISE,
+    FLOW_TIME,
+    CompactConfig,
+    FeatureCache,
+    content_key,
+)
+from pipeline.policy.compact.modeling_compact import hold_padded
+from tests.policy.compact_support import (  # noqa: F401 (single_thread is a fixture)
+    make_batch,
+    new_policy,
+    shared_policy,
+    single_thread,
+)
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+def _fixed_flow(batch: dict, seed: int = 7) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    b = batch[C.OBS_STATE].shape[0]
+    return {
+        **batch,
+        FLOW_NOISE: torch.randn(b, C.CHUNK_LEN, C.ACTION_DIM, generator=g),
+        FLOW_TIME: 0.05 + 0.9 * torch.rand(b, generator=g),
+    }
+
+
+# -- config ------------------------------------------------------------------------------
+def test_config_round_trip_and_checks():
+    cfg = CompactConfig(image_size=(128, 96), d_model=128, expert_heads=4, seed=3)
+    assert CompactConfig.from_dict(cfg.to_dict()) == cfg
+    assert CompactConfig.from_dict(cfg.to_dict(), strict=True) == cfg
+    assert cfg.to_dict()["image_size"] == [128, 96]
+    with pytest.raises(ValueError, match="unknown CompactConfig keys"):
+        CompactConfig.from_dict({"d_modle": 64})
+    with pytest.raises(ValueError, match="missing"):
+        CompactConfig.from_dict({"d_model": 64}, strict=True)
+    for bad in (
+        {"d_model": 65, "expert_heads": 4},
+        {"lora_rank": 0},
+        {"image_size": (16, 16)},
+        {"lora_dropout": 1.0},
+        {"language_pooling": "cls"},
+        {"flow_steps": 0},
+    ):
+        with pytest.raises(ValueError, match="CompactConfig"):
+            CompactConfig(**bad)
+
+
+# -- training loss ---------------------------------------------------------------------------
+def test_hold_padded_replaces_padded_entries_by_the_last_valid_one():
+    target = torch.arange(2 * 4 * 1, dtype=torch.float32).view(2, 4, 1)
+    pad = torch.tensor([[False, False, True, True], [True, False, True, False]])
+    out = hold_padded(target, pad)
+    assert out[0, :, 0].tolist() == [0, 1, 1, 1]
+    assert out[1, :, 0].tolist() == [0, 5, 5, 7]  # nothing before a leading pad: zeros
+
+
+def test_initial_weights_come_from_the_config_seed():
+    before = torch.random.get_rng_state()
+    a, b = new_policy(seed=5), new_policy(seed=5)
+    assert torch.equal(torch.random.get_rng_state(), before)  # the global RNG is untouched
+    sa, sb = a.state_dict(), b.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    lora = next(k for k in sa if "lora_A" in k)
+    assert not torch.equal(sa[lora], new_policy(seed=6).state_dict()[lora])
+
+
+def test_loss_is_finite_and_decreases_when_overfitting():
+    policy = new_policy().train()
+    batch = _fixed_flow(make_batch(4))
+    opt = torch.optim.AdamW(policy.trainable_parameters(), lr=1e-3)
+    frozen = {n: p.detach().clone() for n, p in policy.vision.named_parameters()}
+    losses = []
+    for _ in range(20):
+        loss, logs = policy(batch)
+        assert torch.isfinite(loss) and logs["loss"] == pytest.approx(float(loss.detach()))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    print(f"overfit losses: {losses[0]:.3f} -> {losses[-1]:.3f}")
+    assert losses[-1] < 0.8 * losses[0]
+    assert all(torch.equal(p, frozen[n]) for n, p in policy.vision.named_parameters())
+
+
+def test_padded_entries_carry_no_loss():
+    policy = shared_policy()
+    batch = _fixed_flow(make_batch(3))
+    with torch.no_grad():
+        ref, _ = policy(batch)
+        changed = dict(batch)
+        changed[C.TARGET_CHUNK] = batch[C.TARGET_CHUNK].clone()
+        changed[C.TARGET_CHUNK][0, 7:] += 5.0  # padded entries of sample 0
+        same, _ = policy(changed)
+        changed[C.TARGET_CHUNK][0, 3] += 5.0  # a real entry
+        other, _ = policy(changed)
+    assert torch.equal(ref, same)
+    assert not torch.allclose(ref, other)
+
+
+def test_flow_times_follow_the_config():
+    policy = new_policy(time_min=0.2)
+    tau = policy._flow_time(4096)
+    assert float(tau.min()) >= 0.2 and float(tau.max()) <= 1.0
+    # Beta(1.5, 1) has mean 0.6: 0.2 + 0.8 * 0.6
+    assert float(tau.mean()) == pytest.approx(0.68, abs=0.02)
+
+
+# -- sampling --------------------------------------------------------------------------------
+def test_sample_chunk_shape_and_determinism():
+    policy = shared_policy()
+    batch = make_batch(2, target=False)
+
+    def sample(seed):
+        return policy.sample_chunk(batch, generator=torch.Generator().manual_seed(seed))
+
+    a, b, c = sample(0), sample(0), sample(1)
+    assert a.shape == (2, C.CHUNK_LEN, C.ACTION_DIM) and torch.isfinite(a).all()
+    assert torch.equal(a, b)
+    assert not torch.allclose(a, c)
+    few = policy.sample_chunk(batch, generator=torch.Generator().manual_seed(0), num_steps=2)
+    assert not torch.allclose(a, few)
+    single = {**make_batch(1, target=False), "task": "water the plant pot"}
+    assert policy.sample_chunk(single).shape == (1, C.CHUNK_LEN, C.ACTION_DIM)
+
+
+def test_inference_latency_batch1_is_printed():
+    policy = shared_policy()
+    batch = make_batch(1, target=False)
+    times = []
+    for i in range(12):
+        t0 = time.perf_counter()
+        policy.sample_chunk(batch, generator=torch.Generator().manual_seed(i))
+        times.append(time.perf_counter() - t0)
+    p50, p95 = np.percentile(np.array(times[2:]) * 1e3, [50, 95])
+    print(f"tiny compact policy, 64x64, 10 flow steps, batch 1: p50 {p50:.1f} ms, p95 {p95:.1f} ms")
+
+
+def test_bad_inputs_are_named():
+    policy = shared_policy()
+    batch = make_batch(2, target=False)
+    with pytest.raises(ValueError, match=r"observation\.images\.base"):
+        policy.sample_chunk({**batch, C.OBS_IMAGE_BASE: torch.rand(2, 3, 32, 32)})
+    with pytest.raises(ValueError, match="task"):
+        policy.sample_chunk({**batch, "task": ["one"]})
+    no_images = {k: v for k, v in batch.items() if "images" not in k}
+    with pytest.raises(ValueError, match="neither"):
+        policy.sample_chunk(no_images)
+    with pytest.raises(ValueError, match=r"observation\.state"):
+        policy.sample_chunk({**batch, C.OBS_STATE: torch.zeros(2, 7)})
+
+
+# -- backbones and LoRA -----------------------------------------------------------------------
+def test_frozen_vision_is_excluded_from_training():
+    policy = shared_policy()
+    assert all(not p.requires_grad for p in policy.vision.parameters())
+    trainable = {id(p) for p in policy.trainable_parameters()}
+    assert not trainable & {id(p) for p in policy.vision.parameters()}
+    names = policy._trainable
+    assert not any(n.startswith("vision.") for n in names)
+    lang = [n for n in names if n.startswith("language.")]
+    assert lang and all(".lora_" in n for n in lang)  # only the adapters of MiniLM
+    assert any(n.startswith("expert.") for n in names)
+    assert {id(p) for p in policy.parameters() if p.requires_grad} == trainable
+
+
+def test_vision_backbone_is_pretrained_and_stays_in_eval_mode():
+    policy = new_policy(freeze_vision=False)
+    policy.train()
+    assert not policy.vision.net.training  # BN statistics / drop-connect stay fixed
+    assert any(n.startswith("vision.") for n in policy._trainable)
+    # ImageNet-pretrained: the stem is not at its initialisation (BN weight != 1 everywhere)
+    assert not torch.allclose(policy.vision.net._bn0.weight, torch.ones(32))
+    batch = make_batch(2)
+    with torch.no_grad():  # the frozen copy (batch norms folded, channels-last) agrees
+        folded = shared_policy().vision_features(batch)
+        assert torch.allclose(policy.vision_features(batch), folded, atol=1e-4)
+    with pytest.raises(ValueError, match="freeze_vision=False"):
+        policy({**batch, FEATURES_VISION: torch.zeros(2, 2, 4, 1280)})
+
+
+def test_lora_rank16_on_minilm_attention():
+    from peft.tuners.lora import LoraLayer
+
+    policy = shared_policy()
+    peft_model = policy.language.model
+    assert peft_model.peft_config["default"].r == 16
+    lora = {n: m for n, m in peft_model.named_modules() if isinstance(m, LoraLayer)}
+    layers = peft_model.base_model.model.config.num_hidden_layers
+    assert len(lora) == 3 * layers == 18
+    for name, module in lora.items():
+        assert name.rsplit(".", 1)[-1] in ("query", "key", "value")
+        assert ".attention.self." in name
+        assert module.r["default"] == 16
+        assert module.lora_A["default"].weight.shape == (16, 384)
+        assert module.lora_B["default"].weight.shape == (384, 16)
+        assert not module.base_layer.weight.requires_grad
+
+
+# -- feature cache -----------------------------------------------------------------------------
+def test_feature_cache_gives_the_same_loss_and_computes_once(tmp_path):
+    policy = shared_policy()
+    batch = _fixed_flow(make_batch(3))
+    cache = FeatureCache(policy.vision_fingerprint)
+    calls = []
+
+    def compute(sub):
+        calls.append(sub[C.OBS_IMAGE_BASE].shape[0])
+        return policy.vision_features(sub)
+
+    feats = cache.fetch([10, 11, 12], batch, compute)
+    again = cache.fetch([12, 10, 11], batch, compute)
+    assert calls == [3] and len(cache) == 3 and cache.hits == 3
+    assert torch.equal(again[0], feats[2])
+    with torch.no_grad():
+        ref, _ = policy(batch)
+        no_images = {k: v for k, v in batch.items() if "images" not in k}
+        cached, _ = policy({**no_images, FEATURES_VISION: feats})
+    assert torch.allclose(ref, cached, atol=1e-5)
+    path = cache.save(tmp_path / "vision.safetensors")
+    loaded = FeatureCache.load(path, policy.vision_fingerprint)
+    assert len(loaded) == 3 and torch.equal(loaded.fetch([10], batch, compute)[0], feats[0])
+    with pytest.raises(ValueError, match="recompute the cache"):
+        FeatureCache.load(path, policy.vision_fingerprint.replace("64x64", "128x128"))
+    with pytest.raises(ValueError, match="expected"):
+        policy({**no_images, FEATURES_VISION: feats[:, :1]})
+
+
+def test_content_key_is_deterministic():
+    b = make_batch(2, target=False)
+    base, wrist = b[C.OBS_IMAGE_BASE], b[C.OBS_IMAGE_WRIST]
+    k0 = content_key(base[0], wrist[0])
+    assert k0 == content_key(base[0].clone(), wrist[0].clone()) and 0 <= k0 < 2**63
+    assert k0 != content_key(base[1], wrist[1])
+
+
+def test_language_is_encoded_once_per_text_and_cached_in_inference():
+    policy = shared_policy()
+    batch = make_batch(4, target=False)  # tasks 0 and 3 are the same
+    calls = []
+    original = policy.language.forward
+
+    def counting(texts):
+        calls.append(list(texts))
+        return original(texts)
+
+    policy._lang_cache.clear()
+    policy.language.forward = counting
+    try:
+        a = policy.sample_chunk(batch, generator=torch.Generator().manual_seed(0))
+        b = policy.sample_chunk(batch, generator=torch.Generator().manual_seed(0))
+    finally:
+        del policy.language.forward
+    assert [len(c) for c in calls] == [3]  # three distinct texts, once
+    assert torch.equal(a, b)
+
+
+def test_language_cache_follows_weight_changes():
+    policy = shared_policy()
+    batch = make_batch(2, target=False)
+    lora_b = next(p for n, p in policy.language.named_parameters() if "lora_B" in n)
+
+    def sample():
+        return policy.sample_chunk(batch, generator=torch.Generator().manual_seed(0))
+
+    before = sample()
+    with torch.no_grad():
+        lora_b.add_(0.5)  # an optimizer step while in eval mode
+    try:
+        assert not torch.allclose(sample(), before)
+    finally:
+        with torch.no_grad():
+            lora_b.sub_(0.5)
+    assert torch.allclose(sample(), before, atol=1e-6)

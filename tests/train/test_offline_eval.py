@@ -1,0 +1,70 @@
+"""Offline action-prediction error: zero for an oracle, positive for a random policy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline import constants as C
+from pipeline.train.data import TrainData
+from pipeline.train.offline_eval import chunk_errors, offline_eval
+from tests.train.toy import OraclePolicy, ToyFeaturePolicy, ToyPolicy
+
+METRICS = ("pos_l2_m", "yaw_err_rad", "joint_err_rad", "chunk_l2")
+
+
+def test_an_oracle_scores_zero(train_data, processor):
+    table = processor.normalize_chunk(train_data.cache.arrays[C.TARGET_CHUNK])
+    out = offline_eval(OraclePolicy(table), processor, train_data)
+    for key in METRICS:
+        assert out[key] < 1e-5, (key, out[key])
+    assert (
+        out["gripper_acc"] == 1.0 and max(v for v in out["pos_l2_m_by_k"] if v is not None) < 1e-5
+    )
+    assert out["episodes"] == [2] and out["n_windows"] == 8
+    pad = train_data.cache.arrays[C.TARGET_CHUNK_PAD][train_data.held_out_rows]
+    assert out["n_entries"] == int((~pad).sum())
+
+
+def test_a_random_policy_scores_worse_and_is_reproducible(train_data, processor):
+    torch.manual_seed(0)
+    policy = ToyPolicy()
+    a = offline_eval(policy, processor, train_data, seed=3)
+    b = offline_eval(policy, processor, train_data, seed=3)
+    c = offline_eval(policy, processor, train_data, seed=4)
+    for key in METRICS:
+        assert a[key] > 1e-3, key
+        assert a[key] == b[key]
+    assert a["pos_l2_m"] != c["pos_l2_m"]
+    assert 0.0 <= a["gripper_acc"] <= 1.0
+
+
+def test_the_errors_by_hand():
+    expert = np.zeros((1, 2, 8))
+    pred = expert.copy()
+    pred[0, 0, 4:7] = [3.0, 4.0, 0.0]  # 5 m off
+    pred[0, 0, 7] = 2 * np.pi - 0.1  # wraps to -0.1 rad
+    pred[0, 0, 0:3] = [0.0, 0.3, 0.4]  # 0.5 rad
+    pred[0, 0, 3] = 1.0  # closes where the expert opens
+    pred[0, 1, 4] = 100.0  # padded: ignored
+    out = chunk_errors(pred, expert, np.array([[False, True]]))
+    assert out["pos_l2_m"] == pytest.approx(5.0) and out["yaw_err_rad"] == pytest.approx(0.1)
+    assert out["joint_err_rad"] == pytest.approx(0.5) and out["gripper_acc"] == 0.0
+    assert out["chunk_l2"] == pytest.approx(np.sqrt(25 + 0.01 + 0.25 + 1))
+    assert out["n_entries"] == 1 and out["pos_l2_m_by_k"][1] is None
+    with pytest.raises(ValueError, match="every entry is padding"):
+        chunk_errors(pred, expert, np.ones((1, 2), dtype=bool))
+
+
+def test_features_policies_and_the_no_held_out_case(train_data, processor):
+    torch.manual_seed(0)
+    out = offline_eval(ToyFeaturePolicy(), processor, train_data)
+    assert out["pos_l2_m"] > 0 and train_data.cache.features is not None
+    train_data.cache.features = None
+    with pytest.raises(ValueError, match="no held-out episodes"):
+        offline_eval(
+            ToyPolicy(),
+            processor,
+            TrainData(train_data.cache, train_data.split.__class__((0, 1, 2), ())),
+        )
