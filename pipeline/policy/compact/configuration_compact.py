@@ -19,7 +19,7 @@ inside PyPI wheels so nothing is downloaded:
 is set by the latency goal of one chunk in under 50 ms on the project's 2-core CPU:
 there a 10-token layer costs about 1 ms per flow step (small-matrix GEMM overhead
 dominates, so width is cheap and depth is not), 10 steps cost about 20 ms and the two
-128 x 128 EfficientNet passes about 28 ms.  ``python -m pipeline.policy.compact.bench``
+128 x 128 EfficientNet passes about 28 ms.  ``python -m benchmarks.bench_policy``
 measures it.  Larger experts (e.g. d_model 256, 4 layers) are a config change.
 
 :class:`CompactConfig` is frozen and JSON-serialisable (:meth:`to_dict` /

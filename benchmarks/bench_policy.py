@@ -1,17 +1,19 @@
 """Measure the ``compact`` policy on this machine: sizes, inference latency, training step.
 
-``python -m pipeline.policy.compact.bench [--sizes 128 224] [--threads 1 2]`` prints one
+``python -m benchmarks.bench_policy [--sizes 128 224] [--threads 1 2]`` prints one
 JSON object: parameter counts; batch-1 ``sample_chunk`` latency p50/p95 (wall and
 process CPU time, 10 flow steps, instruction features cached as in a running episode,
 and the RTC-guided variant); the training step (forward + backward + AdamW) at batch 8
-with images and with cached frozen features, whose ratio is the cache's speedup.  With
-one thread the CPU time approximates the uncontended wall time on a shared machine.
+with images and with cached frozen features, whose ratio is the cache's speedup; the
+peak resident memory.  With one thread the CPU time approximates the uncontended wall
+time on a shared machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import time
 
 import numpy as np
@@ -120,6 +122,7 @@ def main(argv: list[str] | None = None) -> dict:
             key = f"{size}x{size}/threads={threads}"
             report["runs"][key] = bench_size(size, threads, args.repeats, args.config)
             print(key, json.dumps(report["runs"][key]), flush=True)
+    report["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     print(json.dumps(report, indent=2))
     return report
 
