@@ -1,9 +1,11 @@
-"""The switch between the numba kernels of :mod:`._minco_jit` and the numpy reference path.
+"""The switch between the numba kernels (:mod:`._minco_jit`, :mod:`._fused_jit`) and numpy.
 
 The MINCO fast-path functions (``minco._factor`` and friends,
 ``sampling.sample_hat``/``integrate``/``power_tables``) ask :func:`kernels`
 on every call: it returns the compiled kernel module, or None when the
-numpy path is in force.  The kernels are on by default; set the
+numpy path is in force; :meth:`.optimize.Problem.cost_and_grad` asks
+:func:`fused` for the one-call evaluation of :mod:`.fused`.  The kernels
+are on by default; set the
 environment variable ``UAM_NO_JIT=1`` before the first import, call
 :func:`set_enabled`, or use :func:`enabled` as a context manager to force
 the numpy path (the tests compare the two).  numba is imported only on the
@@ -13,10 +15,12 @@ for it; without numba installed the numpy path is used with one warning.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import ModuleType
 
 ENV_VAR = "UAM_NO_JIT"
@@ -24,6 +28,7 @@ ENV_VAR = "UAM_NO_JIT"
 _state: dict[str, object] = {
     "on": os.environ.get(ENV_VAR, "").strip().lower() not in ("1", "true", "yes", "on"),
     "module": None,  # the kernel module once imported
+    "fused": None,  # the fused-evaluation kernels (._fused_jit) once imported
     "missing": False,  # numba failed to import: never try again
 }
 
@@ -47,6 +52,38 @@ def _load() -> ModuleType | None:
         return None
     _state["module"] = _minco_jit
     return _minco_jit
+
+
+def fused() -> ModuleType | None:
+    """The :mod:`._fused_jit` module (one call per Problem evaluation) when the kernels are on."""
+    if kernels() is None:
+        return None
+    mod = _state["fused"]
+    if mod is None:
+        from pipeline.planning import _fused_jit as mod
+
+        _state["fused"] = mod
+    return mod
+
+
+def stamp_caches(dispatchers: Iterable, module_names: Iterable[str]) -> None:
+    """Tie the on-disk numba caches of ``dispatchers`` to the sources of ``module_names``.
+
+    numba invalidates a cached function only when its own file changes, not
+    when a kernel it calls from another file does; mixing a digest of every
+    named module of this package into the cache's source stamp makes an
+    edit of any of them recompile.  Best effort: numba internals may change,
+    and then caching simply behaves as numba's default.
+    """
+    here = Path(__file__).parent
+    digest = hashlib.sha256()
+    for name in module_names:
+        digest.update((here / f"{name}.py").read_bytes())
+    for disp in dispatchers:
+        cache_file = getattr(getattr(disp, "_cache", None), "_cache_file", None)
+        stamp = getattr(cache_file, "_source_stamp", None)
+        if stamp is not None:
+            cache_file._source_stamp = (stamp, digest.hexdigest())
 
 
 def available() -> bool:

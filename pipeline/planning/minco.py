@@ -153,7 +153,8 @@ def _factor(lay: _Layout, tp: np.ndarray):
             raise _table_error(lay.n_pieces, 2 * lay.s, tp)
         n = 2 * lay.s * lay.n_pieces
         ab, piv = np.empty((n, 3 * lay.band + 1)), np.empty(n, np.int32)
-        info = k.band_factor(np.ascontiguousarray(tp), lay.s, deriv_factors(2 * lay.s), ab, piv)
+        fac = _kernel_tables(lay.s)[0]
+        info = k.band_factor(np.ascontiguousarray(tp), lay.s, fac, ab, piv)
         if info != 0:
             raise _singular(info)
         return ab.T, piv
@@ -235,6 +236,17 @@ def _energy_table(s: int) -> np.ndarray:
     return np.outer(a, a) / (k[:, None] + k[None, :] - 2 * s + 1)
 
 
+@lru_cache(maxsize=8)
+def _kernel_tables(s: int) -> tuple[np.ndarray, np.ndarray]:
+    """Writable copies of ``deriv_factors(2s)`` and :func:`_fac_row` for the kernels.
+
+    numba compiles once per argument type, and read-only arrays are a type
+    of their own; the fused evaluation (:mod:`.fused`) passes views of its
+    writable work buffer, so with these both paths share the compiled code.
+    """
+    return np.array(deriv_factors(2 * s)), np.array(_fac_row(s))
+
+
 def _energy(chat: np.ndarray, tp: np.ndarray, tinv: np.ndarray, s: int):
     """J = sum_i int_0^T_i ||p_i^(s)||^2 dt (the MINCO control effort) and its gradient.
 
@@ -252,7 +264,7 @@ def _energy(chat: np.ndarray, tp: np.ndarray, tinv: np.ndarray, s: int):
             raise _table_error(n_p, 2 * s, tp, tinv)
         grad, g_t = np.empty(chat.shape), np.empty(chat.shape[1])
         c = np.ascontiguousarray
-        j = k.energy(c(chat), c(tp), c(tinv), _energy_table(s), _fac_row(s), grad, g_t)
+        j = k.energy(c(chat), c(tp), c(tinv), _energy_table(s), _kernel_tables(s)[1], grad, g_t)
         return j, grad, g_t
     hi = chat[..., s:]
     t2 = (hi @ _energy_table(s)) * (2.0 * tinv[:, 2 * s - 1])[:, None]

@@ -9,7 +9,9 @@ for several named MINCO trajectories that share one set of durations
 (s = 2, 1-D) and the arm (s = 2, 3-D) of the whole-body planner (paper,
 Sec. V-C).  The variables are the free intermediate waypoints of every
 trajectory and tau; the gradient is exact (energy and sampled penalties
-chained through :func:`pipeline.planning.minco._propagate`).
+chained through :func:`pipeline.planning.minco._propagate`).  With the numba
+kernels on (:mod:`._jit`), :meth:`Problem.cost_and_grad` runs the compiled
+evaluation of :mod:`.fused` instead of the numpy code here, its reference.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
+from pipeline.planning import _jit
 from pipeline.planning import minco as mc
 from pipeline.planning.penalties import SampledPenalty
 from pipeline.planning.poly import check_array, check_durations
@@ -198,6 +201,7 @@ class Problem:
         self.layouts = {sp.name: mc.layout(sp.s, n) for sp in specs}
         self._n_coef = {sp.name: 2 * sp.s for sp in specs}
         self._n_pow = max(*self._n_coef.values(), max(self.need.values(), default=0) + 2) + 1
+        self._fused = None  # the FusedEvaluator, built on the first evaluation with kernels on
 
     @property
     def n_pieces(self) -> int:
@@ -295,7 +299,14 @@ class Problem:
         return cost, g_c, g_t
 
     def cost_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """Cost and exact gradient at the variable vector ``x`` (for :func:`lbfgs`)."""
+        """Cost and exact gradient at the variable vector ``x`` (for :func:`lbfgs`).
+
+        With the kernels on this is the compiled evaluation of :mod:`.fused`;
+        the numpy code below is the reference it is tested against.
+        """
+        fused = self.fused_evaluator()
+        if fused is not None:
+            return fused(x)
         if not np.isfinite(x).all():
             raise ValueError(
                 f"variables contain NaN or inf: {self._describe(np.flatnonzero(~np.isfinite(x)))}"
@@ -316,6 +327,20 @@ class Problem:
         if dT is not None:
             parts.append(g_total * dT)
         return cost, np.concatenate(parts)
+
+    def __getstate__(self) -> dict:
+        """Pickle and copy without the evaluator: its buffers and their views are rebuilt."""
+        return {**self.__dict__, "_fused": None}
+
+    def fused_evaluator(self):
+        """The :class:`~.fused.FusedEvaluator` of this problem, or None on the numpy path."""
+        if _jit.fused() is None:
+            return None
+        if self._fused is None:
+            from pipeline.planning.fused import FusedEvaluator
+
+            self._fused = FusedEvaluator(self, MIN_DURATION, MAX_DURATION)
+        return self._fused
 
     def result_at(self, x: np.ndarray, report: OptimizeReport) -> ProblemResult:
         """Validated :class:`Minco` trajectories, cost breakdown and violations at ``x``."""

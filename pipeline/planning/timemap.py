@@ -10,7 +10,8 @@ exponentially, so the cost stays well scaled) and tends to 0 only as
 tau -> -inf, so no bound constraint is needed on the durations.  With
 P(a) = a^2 / 2 + a + 1 and a = |tau| the two branches are T = P(a) and
 T = 1 / P(a), which :func:`tau_map` uses to get T and dT/dtau in a few
-vector operations.
+vector operations (the fused evaluation of :mod:`.fused` has a compiled
+twin, ``_fused_jit.tau_map``, tested to give the same bits).
 """
 
 from __future__ import annotations
