@@ -129,3 +129,13 @@ def prune(root: Path, keys: Iterable[str], keep_files: Iterable[str] = ()) -> li
                 (Path(dirpath) / name).unlink()
                 removed.append(str(rel / name))
     return sorted(removed)
+
+
+def read_index(root: Path, field: str, stage: str, name: str = "index.json") -> list[dict]:
+    """``<root>/index.json[field]`` of a stage, with a clear error when ``stage`` has not run."""
+    path = Path(root) / name
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path} not found: run the {stage} stage first (dvc repro {stage})"
+        )
+    return json.loads(path.read_text(encoding="utf-8"))[field]

@@ -28,6 +28,7 @@ from safetensors.numpy import save_file
 
 from pipeline import constants as C
 from pipeline.atomic import write_with
+from pipeline.shards import read_index
 from pipeline.data.windows import EpisodeWindows
 
 WINDOWS_FILE = "windows.safetensors"
@@ -231,8 +232,5 @@ def _open_png(path: Path, name: str, size: tuple[int, int]) -> Image.Image:
 
 def load_frame_index(frames_root: Path) -> list[dict]:
     """The render stage's index, with a clear error when the stage has not run."""
-    path = Path(frames_root) / FRAME_INDEX
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: run the render stage first (dvc repro render)")
-    return json.loads(path.read_text(encoding="utf-8"))["episodes"]
+    return read_index(frames_root, "episodes", "render")
 

@@ -34,7 +34,15 @@ from pipeline.executor import Executor, Task
 from pipeline.mj import mujoco
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.compiler import compile_stage
-from pipeline.shards import ShardJob, build_shard, code_fingerprint, prune, shard_hash, split_cached
+from pipeline.shards import (
+    ShardJob,
+    build_shard,
+    code_fingerprint,
+    prune,
+    read_index,
+    shard_hash,
+    split_cached,
+)
 from pipeline.sim.render import MultiViewRenderer
 from pipeline.sim.rollouts import ROLLOUT_CODE
 from pipeline.sim.synthesis import load_record
@@ -131,10 +139,7 @@ def frame_jobs(
 
 def load_rollout_index(rollouts_root: Path) -> list[dict]:
     """The plan stage's index, with a clear error when the stage has not run."""
-    path = Path(rollouts_root) / INDEX_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: run the plan stage first (dvc repro plan)")
-    return json.loads(path.read_text(encoding="utf-8"))["episodes"]
+    return read_index(rollouts_root, "episodes", "plan")
 
 
 def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor) -> FrameSetReport:

@@ -17,7 +17,6 @@ counted by reason.
 
 from __future__ import annotations
 
-import json
 import time
 from collections import Counter
 from collections.abc import Mapping
@@ -32,7 +31,15 @@ from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.batch import INDEX_FILE, SCENE_CODE
 from pipeline.scene.compiler import compile_stage
 from pipeline.scene.stage import read_stage
-from pipeline.shards import ShardJob, build_shard, code_fingerprint, prune, shard_hash, split_cached
+from pipeline.shards import (
+    ShardJob,
+    build_shard,
+    code_fingerprint,
+    prune,
+    read_index,
+    shard_hash,
+    split_cached,
+)
 from pipeline.sim.expert import ExecutionOptions, classify, execute_plan
 from pipeline.sim.synthesis import EpisodeRecord, plan_for, save_record
 from pipeline.tasks.skills import instruction
@@ -119,10 +126,7 @@ def rollout_jobs(scene_index: list[dict], scenes_root: Path, root: Path, planner
 
 def load_scene_index(scenes_root: Path) -> list[dict]:
     """The scenes stage's index, with a clear error when the stage has not run."""
-    path = Path(scenes_root) / INDEX_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: run the scenes stage first (dvc repro scenes)")
-    return json.loads(path.read_text(encoding="utf-8"))["scenes"]
+    return read_index(scenes_root, "scenes", "scenes")
 
 
 def build_rollout_set(
