@@ -131,6 +131,41 @@ def prune(root: Path, keys: Iterable[str], keep_files: Iterable[str] = ()) -> li
     return sorted(removed)
 
 
+@dataclass(frozen=True)
+class ShardRun:
+    """What :func:`run_shards` did: the markers in job order and the counts."""
+
+    markers: list[dict]
+    built: int
+    cached: int
+    pruned: int
+
+
+def run_shards(
+    jobs: Sequence[ShardJob], root: Path, executor, desc: str, keep_files: Iterable[str] = ()
+) -> ShardRun:
+    """Build the shards of ``jobs`` that are not finished with the same hash, on ``executor``.
+
+    Removes everything under ``root`` that is neither a job's shard nor in
+    ``keep_files`` (a stale index first of all: the caller writes a new one
+    only after every shard has finished).  Raises the executor's
+    ``TaskFailures`` naming the failed shards; finished ones are kept.
+    """
+    from pipeline.executor import Task
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    keep = list(keep_files)
+    for name in keep:
+        (root / name).unlink(missing_ok=True)
+    removed = prune(root, [j.key for j in jobs], keep_files=keep)
+    todo, cached = split_cached(jobs)
+    tasks = [Task(job.key, (job,)) for job in todo]
+    built = dict(zip([j.key for j in todo], executor.run(build_shard, tasks, desc), strict=True))
+    markers = {**cached, **built}
+    return ShardRun([markers[j.key] for j in jobs], len(built), len(cached), len(removed))
+
+
 def read_index(root: Path, field: str, stage: str, name: str = "index.json") -> list[dict]:
     """``<root>/index.json[field]`` of a stage, with a clear error when ``stage`` has not run."""
     path = Path(root) / name

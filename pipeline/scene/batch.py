@@ -15,11 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.atomic import write_json
-from pipeline.executor import Executor, Task
+from pipeline.executor import Executor
 from pipeline.scene import schema as S
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.scene.stage import write_stage
-from pipeline.shards import ShardJob, build_shard, code_fingerprint, prune, shard_hash, split_cached
+from pipeline.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 
 INDEX_FILE = "index.json"
 # The code a scene depends on (dvc.yaml lists the same folders as the stage's deps).
@@ -72,19 +72,10 @@ def build_scene_set(
     failed; the others are kept, so the next run rebuilds only those.
     """
     t0 = time.perf_counter()
-    root.mkdir(parents=True, exist_ok=True)
-    (root / INDEX_FILE).unlink(missing_ok=True)  # never leave a stale index beside new scenes
-    jobs = scene_jobs(scene_cfg, skills, root)
-    removed = prune(root, [j.key for j in jobs], keep_files=[INDEX_FILE])
-    todo, cached = split_cached(jobs)
-    tasks = [Task(job.key, (job,)) for job in todo]
-    built = dict(
-        zip([j.key for j in todo], executor.run(build_shard, tasks, "scenes"), strict=True)
-    )
-    markers = {**cached, **built}
-    index = [_index_entry(markers[j.key]) for j in jobs]
+    run = run_shards(scene_jobs(scene_cfg, skills, root), root, executor, "scenes", [INDEX_FILE])
+    index = [_index_entry(m) for m in run.markers]
     write_json(root / INDEX_FILE, {"scenes": index})
-    return SceneSetReport(index, len(built), len(cached), len(removed), time.perf_counter() - t0)
+    return SceneSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
 
 
 def _index_entry(marker: Mapping) -> dict:

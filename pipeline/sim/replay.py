@@ -30,19 +30,11 @@ from pipeline import constants as C
 from pipeline.atomic import write_json, write_with
 from pipeline.data.frames import read_frames_shard, write_frames_shard
 from pipeline.data.windows import build_windows
-from pipeline.executor import Executor, Task
+from pipeline.executor import Executor
 from pipeline.mj import mujoco
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.compiler import compile_stage
-from pipeline.shards import (
-    ShardJob,
-    build_shard,
-    code_fingerprint,
-    prune,
-    read_index,
-    shard_hash,
-    split_cached,
-)
+from pipeline.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
 from pipeline.sim.render import MultiViewRenderer
 from pipeline.sim.rollouts import ROLLOUT_CODE
 from pipeline.sim.synthesis import load_record
@@ -146,27 +138,19 @@ def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor)
     """Render (or reuse) every kept rollout under ``rollouts_root`` into ``root``."""
     t0 = time.perf_counter()
     root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    (root / INDEX_FILE).unlink(missing_ok=True)  # never a stale index beside new shards
     jobs = frame_jobs(load_rollout_index(rollouts_root), rollouts_root, root, render)
-    removed = prune(root, [j.key for j in jobs], keep_files=[INDEX_FILE, PREVIEW_FILE])
-    todo, cached = split_cached(jobs)
-    tasks = [Task(job.key, (job,)) for job in todo]
-    built = dict(
-        zip([j.key for j in todo], executor.run(build_shard, tasks, "render"), strict=True)
-    )
+    run = run_shards(jobs, root, executor, "render", [INDEX_FILE, PREVIEW_FILE])
     firsts = {j.inputs["task"]: j.key for j in reversed(jobs)}  # first episode of each skill
     contact_sheet(
         [read_frames_shard(root / k) for k in reversed(firsts.values())], root / PREVIEW_FILE
     )
-    markers = {**cached, **built}
     index = [
         {"key": j.key, "task": j.inputs["task"], "seed": j.inputs["seed"], "hash": j.hash,
-         **markers[j.key]["result"]}
-        for j in jobs
+         **m["result"]}
+        for j, m in zip(jobs, run.markers, strict=True)
     ]  # fmt: skip
     write_json(root / INDEX_FILE, {"episodes": index})
-    return FrameSetReport(index, len(built), len(cached), len(removed), time.perf_counter() - t0)
+    return FrameSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
 
 
 def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:

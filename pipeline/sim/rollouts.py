@@ -26,20 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import write_json
-from pipeline.executor import Executor, Task
+from pipeline.executor import Executor
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.batch import INDEX_FILE, SCENE_CODE
 from pipeline.scene.compiler import compile_stage
 from pipeline.scene.stage import read_stage
-from pipeline.shards import (
-    ShardJob,
-    build_shard,
-    code_fingerprint,
-    prune,
-    read_index,
-    shard_hash,
-    split_cached,
-)
+from pipeline.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
 from pipeline.sim.expert import ExecutionOptions, classify, execute_plan
 from pipeline.sim.synthesis import EpisodeRecord, plan_for, save_record
 from pipeline.tasks.skills import instruction
@@ -134,18 +126,14 @@ def build_rollout_set(
 ) -> RolloutSetReport:
     """Plan (or reuse) the rollout of every scene under ``scenes_root`` into ``root``."""
     t0 = time.perf_counter()
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    (root / INDEX_FILE).unlink(missing_ok=True)  # never a stale index beside new shards
     jobs = rollout_jobs(load_scene_index(scenes_root), scenes_root, root, planner)
-    removed = prune(root, [j.key for j in jobs], keep_files=[INDEX_FILE])
-    todo, cached = split_cached(jobs)
-    tasks = [Task(job.key, (job,)) for job in todo]
-    built = dict(zip([j.key for j in todo], executor.run(build_shard, tasks, "plan"), strict=True))
-    markers = {**cached, **built}
-    index = [{"key": j.key, **markers[j.key]["result"], "hash": j.hash} for j in jobs]
-    write_json(root / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
-    return RolloutSetReport(index, len(built), len(cached), len(removed), time.perf_counter() - t0)
+    run = run_shards(jobs, root, executor, "plan", [INDEX_FILE])
+    index = [
+        {"key": j.key, **m["result"], "hash": j.hash}
+        for j, m in zip(jobs, run.markers, strict=True)
+    ]
+    write_json(Path(root) / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
+    return RolloutSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
 
 
 def rollout_metrics(report: RolloutSetReport, skills) -> dict:
