@@ -27,11 +27,16 @@ system-deps:
 	  $$( [ "$$(id -u)" = 0 ] || echo sudo ) apt-get install -y -qq --no-install-recommends $(APT_PACKAGES); \
 	fi
 
+# openpi-client (OpenPI's stock client, which tests/runtime run against the policy server)
+# declares numpy<2, which conflicts with the pinned numpy 2 although its code works with it:
+# installed on its own, without dependencies (what its client imports, msgpack, websockets and
+# typing_extensions, comes with the project).
 $(STAMP): pyproject.toml | system-deps
 	@[ -n "$(PYTHON)" ] || { echo "Python 3.12 not found: install it (pyenv install 3.12.1) or pass PYTHON=/path/to/python3.12"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip==26.0.1
 	$(BIN)/python -m pip install -q -e '.[dev,distributed]'
+	$(BIN)/python -m pip install -q --no-deps openpi-client==0.1.2
 	touch $(STAMP)
 
 # The DVC pipeline on the default preset (params.yaml); one MLflow parent run per call.

@@ -1,0 +1,258 @@
+"""The policy server: OpenPI's websocket protocol in front of a :class:`PolicyInference`.
+
+The protocol is exactly the one ``openpi_client.websocket_client_policy`` speaks (and
+``openpi/serving/websocket_policy_server.py`` serves), so OpenPI's stock client works
+unchanged, as does :class:`pipeline.runtime.client.PolicyClient`:
+
+1. on connect the server sends the packed metadata (:mod:`pipeline.runtime.protocol`);
+2. every binary message is one packed observation dict, answered by the packed result of
+   ``inference.infer(obs)`` plus ``"server_timing": {"infer_ms": ..., "prev_total_ms": ...}``
+   (``infer_ms`` around ``infer``; ``prev_total_ms``, from the second reply of a connection
+   on, is the previous cycle from the start of waiting for its observation to its reply
+   being sent, as OpenPI measures it);
+3. ``GET /healthz`` answers 200 OK (OpenPI's health check).
+
+Where OpenPI's server sends a traceback and closes the connection, this one answers
+*every* bad message (text frame, malformed msgpack, invalid array, invalid observation,
+an exception in inference, a message over ``max_message_bytes``) with a text frame
+saying what was wrong, the stock client's error signal (it raises RuntimeError on a
+str reply), and keeps serving that connection and the others.  Frames beyond the
+transport cap (``2 * max_message_bytes``) are not read: websockets closes that
+connection with code 1009.  Inference runs on one worker thread, so calls from all
+connections are served one at a time in arrival order while the event loop keeps
+answering pings and other connections.
+
+The server binds 127.0.0.1 by default (no authentication: expose it deliberately).
+``python -m pipeline.runtime.server --policy DIR`` serves a checkpoint folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import http
+import logging
+import signal
+import sys
+import threading
+import time
+import traceback
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import websockets
+from websockets.asyncio.server import Request, Response, ServerConnection, serve
+
+from pipeline.runtime.protocol import MAX_MESSAGE_BYTES, ProtocolError, pack, unpack
+
+logger = logging.getLogger(__name__)
+
+_START_TIMEOUT_S = 30.0
+
+
+def _health_check(connection: ServerConnection, request: Request) -> Response | None:
+    """``GET /healthz`` -> 200 OK; any other path goes on to the websocket handshake."""
+    if request.path == "/healthz":
+        return connection.respond(http.HTTPStatus.OK, "OK\n")
+    return None
+
+
+class PolicyServer:
+    """Serves ``inference`` (anything with ``metadata`` and ``infer(obs) -> dict``) (module doc).
+
+    ``port=0`` picks a free port; :attr:`port` is the bound one once listening.  Run it with
+    :meth:`serve_forever` (blocking) or :meth:`start` / :meth:`stop` (a background thread;
+    also a context manager).
+    """
+
+    def __init__(
+        self,
+        inference: Any,
+        host: str = "127.0.0.1",
+        port: int = 8000,
+        metadata: dict | None = None,
+        max_message_bytes: int = MAX_MESSAGE_BYTES,
+    ):
+        if max_message_bytes < 1:
+            raise ValueError(f"max_message_bytes must be >= 1, got {max_message_bytes}")
+        self.inference = inference
+        self.host = host
+        self.port = port  # the bound port once listening
+        self._requested_port = port
+        self.max_message_bytes = max_message_bytes
+        self.metadata = dict(metadata if metadata is not None else inference.metadata)
+        self._metadata_bytes = pack(self.metadata)  # a metadata that cannot be packed fails here
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop_event: asyncio.Event | None = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+
+    # -- one connection ---------------------------------------------------------------------
+    async def _answer(self, message: str | bytes, pool: ThreadPoolExecutor, prev: float | None):
+        """The reply to one message: packed bytes, or a str saying what was wrong."""
+        if isinstance(message, str):
+            return "protocol error: expected a binary msgpack frame, got a text frame"
+        try:
+            obs = unpack(message, max_bytes=self.max_message_bytes)
+        except ProtocolError as exc:
+            return f"protocol error: {exc}"
+        if not isinstance(obs, dict):
+            return f"protocol error: expected an observation map, got {type(obs).__name__}"
+        start = time.monotonic()
+        try:
+            result = await asyncio.get_running_loop().run_in_executor(
+                pool, self.inference.infer, obs
+            )
+        except ValueError as exc:
+            return f"invalid observation: {exc}"
+        except Exception:
+            logger.exception("inference failed")
+            return f"inference failed:\n{traceback.format_exc()}"
+        infer_s = time.monotonic() - start
+        if not isinstance(result, dict):
+            return f"server error: inference returned {type(result).__name__}, not a dict"
+        result = dict(result)
+        result["server_timing"] = {"infer_ms": infer_s * 1e3}
+        if prev is not None:
+            result["server_timing"]["prev_total_ms"] = prev * 1e3
+        try:
+            return pack(result)
+        except ProtocolError as exc:
+            return f"server error: cannot pack the result: {exc}"
+
+    async def _handler(self, ws: ServerConnection, pool: ThreadPoolExecutor) -> None:
+        peer = ws.remote_address
+        logger.info("connection from %s opened", peer)
+        prev_total: float | None = None
+        try:
+            await ws.send(self._metadata_bytes)
+            while True:
+                start = time.monotonic()
+                message = await ws.recv()
+                reply = await self._answer(message, pool, prev_total)
+                if isinstance(reply, str):
+                    logger.warning("%s: %s", peer, reply.splitlines()[0][:300])
+                await ws.send(reply)
+                if isinstance(reply, bytes):
+                    prev_total = time.monotonic() - start
+        except websockets.ConnectionClosed as exc:
+            logger.info("connection from %s closed (%s)", peer, exc)
+
+    # -- running ----------------------------------------------------------------------------
+    async def _serve(self, *, on_sigterm: bool = False) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._stop_event = asyncio.Event()
+        if on_sigterm:  # a clean shutdown on SIGTERM too (Ctrl-C already cancels asyncio.run)
+            self._loop.add_signal_handler(signal.SIGTERM, self._stop_event.set)
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="policy-infer") as pool:
+            async with serve(
+                lambda ws: self._handler(ws, pool),
+                self.host,
+                self._requested_port,
+                compression=None,
+                max_size=2 * self.max_message_bytes,
+                process_request=_health_check,
+            ) as server:
+                self.port = server.sockets[0].getsockname()[1]
+                logger.info("serving policy on ws://%s:%d", self.host, self.port)
+                self._ready.set()
+                await self._stop_event.wait()
+        logger.info("server on port %d stopped", self.port)
+
+    def serve_forever(self) -> None:
+        """Serve in this thread until :meth:`stop` (from another thread), SIGTERM or Ctrl-C."""
+        asyncio.run(self._serve(on_sigterm=threading.current_thread() is threading.main_thread()))
+
+    def _run_in_thread(self) -> None:
+        try:
+            asyncio.run(self._serve())
+        except BaseException as exc:  # reported by start(); the thread must not die silently
+            self._error = exc
+            logger.exception("policy server thread failed")
+        finally:
+            self._ready.set()
+
+    def start(self) -> PolicyServer:
+        """Serve in a background thread; returns once listening (RuntimeError if it cannot)."""
+        if self._thread is not None and self._thread.is_alive():
+            raise RuntimeError("server already running")
+        self._ready.clear()
+        self._error = None
+        self._thread = threading.Thread(target=self._run_in_thread, name="policy-server")
+        self._thread.daemon = True
+        self._thread.start()
+        if not self._ready.wait(_START_TIMEOUT_S):
+            raise RuntimeError(f"server did not start listening in {_START_TIMEOUT_S} s")
+        if self._error is not None:
+            raise RuntimeError(
+                f"server failed to start on {self.host}:{self.port}: {self._error}"
+            ) from self._error
+        return self
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Close the listener and every connection, and wait for the thread (idempotent)."""
+        loop, event = self._loop, self._stop_event
+        if loop is not None and event is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(event.set)
+            except RuntimeError:  # the loop closed in between
+                pass
+        if self._thread is not None:
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                raise RuntimeError(f"server thread did not stop in {timeout} s")
+            self._thread = None
+
+    def __enter__(self) -> PolicyServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pipeline.runtime.server --policy DIR``: serve a checkpoint folder."""
+    parser = argparse.ArgumentParser(
+        prog="python -m pipeline.runtime.server",
+        description="Serve a policy checkpoint over OpenPI's websocket protocol.",
+    )
+    parser.add_argument("--policy", required=True, help="checkpoint folder (config.json, ...)")
+    parser.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="port (0: a free one)")
+    parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the flow noise")
+    parser.add_argument("--num-steps", type=int, default=None, help="flow steps (default: config)")
+    parser.add_argument("--log-level", default="INFO")
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    from pipeline.policy.base import CONFIG_FILE
+    from pipeline.runtime.inference import PolicyInference
+
+    directory = Path(args.policy)
+    if not (directory / CONFIG_FILE).is_file():
+        logger.error("%s is not a policy checkpoint folder (no %s)", directory, CONFIG_FILE)
+        return 2
+    try:
+        inference = PolicyInference.from_checkpoint(
+            directory, device=args.device, seed=args.seed, num_steps=args.num_steps
+        )
+    except (OSError, ValueError, ImportError, TypeError) as exc:
+        logger.error("cannot load the policy in %s: %s", directory, exc)
+        return 2
+    server = PolicyServer(inference, host=args.host, port=args.port)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        logger.info("interrupted")
+    except OSError as exc:
+        logger.error("cannot serve on %s:%d: %s", args.host, args.port, exc)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
