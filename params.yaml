@@ -62,6 +62,57 @@ runtime:
   realization: mpar
   chunk_len: 10
   chunk_dt: 0.25
+  t_target: 0.3
+  t_lead: 0.1
+  rtc_exec_horizon: 4
+  projection:
+    back: 0.5
+    ahead: 0.5
+    min_improvement: 0.1
+    max_disagreement: 400.0
+  bridge:
+    durations:
+    - 0.15
+    - 0.2
+    - 0.25
+    - 0.3
+    - 0.4
+    - 0.5
+    - 0.6
+    - 0.8
+    - 1.0
+    - 1.2
+    rates:
+    - 1.0
+    - 0.6
+    min_suffix: 0.5
+  realize:
+    intervals: 4
+    max_iter: 25
+    cross_track: 400.0
+    along_track: 40.0
+  limits:
+    v_max: 0.8
+    a_max: 1.2
+    tilt_max: 0.4
+    body_rate_max: 1.5
+    yaw_rate_max: 1.0
+    joint_rate_fraction: 1.0
+    opt_tighten: 0.1
+    clearance: 0.03
+  latency:
+    native: distribution
+    native_median: 0.08
+    native_log_sd: 0.2
+    native_min: 0.03
+    hold: 0.25
+    hold_window:
+    - 1.0
+    - 4.0
+  oracle:
+    noise_pos: 0.0
+    noise_yaw: 0.0
+    noise_joint: 0.0
 eval:
   trials_per_cell: 2
   conditions:
@@ -85,6 +136,7 @@ paths:
   frames: data/frames
   dataset: data/dataset
   policy: models/policy
+  bundle: models/bundle
   metrics: metrics
 demo:
   task: grasp_bottle

@@ -26,6 +26,7 @@ paths:
   frames: data/frames  # base/wrist images and windows per episode + index.json (stage render)
   dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
   policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
+  bundle: models/bundle  # the deployable runtime bundle, and models/bundle.tar (stage bundle)
   metrics: metrics
 
 # The foundation demo (scripted grasp + transfer): `make demo`, outside the DAG.

@@ -35,7 +35,7 @@ from pipeline.runtime.metrics import (
     episode_metrics,
 )
 from pipeline.runtime.mpar import MeasuredState, post_hoc_phase
-from pipeline.runtime.path import DisagreementScales
+from pipeline.runtime.path import DEFAULT_SCALES, DisagreementScales
 from pipeline.runtime.sources import ChunkRequest, handoff_state
 from pipeline.runtime.trajectory import HoldTrajectory
 from pipeline.sim.episode import scene_runner
@@ -106,7 +106,7 @@ class AsyncEpisode:
     def __init__(self, scene, source, takeover, latency: LatencyModel, *,
                  instruction: str = "", skill: str | None = None,
                  settings: EpisodeSettings = EpisodeSettings(),
-                 scales: DisagreementScales = DisagreementScales(),
+                 scales: DisagreementScales = DEFAULT_SCALES,
                  params: UAMParams = DEFAULT_PARAMS) -> None:  # fmt: skip
         self.scene, self.source, self.takeover, self.latency = scene, source, takeover, latency
         self.instruction, self.settings, self.scales = instruction, settings, scales
@@ -196,7 +196,8 @@ class AsyncEpisode:
                 if r.collision_monitor is not None and r.collision_monitor.collided:
                     break
                 pred = r.predicate
-                if pred is not None and pred.success and r.t >= pred.success_time + st.stop_after_success:
+                done = pred is not None and pred.success
+                if done and r.t >= pred.success_time + st.stop_after_success:
                     break
         except MuJoCoWarning as exc:
             warning = str(exc)
@@ -208,7 +209,6 @@ class AsyncEpisode:
             self.arcs, metrics, self.latency.hold, warning,
             {"t": np.asarray(base_t), "pos": np.asarray(base_p)},
         )  # fmt: skip
-
 
 
 def expected_latency(settings, condition: str) -> float:

@@ -36,7 +36,9 @@ class LatencySettings:
 
     def __post_init__(self) -> None:
         if self.native not in ("distribution", "measured"):
-            raise ValueError(f"latency.native must be 'distribution' or 'measured', got {self.native!r}")
+            raise ValueError(
+                f"latency.native must be 'distribution' or 'measured', got {self.native!r}"
+            )
         for name in ("native_median", "native_log_sd", "native_min", "hold"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -51,7 +53,9 @@ class LatencyModel:
 
     def __init__(self, condition: str, settings: LatencySettings, rng: np.random.Generator):
         if condition not in CONDITIONS:
-            raise ValueError(f"unknown latency condition {condition!r}; expected one of {CONDITIONS}")
+            raise ValueError(
+                f"unknown latency condition {condition!r}; expected one of {CONDITIONS}"
+            )
         self.condition, self.settings, self.rng = condition, settings, rng
         self.extra = EXTRA_LATENCY[condition]
         lo, hi = settings.hold_window

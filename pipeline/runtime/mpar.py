@@ -30,9 +30,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.data.encoding import WorldChunk
-from pipeline.planning import minco as mc
+from pipeline.planning.collision import clearances
 from pipeline.planning.feasibility import FeasibilityReport, check_feasibility
-from pipeline.planning.poly import PolyTrajectory
+from pipeline.planning.poly import PolyTrajectory, deriv_factors
+from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot.state import wrap_angle
 from pipeline.runtime.path import (
     ARM,
@@ -80,6 +81,7 @@ class TakeoverSettings:
     scales: DisagreementScales = field(default_factory=DisagreementScales)
     realize: RealizeWeights = field(default_factory=RealizeWeights)
     check_dt: float = 0.01  # s, dense feasibility check before commitment
+    cull_distance: float = 0.5  # m: obstacles farther than this at 0.1 s samples are not checked
     check_before_commit: bool = True
 
 
@@ -154,26 +156,55 @@ class Bridge:
     arm: PolyTrajectory
 
 
+def _hermite(head: np.ndarray, tail: np.ndarray, t_b: float) -> PolyTrajectory:
+    """The one polynomial piece of degree 2s - 1 matching s derivatives at both ends."""
+    s = head.shape[0]
+    n = 2 * s
+    fac = deriv_factors(n)
+    a = np.zeros((n, n))
+    tp = t_b ** np.arange(n)
+    for d in range(s):
+        a[d, d] = fac[d, d]
+        a[s + d, d:] = fac[d, d:] * tp[: n - d]
+    coef = np.linalg.solve(a, np.concatenate([head, tail]))
+    return PolyTrajectory(coef[None], np.array([t_b]))
+
+
 def _bridge_pieces(path: WholeBodyPath, cmd: CommandState, s_join: float, t_b: float, r: float):
+    """C2 base (quintic) and C1 yaw/arm (cubic) bridges from the command onto q(s_join)."""
     q = [path.evaluate(np.array([s_join]), d)[0] for d in range(3)]
     base_tail = np.stack([q[0][POS], r * q[1][POS], r * r * q[2][POS]])
-    base = mc.Minco.solve(3, np.stack([cmd.pos, cmd.vel, cmd.acc]), base_tail, [], [t_b])
-    yaw = mc.Minco.solve(2, np.array([[cmd.yaw], [cmd.yaw_rate]]),
-                         np.stack([q[0][YAW], r * q[1][YAW]]), [], [t_b])  # fmt: skip
-    arm = mc.Minco.solve(2, np.stack([cmd.theta, cmd.theta_dot]),
-                         np.stack([q[0][ARM], r * q[1][ARM]]), [], [t_b])  # fmt: skip
-    return base.trajectory, yaw.trajectory, arm.trajectory
+    base = _hermite(np.stack([cmd.pos, cmd.vel, cmd.acc]), base_tail, t_b)
+    yaw = _hermite(np.array([[cmd.yaw], [cmd.yaw_rate]]), np.stack([q[0][YAW], r * q[1][YAW]]), t_b)
+    arm = _hermite(np.stack([cmd.theta, cmd.theta_dot]), np.stack([q[0][ARM], r * q[1][ARM]]), t_b)
+    return base, yaw, arm
 
 
 def _bridge_ok(base, yaw, arm, limits: Limits, dt: float) -> bool:
     t = np.arange(0.0, base.total_duration + 1e-9, dt)
     vel, acc = base.evaluate(t, 1), base.evaluate(t, 2)
     b = limits.base
-    if np.max(np.linalg.norm(vel, axis=1)) > b.v_max or np.max(np.linalg.norm(acc, axis=1)) > b.a_max:
+    if np.max((vel * vel).sum(1)) > b.v_max**2 or np.max((acc * acc).sum(1)) > b.a_max**2:
         return False
     if b.yaw_rate_max is not None and np.max(np.abs(yaw.evaluate(t, 1))) > b.yaw_rate_max:
         return False
     return bool(np.all(np.abs(arm.evaluate(t, 1)) <= np.asarray(limits.arm.rate)))
+
+
+def nearby_scene(scene: SceneGeometry | None, params, traj, within: float, dt: float = 0.1):
+    """The obstacles whose clearance from the trajectory's spheres, sampled every ``dt``,
+    is below ``within``: the dense check needs no others while the spheres move less
+    than ``within - margin`` between two coarse samples."""
+    if scene is None or not scene.n_obstacles:
+        return scene
+    base, yaw, arm = traj
+    t = np.append(np.arange(0.0, base.total_duration, dt), base.total_duration)
+    clr = clearances(scene, params, base.evaluate(t), base.evaluate(t, 2),
+                     yaw.evaluate(t)[:, 0], arm.evaluate(t)).min(axis=(0, 1))  # fmt: skip
+    keep = np.flatnonzero(clr < within)
+    n_box = len(scene.boxes)
+    return SceneGeometry([scene.boxes[i] for i in keep if i < n_box],
+                         [scene.planes[i - n_box] for i in keep if i >= n_box])  # fmt: skip
 
 
 def search_bridge(path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeSettings,
@@ -254,8 +285,10 @@ class Takeover:
             return done(accepted=False, reason=f"realization failed: {exc}", s_tilde=s_tilde,
                         alignment=alignment, bridge=bridge)  # fmt: skip
         lim = self.check_limits
+        near = nearby_scene(lim.scene, lim.params, (real.base, real.yaw, real.arm),
+                            lim.clearance.margin + st.cull_distance)  # fmt: skip
         report = check_feasibility(
-            real.base, lim.base, yaw=real.yaw, arm=real.arm, arm_bounds=lim.arm, scene=lim.scene,
+            real.base, lim.base, yaw=real.yaw, arm=real.arm, arm_bounds=lim.arm, scene=near,
             clearance=lim.clearance, params=lim.params, dt=st.check_dt,
         )  # fmt: skip
         if st.check_before_commit and not report.ok:
@@ -273,4 +306,3 @@ class Takeover:
 def post_hoc_phase(path: WholeBodyPath, measured: HandoffState, scales: DisagreementScales):
     """s*_h of eq. 4: the measured state at t_h projected onto the whole path."""
     return project(path, measured, scales)[0]
-

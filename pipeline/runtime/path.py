@@ -71,6 +71,9 @@ class DisagreementScales:
         return cfg**-2.0, mot**-2.0
 
 
+DEFAULT_SCALES = DisagreementScales()
+
+
 class WholeBodyPath:
     """q(s) on [s_0, s_K] from the decoded waypoints of one chunk (module doc)."""
 

@@ -27,7 +27,7 @@ import numpy as np
 from pipeline import constants as C
 from pipeline.data.encoding import WorldChunk, decode_to_world, encode_chunk64
 from pipeline.robot.state import WholeBodyState
-from pipeline.runtime.path import DisagreementScales, HandoffState
+from pipeline.runtime.path import DEFAULT_SCALES, DisagreementScales, HandoffState
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,7 @@ class OracleSource:
     """
 
     def __init__(self, plan, *, noise: OracleNoise = OracleNoise(), rng=None,
-                 scales: DisagreementScales = DisagreementScales(), search: float = 1.0,
+                 scales: DisagreementScales = DEFAULT_SCALES, search: float = 1.0,
                  grid: float = 0.01) -> None:  # fmt: skip
         if rng is None and (noise.pos or noise.yaw or noise.joint):
             raise ValueError("OracleSource: noise needs an explicit numpy Generator (rng)")

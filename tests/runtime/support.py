@@ -1,0 +1,75 @@
+"""Shared builders of the runtime tests: a smooth chunk path, command states, limits."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from pipeline.planning.bounds import ArmBounds, BaseBounds
+from pipeline.planning.sdf import OrientedBox, SceneGeometry
+from pipeline.robot.params import DEFAULT_PARAMS
+from pipeline.runtime.path import WholeBodyPath
+from pipeline.runtime.realize import Limits
+from pipeline.runtime.trajectory import CommandState, HoldTrajectory
+
+Z3 = np.zeros(3)
+
+
+def chunk_arrays(k: int = 10, speed: float = 0.3):
+    """(pos, yaw, theta, grip) of a smooth forward motion with an arm swing."""
+    s = (np.arange(k) + 1) * 0.25
+    pos = np.stack([speed * s, 0.05 * np.sin(1.5 * s), 1.0 + 0.02 * s], 1)
+    yaw = 0.15 * np.sin(0.8 * s)
+    theta = np.stack([0.3 + 0.1 * s, 0.4 - 0.15 * s, -0.1 * s], 1)
+    grip = (np.arange(k) >= 6).astype(float)
+    return pos, yaw, theta, grip
+
+
+def make_path(t_obs: float = 0.0, **kw) -> WholeBodyPath:
+    return WholeBodyPath(*chunk_arrays(**kw), t_obs=t_obs)
+
+
+def state_on(path: WholeBodyPath, s: float, rate: float = 1.0, grip: float = 0.0) -> CommandState:
+    """The command state on ``path`` at phase ``s`` moving at progress rate ``rate``."""
+    q = [path.evaluate(np.array([s]), d)[0] for d in range(4)]
+    r = [rate**d for d in range(4)]
+    pos, vel, acc, jerk = (r[d] * q[d][:3] for d in range(4))
+    yaw, yaw_rate = float(q[0][3]), float(r[1] * q[1][3])
+    return CommandState(pos, vel, acc, jerk, yaw, yaw_rate, q[0][4:], r[1] * q[1][4:], grip)
+
+
+class Fixed:
+    """An 'active trajectory' that is one command state at every time (for unit tests)."""
+
+    def __init__(self, cmd: CommandState, t_end: float = 10.0) -> None:
+        self.cmd, self.t_end, self.t_start = cmd, t_end, 0.0
+
+    def command(self, t):
+        return self.cmd
+
+
+def hold_at(path: WholeBodyPath, s: float) -> HoldTrajectory:
+    q = path.evaluate(np.array([s]))[0]
+    return HoldTrajectory(q[:3], float(q[3]), q[4:], 0.0)
+
+
+def limits(scene: SceneGeometry | None = None, v_max: float = 1.0, a_max: float = 2.0,
+           rate: float = 1.0) -> Limits:  # fmt: skip
+    p = DEFAULT_PARAMS
+    body = tuple(s for s in p.collision_spheres if s.body == "base")
+    base = BaseBounds.from_params(p, v_max=v_max, a_max=a_max, tilt_max=0.5, body_rate_max=2.0,
+                                  yaw_rate_max=1.0)  # fmt: skip
+    return Limits(
+        base,
+        ArmBounds.from_limits(p.joint_limits, 0.0, rate),
+        replace(p, collision_spheres=body),
+        scene,
+    )
+
+
+def wall_beside(path: WholeBodyPath, gap: float = 0.2) -> SceneGeometry:
+    """A box beside the path's middle, ``gap`` m from the base's path in y."""
+    q = path.evaluate(np.array([1.3]))[0]
+    centre = q[:3] + np.array([0.0, gap + 0.25, 0.0])
+    return SceneGeometry([OrientedBox.from_pose(centre, (1, 0, 0, 0), (0.4, 0.1, 0.4), "wall")])

@@ -1,0 +1,91 @@
+"""One oracle-driven episode per method under C2, in MuJoCo, with its metrics (issue 7)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pipeline.config.compose import load_config
+from pipeline.planning.wholebody import plan_skill
+from pipeline.runtime.episode import CommandStream
+from pipeline.runtime.local import oracle_episode
+from pipeline.runtime.settings import METHODS, runtime_settings
+from pipeline.scene.randomiser import layout_for_seed
+from pipeline.sim.synthesis import build_scene
+from pipeline.tasks.goals import interaction_goal
+from tests.runtime.support import hold_at, make_path
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    layout = layout_for_seed("grasp_rect_block", 0)
+    scene = build_scene(layout, tmp_path_factory.mktemp("episode"))
+    plan = plan_skill(layout, interaction_goal(layout))
+    return scene, plan, runtime_settings(load_config(["preset=smoke"]).runtime)
+
+
+@pytest.fixture(scope="module")
+def runs(setup):
+    scene, plan, settings = setup
+    return {m: oracle_episode(scene, plan, m, "C2", settings, seed=0) for m in METHODS}
+
+
+def test_every_method_runs_the_grasp_under_c2_with_its_metrics(runs):
+    assert runs["mpar"].success, runs["mpar"].result.reason
+    for method, out in runs.items():  # the baselines may fail the task: that is measured
+        m = out.metrics
+        assert out.method == method and out.condition == "C2" and out.result.reason
+        assert m.chunks >= 5 and m.handoffs >= 5 and np.isfinite(m.phase_p50)
+        assert np.isfinite(m.phase_p95) and m.phase_p95 >= m.phase_p50
+        assert m.skipped_arc >= 0 and m.repeated_arc >= 0 and m.collisions == 0
+        assert 0 <= m.rejection_rate <= 1 and np.isfinite(m.realize_p50_ms)
+        for h in out.handoffs:  # C2: every chunk is at least 500 ms old at its handoff
+            assert h.t_arrive - h.t_obs >= 0.5 and h.t_handoff >= h.t_arrive
+        assert out.trajectory["pos"].shape[1] == 3
+
+
+def test_mpar_aligns_progress_better_than_nominal_time(runs):
+    mpar, nominal = runs["mpar"].metrics, runs["nominal_time"].metrics
+    assert mpar.phase_p50 < 0.6 * nominal.phase_p50
+    assert mpar.skipped_arc + mpar.repeated_arc < nominal.skipped_arc + nominal.repeated_arc
+    assert mpar.unsafe_publications == nominal.unsafe_publications == 0
+    assert runs["mpar"].metrics.projected > 0 and runs["nominal_time"].metrics.projected == 0
+
+
+def test_paired_episodes_are_deterministic(setup, runs):
+    scene, plan, settings = setup
+    again = oracle_episode(scene, plan, "mpar", "C2", settings, seed=0)
+    a, b = again.trajectory["pos"], runs["mpar"].trajectory["pos"]
+    np.testing.assert_array_equal(a, b)
+    assert [h.s_tilde for h in again.handoffs] == [h.s_tilde for h in runs["mpar"].handoffs]
+
+
+def test_c3_holds_the_commands_once(setup):
+    scene, plan, settings = setup
+    out = oracle_episode(scene, plan, "mpar", "C3", settings, seed=1, slack=0.0)
+    assert out.hold is not None and out.hold[1] - out.hold[0] == pytest.approx(0.25)
+
+
+def test_rejected_chunks_leave_the_robot_on_its_committed_hover(setup):
+    scene, plan, settings = setup
+    lim = dict(settings.limits_cfg, a_max=0.02)  # no bridge can be admissible
+    strict = dataclasses.replace(settings, limits_cfg=lim)
+    out = oracle_episode(scene, plan, "mpar", "C1", strict, seed=0, slack=-(plan.duration - 3.0))
+    m = out.metrics
+    assert m.chunks >= 3 and m.rejected == m.chunks and m.handoffs == 0
+    drift = np.linalg.norm(out.trajectory["pos"] - out.trajectory["pos"][0], axis=1).max()
+    assert drift < 0.05 and not out.success
+    assert set(m.rejection_reasons) == {"no admissible bridge"}
+
+
+def test_command_stream_switches_at_the_handoff_time():
+    path = make_path()
+    a, b = hold_at(path, 0.25), dataclasses.replace(hold_at(path, 1.0), t_start=2.0)
+    stream = CommandStream(a)
+    stream.add(b)
+    assert stream.active(1.999) is a and stream.active(2.0) is b
+    c = dataclasses.replace(hold_at(path, 2.0), t_start=1.5)  # a later decision, earlier handoff
+    stream.add(c)
+    assert stream.items == [a, c]
