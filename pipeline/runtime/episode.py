@@ -12,7 +12,9 @@ on its :class:`~pipeline.sim.clock.SimClock`:
   a rejected chunk leaves the stream as it is; the next observation is taken
   at once;
 * at ``t_h`` the measured state gives the post-hoc phase ``s*_h`` of eq. 4;
-* under C3 the reference the controller receives is frozen for 250 ms once.
+* under C3 the reference the controller receives is frozen for 250 ms once;
+* a source that ``needs_images`` (the trained policy) gets the base and wrist
+  camera images of the observed state from the episode's ``renderer``.
 
 The controller's payload feed-forward follows the gripper command (the
 target's mass from ``payload_delay`` after a close, zero on opening).
@@ -107,8 +109,11 @@ class AsyncEpisode:
                  instruction: str = "", skill: str | None = None,
                  settings: EpisodeSettings = EpisodeSettings(),
                  scales: DisagreementScales = DEFAULT_SCALES,
-                 params: UAMParams = DEFAULT_PARAMS) -> None:  # fmt: skip
+                 params: UAMParams = DEFAULT_PARAMS, renderer=None) -> None:  # fmt: skip
         self.scene, self.source, self.takeover, self.latency = scene, source, takeover, latency
+        if getattr(source, "needs_images", False) and renderer is None:
+            raise ValueError(f"{type(source).__name__} needs camera images: pass a renderer")
+        self.renderer = renderer
         self.instruction, self.settings, self.scales = instruction, settings, scales
         self.runner = scene_runner(scene, params, skill=skill, record_every=settings.record_every)
         layout = scene.layout
@@ -131,7 +136,8 @@ class AsyncEpisode:
         prefix, p_len, s_len = None, 0, 0
         if hasattr(self.takeover, "prefix"):
             prefix, p_len, s_len = self.takeover.prefix(self.stream, now)
-        request = ChunkRequest(now, state, self.instruction, prefix, p_len, s_len)
+        images = self.renderer.render(self.runner.data) if self.renderer is not None else None
+        request = ChunkRequest(now, state, self.instruction, prefix, p_len, s_len, images)
         reply = self.source.infer(request)
         obs_state = handoff_state(state)
         delay = self.latency.latency(reply.infer_s)

@@ -21,9 +21,11 @@ _LATENCY_STREAM = 0x7A7E  # the latency draws' own stream, apart from the oracle
 _NOISE_STREAM = 0x0AC1E
 
 
-def run_episode(scene, source, method: str, condition: str, settings: RuntimeSettings, seed: int,
-                *, instruction: str = "", episode: EpisodeSettings | None = None,
-                params: UAMParams = DEFAULT_PARAMS) -> AsyncEpisodeResult:  # fmt: skip
+def run_episode(
+    scene, source, method: str, condition: str, settings: RuntimeSettings, seed: int, *,
+    instruction: str = "", episode: EpisodeSettings | None = None,
+    params: UAMParams = DEFAULT_PARAMS, renderer=None,
+) -> AsyncEpisodeResult:  # fmt: skip
     """One episode on a compiled ``scene`` (paired across methods: same seed, same draws)."""
     takeover = settings.method(method, condition, scene.layout, params)
     rng = np.random.default_rng([seed, _LATENCY_STREAM])
@@ -31,7 +33,7 @@ def run_episode(scene, source, method: str, condition: str, settings: RuntimeSet
     episode = EpisodeSettings() if episode is None else episode
     ep = AsyncEpisode(scene, source, takeover, latency, instruction=instruction,
                       skill=scene.layout.task, settings=episode, scales=settings.takeover.scales,
-                      params=params)  # fmt: skip
+                      params=params, renderer=renderer)  # fmt: skip
     return ep.run()
 
 

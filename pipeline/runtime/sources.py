@@ -40,6 +40,7 @@ class ChunkRequest:
     prefix: np.ndarray | None = None  # (10, 8) world targets [theta*, g, p, psi]
     prefix_len: int = 0
     soft_len: int = 0
+    images: dict | None = None  # camera name -> (H, W, 3) uint8, for sources that need them
 
 
 @dataclass(frozen=True)
