@@ -97,9 +97,10 @@ class AsyncEpisodeResult:
         return bool(self.result.success) and self.warning is None
 
 
-def _hold_of(runner, params: UAMParams) -> HoldTrajectory:
+def _hold_of(runner, closed: bool) -> HoldTrajectory:
+    """Hover where the episode starts, the gripper commanded as it starts (closed if holding)."""
     s = runner.state()
-    return HoldTrajectory(s.pos.copy(), s.yaw, s.theta.copy(), 0.0)
+    return HoldTrajectory(s.pos.copy(), s.yaw, s.theta.copy(), 1.0 if closed else 0.0)
 
 
 class AsyncEpisode:
@@ -117,13 +118,14 @@ class AsyncEpisode:
         self.instruction, self.settings, self.scales = instruction, settings, scales
         self.runner = scene_runner(scene, params, skill=skill, record_every=settings.record_every)
         layout = scene.layout
-        self.target_mass = layout.asset(layout.target_id).mass if layout.target_id else 0.0
-        self.stream = CommandStream(_hold_of(self.runner, params))
+        grasped = layout.held_id or layout.target_id  # what the gripper holds when closed
+        self.target_mass = layout.asset(grasped).mass if grasped else 0.0
+        self.stream = CommandStream(_hold_of(self.runner, layout.held_id is not None))
         self.handoffs: list[HandoffRecord] = []
         self.chunks: list[ChunkRecord] = []
         self.arcs: list[tuple[float, float]] = []
         self._held_ref = None
-        self._grip_closed = False
+        self._grip_closed = layout.held_id is not None  # scene_runner set its payload
 
     # -- events on the simulated clock ---------------------------------------------
     def _measured(self) -> MeasuredState:

@@ -30,11 +30,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.data.encoding import WorldChunk
-from pipeline.planning.collision import clearances
 from pipeline.planning.feasibility import FeasibilityReport, check_feasibility
 from pipeline.planning.poly import PolyTrajectory, deriv_factors
-from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot.state import wrap_angle
+from pipeline.runtime.clearance import with_clearance
 from pipeline.runtime.path import (
     ARM,
     POS,
@@ -191,22 +190,6 @@ def _bridge_ok(base, yaw, arm, limits: Limits, dt: float) -> bool:
     return bool(np.all(np.abs(arm.evaluate(t, 1)) <= np.asarray(limits.arm.rate)))
 
 
-def nearby_scene(scene: SceneGeometry | None, params, traj, within: float, dt: float = 0.1):
-    """The obstacles whose clearance from the trajectory's spheres, sampled every ``dt``,
-    is below ``within``: the dense check needs no others while the spheres move less
-    than ``within - margin`` between two coarse samples."""
-    if scene is None or not scene.n_obstacles:
-        return scene
-    base, yaw, arm = traj
-    t = np.append(np.arange(0.0, base.total_duration, dt), base.total_duration)
-    clr = clearances(scene, params, base.evaluate(t), base.evaluate(t, 2),
-                     yaw.evaluate(t)[:, 0], arm.evaluate(t)).min(axis=(0, 1))  # fmt: skip
-    keep = np.flatnonzero(clr < within)
-    n_box = len(scene.boxes)
-    return SceneGeometry([scene.boxes[i] for i in keep if i < n_box],
-                         [scene.planes[i - n_box] for i in keep if i >= n_box])  # fmt: skip
-
-
 def search_bridge(path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeSettings,
                   limits: Limits) -> Bridge | None:  # fmt: skip
     """The shortest admissible bridge from the command at t_h onto the path (module doc)."""
@@ -247,6 +230,7 @@ class Takeover:
                  *, align: bool = True) -> None:  # fmt: skip
         self.settings, self.opt_limits, self.check_limits = settings, opt_limits, check_limits
         self.align = align
+        self.spheres = check_limits.spheres
 
     @property
     def name(self) -> str:
@@ -285,12 +269,10 @@ class Takeover:
             return done(accepted=False, reason=f"realization failed: {exc}", s_tilde=s_tilde,
                         alignment=alignment, bridge=bridge)  # fmt: skip
         lim = self.check_limits
-        near = nearby_scene(lim.scene, lim.params, (real.base, real.yaw, real.arm),
-                            lim.clearance.margin + st.cull_distance)  # fmt: skip
-        report = check_feasibility(
-            real.base, lim.base, yaw=real.yaw, arm=real.arm, arm_bounds=lim.arm, scene=near,
-            clearance=lim.clearance, params=lim.params, dt=st.check_dt,
-        )  # fmt: skip
+        report = check_feasibility(real.base, lim.base, yaw=real.yaw, arm=real.arm,
+                                   arm_bounds=lim.arm, dt=st.check_dt)  # fmt: skip
+        report = with_clearance(report, self.spheres, lim.scene, real.base, real.yaw,
+                                lim.clearance.margin, st.cull_distance)  # fmt: skip
         if st.check_before_commit and not report.ok:
             return done(accepted=False, reason=f"dense check: {report.summary()}",
                         s_tilde=s_tilde, alignment=alignment, bridge=bridge, feasibility=report,

@@ -35,6 +35,7 @@ establishes the continuous takeover, as the paper says.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -43,7 +44,7 @@ import numpy as np
 from pipeline.planning import _jit
 from pipeline.planning import minco as mc
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
-from pipeline.planning.collision import CollisionPenalty, clearances
+from pipeline.planning.collision import CollisionPenalty
 from pipeline.planning.optimize import (
     SEARCH_DURATIONS,
     LbfgsOptions,
@@ -81,7 +82,7 @@ class RealizeWeights:
     activation: float = 0.15  # m: the collision term is priced when the path comes this close
     final_rest: float = 0.6  # s, initial duration of the final interval to rest
     n_intervals: int = 8  # samples per piece of the sampled terms
-    max_iter: int = 25
+    max_iter: int = 15
     rel_tol: float = 1e-4
 
     def __post_init__(self) -> None:
@@ -106,6 +107,13 @@ class Limits:
     scene: SceneGeometry | None = None
     clearance: ClearanceBounds = field(default_factory=lambda: ClearanceBounds(0.03))
 
+    @functools.cached_property
+    def spheres(self):
+        """The :class:`~pipeline.runtime.clearance.BodySpheres` of ``params``."""
+        from pipeline.runtime.clearance import BodySpheres
+
+        return BodySpheres(self.params)
+
 
 def _near_obstacles(path, head: CommandState, s_join: float, limits: Limits, within: float):
     """Whether the head or the path suffix comes within ``within`` m of the required clearance.
@@ -116,12 +124,10 @@ def _near_obstacles(path, head: CommandState, s_join: float, limits: Limits, wit
     """
     if limits.scene is None or not limits.scene.n_obstacles:
         return False
-    s = np.linspace(s_join, path.s_end, 24)
-    q = path.evaluate(s, 0)
+    q = path.evaluate(np.linspace(s_join, path.s_end, 24), 0)
     pos = np.concatenate([head.pos[None], q[:, POS]])
     yaw = np.concatenate([[head.yaw], q[:, 3]])
-    theta = np.concatenate([head.theta[None], q[:, ARM]])
-    clr = clearances(limits.scene, limits.params, pos, np.zeros_like(pos), yaw, theta)
+    clr = limits.spheres.clearance(limits.scene, pos, np.zeros_like(pos), yaw)
     return bool(clr.min() < limits.clearance.margin + within)
 
 

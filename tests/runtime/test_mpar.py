@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 
 from pipeline.data.encoding import WorldChunk
+from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime import mpar as M
 from pipeline.runtime.path import DEFAULT_SCALES, HandoffState
 from pipeline.runtime.trajectory import CommandState
 from tests.runtime.support import Fixed, chunk_arrays, hold_at, limits, make_path, state_on
 
 Z3 = np.zeros(3)
+DEFAULT_ALL = DEFAULT_PARAMS.collision_spheres
 
 
 def _chunk(**kw) -> WorldChunk:
@@ -161,3 +163,33 @@ def test_dense_check_before_commitment_and_unsafe_publication():
                        opt, check)  # fmt: skip
     res = loose(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
     assert res.accepted and res.unsafe
+
+
+def test_body_clearance_equals_the_planners_on_the_body_spheres():
+    from pipeline.planning.collision import clearances
+    from pipeline.runtime.clearance import BodySpheres
+    from tests.runtime.support import wall_beside
+
+    lim = limits()
+    rng = np.random.default_rng(8)
+    pos = make_path().evaluate(np.linspace(0.3, 2.4, 30))[:, :3]
+    acc, yaw = rng.normal(0, 1.0, (30, 3)), rng.uniform(-3, 3, 30)
+    scene = wall_beside(make_path(), 0.05)
+    ours = BodySpheres(lim.params).clearance(scene, pos, acc, yaw)
+    ref = clearances(scene, lim.params, pos, acc, yaw, np.zeros((30, 3)))
+    np.testing.assert_allclose(ours, ref, atol=1e-12)
+    with pytest.raises(ValueError, match="base-body"):
+        BodySpheres(dataclasses.replace(lim.params, collision_spheres=DEFAULT_ALL))
+
+
+def test_the_dense_check_prices_clearance_against_nearby_obstacles():
+    from tests.runtime.support import wall_beside
+
+    path = make_path()
+    active = hold_at(path, 0.25)
+    blocked = limits(wall_beside(path, gap=-0.05))  # the wall cuts through the path
+    res = _takeover(lim=blocked)(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
+    assert not res.accepted and "clearance" in res.reason
+    free = limits(wall_beside(path, gap=1.5))
+    res = _takeover(lim=free)(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
+    assert res.accepted and res.feasibility["clearance"].worst > 1.0

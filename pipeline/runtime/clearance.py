@@ -1,0 +1,75 @@
+"""Clearance of the UAM's base body from the static scene, for the runtime's checks.
+
+MPAR checks the base body (hull and rotors: the spheres on body ``base``)
+against the static scene; the arm and gripper are meant to touch the task
+objects and their support.  Those spheres sit at fixed offsets in the base
+frame, so their centres are ``p + R(acc, psi) l`` with the flat attitude of
+:func:`pipeline.robot.flatness.flat_rotation` and no arm kinematics: the same
+distances as :func:`pipeline.planning.collision.clearances` on the body
+spheres (a test compares them), several times faster.  :func:`with_clearance`
+adds the dense clearance check to a :class:`~pipeline.planning.feasibility.FeasibilityReport`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from pipeline.planning.collision import local_spheres
+from pipeline.planning.feasibility import FeasibilityReport, LimitCheck
+from pipeline.planning.sdf import SceneGeometry
+from pipeline.robot import flatness
+from pipeline.robot.params import UAMParams
+
+
+class BodySpheres:
+    """The collision spheres of ``params`` (all on the base body) at their fixed offsets."""
+
+    def __init__(self, params: UAMParams) -> None:
+        bodies = {s.body for s in params.collision_spheres}
+        if bodies != {"base"}:
+            raise ValueError(f"BodySpheres: only base-body spheres, got bodies {sorted(bodies)}")
+        self.local = local_spheres(params, np.zeros(3))[0]  # (S, 3), independent of theta
+        self.radii = np.array([s.radius for s in params.collision_spheres])
+
+    def clearance(self, scene: SceneGeometry, pos, acc, yaw) -> np.ndarray:
+        """(T, S, n_obstacles) surface distances for flat samples (T, 3), (T, 3), (T,)."""
+        rot = flatness.flat_rotation(np.asarray(acc, float), np.asarray(yaw, float))
+        centres = np.asarray(pos, float)[:, None, :] + np.einsum("tik,sk->tsi", rot, self.local)
+        return scene.signed_distance(centres) - self.radii[:, None]
+
+
+def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: float):
+    """(times, per-sample minimum clearance, per-obstacle minimum) along a trajectory."""
+    total = base.total_duration
+    t = np.append(np.arange(0.0, total, dt), total)
+    clr = spheres.clearance(scene, base.evaluate(t), base.evaluate(t, 2), yaw.evaluate(t)[:, 0])
+    return t, clr.min(axis=(1, 2)), clr.min(axis=(0, 1))
+
+
+def with_clearance(report: FeasibilityReport, spheres: BodySpheres, scene: SceneGeometry | None,
+                   base, yaw, margin: float, cull: float = 0.5) -> FeasibilityReport:  # fmt: skip
+    """``report`` plus the clearance check (>= margin): dense (the report's dt) against the
+    obstacles within ``cull`` m of the coarse (0.1 s) samples, coarse against the rest.
+
+    Between two coarse samples the body moves far less than ``cull`` under any sane
+    speed limit, so an obstacle beyond it at every coarse sample cannot come closer
+    than the margin in between.
+    """
+    if scene is None or not scene.n_obstacles:
+        return report
+    t, per_t, per_o = sample_clearance(spheres, scene, base, yaw, 0.1)
+    near = np.flatnonzero(per_o < margin + cull)
+    if near.size:
+        n_box = len(scene.boxes)
+        scene = SceneGeometry([scene.boxes[i] for i in near if i < n_box],
+                              [scene.planes[i - n_box] for i in near if i >= n_box])  # fmt: skip
+        t, per_t, per_o = sample_clearance(spheres, scene, base, yaw, report.dt)
+    k = int(np.argmin(per_t))
+    check = LimitCheck("clearance", float(margin), float(per_t[k]), float(margin - per_t[k]),
+                       float(t[k]))  # fmt: skip
+    return dataclasses.replace(
+        report, checks=(*report.checks, check), min_clearance=float(per_t[k]),
+        min_clearance_time=float(t[k]), min_clearance_obstacle=scene.names[int(np.argmin(per_o))],
+    )  # fmt: skip
