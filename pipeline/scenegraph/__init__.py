@@ -1,1 +1,42 @@
-"""scenegraph package."""
+"""The Scene Graph of paper Sec. VI: model, free space, builder and relational resolver.
+
+* :mod:`~pipeline.scenegraph.model` (+ :mod:`~pipeline.scenegraph.nodes`): the
+  records - Areas, convex free-space Cells and their Portals, object and
+  furniture Nodes, relation edges - and :mod:`~pipeline.scenegraph.codec`,
+  their versioned JSON.
+* :mod:`~pipeline.scenegraph.freespace`: the clearance-eroded convex
+  decomposition of a layout's flyable volume; :mod:`~pipeline.scenegraph.areas`:
+  the semantic areas a partition separates.
+* :mod:`~pipeline.scenegraph.relations`: geometric spatial relations.
+* :mod:`~pipeline.scenegraph.builder`: ``build_scene_graph(layout)`` and
+  ``from_stage(path)``.
+* :mod:`~pipeline.scenegraph.resolver`: ``Query``, ``resolve`` and
+  ``resolve_unique`` (Sec. VI-B's |C(Q)| = 1).
+"""
+
+from pipeline.scenegraph.builder import build_scene_graph, from_stage
+from pipeline.scenegraph.codec import SceneGraphFormatError
+from pipeline.scenegraph.freespace import FreeSpaceSettings
+from pipeline.scenegraph.model import RelationSettings, SceneGraph, Viewer
+from pipeline.scenegraph.resolver import (
+    GroundingError,
+    Query,
+    QueryError,
+    resolve,
+    resolve_unique,
+)
+
+__all__ = [
+    "FreeSpaceSettings",
+    "GroundingError",
+    "Query",
+    "QueryError",
+    "RelationSettings",
+    "SceneGraph",
+    "SceneGraphFormatError",
+    "Viewer",
+    "build_scene_graph",
+    "from_stage",
+    "resolve",
+    "resolve_unique",
+]
