@@ -138,9 +138,66 @@ stages:
       - models/policy
       - metrics/train.json:
           cache: false
+  bundle:
+    cmd: python -m stages.bundle
+    deps:
+      - stages/bundle.py
+      - pipeline/constants.py
+      - pipeline/mj.py
+      - pipeline/robot
+      - pipeline/data
+      - pipeline/policy
+      - pipeline/train
+      - pipeline/runtime/bundle.py
+      - pipeline/runtime/bundle_manifest.py
+      - pipeline/runtime/bundle_tar.py
+      - models/policy/final
+      - data/dataset/meta/stats.json
+    params:
+      - robot.name
+      - runtime.realization
+      - runtime.chunk_len
+      - runtime.chunk_dt
+      - runtime.t_target
+      - runtime.t_lead
+      - runtime.rtc_exec_horizon
+      - runtime.projection.back
+      - runtime.projection.ahead
+      - runtime.projection.min_improvement
+      - runtime.projection.max_disagreement
+      - runtime.bridge.durations
+      - runtime.bridge.rates
+      - runtime.bridge.min_suffix
+      - runtime.realize.intervals
+      - runtime.realize.max_iter
+      - runtime.realize.cross_track
+      - runtime.realize.along_track
+      - runtime.limits.v_max
+      - runtime.limits.a_max
+      - runtime.limits.tilt_max
+      - runtime.limits.body_rate_max
+      - runtime.limits.yaw_rate_max
+      - runtime.limits.joint_rate_fraction
+      - runtime.limits.opt_tighten
+      - runtime.limits.clearance
+      - runtime.latency.native
+      - runtime.latency.native_median
+      - runtime.latency.native_log_sd
+      - runtime.latency.native_min
+      - runtime.latency.hold
+      - runtime.latency.hold_window
+      - runtime.oracle.noise_pos
+      - runtime.oracle.noise_yaw
+      - runtime.oracle.noise_joint
+    outs:
+      - models/bundle
+      - models/bundle.tar
+      - metrics/bundle.json:
+          cache: false
 metrics:
   - metrics/scenes.json
   - metrics/plan.json
   - metrics/render.json
   - metrics/export.json
   - metrics/train.json
+  - metrics/bundle.json

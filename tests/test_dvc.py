@@ -51,7 +51,12 @@ def test_dvc_yaml_agrees_with_the_config_and_the_stage_module(name):
     assert stage["cmd"] == f"python -m stages.{name}"
     deps = set(_paths(stage["deps"]))
     assert deps == {f"stages/{name}.py", *module.CODE, *module.inputs(cfg)}
-    assert all((REPO / d).exists() for d in deps if not d.startswith("data/"))
+    produced = {o for s in STAGES.values() for o in _paths(s["outs"])}  # absent in a fresh clone
+    assert all(
+        (REPO / d).exists()
+        for d in deps
+        if not any(d == o or d.startswith(f"{o}/") for o in produced)
+    )
     flat = flatten(yaml.safe_load((REPO / "params.yaml").read_text()))
     assert set(stage["params"]) == set(select(flat, module.PARAMS))
     outs = _paths(stage["outs"])
@@ -279,7 +284,7 @@ def test_a_render_change_reruns_render_and_what_follows_and_reuses_scenes_and_pl
     try:
         out = dvc(smoke_repo, "repro")
         ran = {s for s in STAGES if f"Running stage '{s}'" in out}
-        assert ran == {"render", "export", "train"}
+        assert ran == {"render", "export", "train", "bundle"}
         info = json.loads((smoke_repo / "data/dataset/meta/info.json").read_text())
         assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
     finally:

@@ -1,0 +1,131 @@
+"""``uam-serve``: serve the policy of a verified runtime bundle.
+
+    uam-serve --bundle models/bundle.tar [--host 127.0.0.1] [--port 8000] [--device cpu]
+
+The bundle (folder or tar) is loaded and checked first (manifest, hashes,
+versions; :func:`pipeline.runtime.bundle.load_bundle`), so a robot never serves
+a tampered, incomplete or mismatched policy; then its policy is served over
+the websocket protocol of :class:`pipeline.runtime.server.PolicyServer`, with
+the bundle's provenance and runtime parameters added to the metadata a client
+receives on connect.  Exit status 2 with one ``uam-serve: error:`` line when the
+bundle or its policy cannot be loaded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from pipeline.runtime.bundle import Bundle, BundleError, load_bundle
+from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+
+PROG = "uam-serve"
+log = logging.getLogger(__name__)
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in [0, 65535] (0: a free one), got {port}")
+    return port
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG, description="Serve the policy of a verified runtime bundle."
+    )
+    p.add_argument("--bundle", required=True, help="runtime bundle folder or .tar (stage bundle)")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    p.add_argument("--port", type=_port, default=8000, help="port (default 8000; 0: a free one)")
+    p.add_argument("--device", default="cpu", help="torch device of the policy (default cpu)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the flow noise (default 0)")
+    p.add_argument("--num-steps", type=_positive, default=None, help="flow steps (default: config)")
+    p.add_argument(
+        "--no-strict-versions",
+        action="store_true",
+        help="accept a bundle built with another torch/mujoco/numpy major.minor (logged)",
+    )
+    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    return p
+
+
+def bundle_metadata(bundle: Bundle) -> dict:
+    """The bundle's provenance and runtime parameters, for the server's metadata."""
+    manifest = bundle.manifest
+    return {
+        "manifest_sha256": hashlib.sha256((bundle.root / MANIFEST_FILE).read_bytes()).hexdigest(),
+        "format_version": manifest.format_version,
+        "created": manifest.created,
+        "versions": manifest.versions,
+        "runtime": bundle.runtime,
+    }
+
+
+def make_server(
+    bundle: Bundle,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    device: str = "cpu",
+    seed: int = 0,
+    num_steps: int | None = None,
+):
+    """A :class:`~pipeline.runtime.server.PolicyServer` of the bundle's policy (not started)."""
+    from pipeline.runtime.inference import PolicyInference
+    from pipeline.runtime.server import PolicyServer
+
+    policy, processor = bundle.load_policy(device=device)
+    inference = PolicyInference(policy, processor, seed=seed, num_steps=num_steps)
+    metadata = {**inference.metadata, "bundle": bundle_metadata(bundle)}
+    return PolicyServer(inference, host=host, port=port, metadata=metadata)
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Load and verify the bundle, then serve its policy until Ctrl-C; the exit status."""
+    args = parser().parse_args(list(argv) if argv is not None else None)
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    try:
+        bundle = load_bundle(args.bundle, strict_versions=not args.no_strict_versions)
+    except BundleError as exc:
+        return _fail(f"invalid bundle: {exc}")
+    with bundle:
+        try:
+            server = make_server(
+                bundle, host=args.host, port=args.port, device=args.device, seed=args.seed,
+                num_steps=args.num_steps,
+            )  # fmt: skip
+        except (OSError, ValueError, ImportError, TypeError, RuntimeError) as exc:
+            return _fail(f"cannot load the policy of {args.bundle}: {exc}")
+        log.info("bundle %s verified (%d files)", args.bundle, len(bundle.manifest.files))
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            log.info("interrupted; stopping")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

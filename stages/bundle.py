@@ -1,0 +1,87 @@
+"""DVC stage ``bundle``: the deployable runtime bundle of the trained policy.
+
+Reads ``<paths.policy>/final/`` (the checkpoint the train stage keeps) and the
+dataset's ``meta/stats.json``; writes ``<paths.bundle>/`` (policy + processor,
+stats, the UAM's MJCF and parameters, the ``runtime`` group as JSON, a manifest
+with versions and the sha256 of every file; :mod:`pipeline.runtime.bundle`) and
+its deterministic tar ``<paths.bundle>.tar``, then loads the tar back as the
+robot would (hashes, versions, the policy itself).  Metrics: files and bytes
+(the manifest's listed files), tar bytes, verification time, the manifest's
+sha256.  The manifest is an MLflow artifact.  Serve it with ``uam-serve``.
+
+    python -m stages.bundle                      # reads params.yaml (what dvc repro runs)
+    python -m stages.bundle preset=smoke
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from pathlib import Path
+
+from pipeline.config import config_hash, to_dict
+from pipeline.data.stats import STATS_PATH
+from pipeline.robot.params import DEFAULT_PARAMS
+from pipeline.runtime.bundle import build_bundle, load_bundle, write_tar
+from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+from pipeline.train.stage import FINAL_DIR
+from pipeline.workflow import stage_main
+
+STAGE = "bundle"
+PARAMS = ("runtime", "robot")  # config keys read (dvc.yaml params: their leaf keys)
+CODE = (  # library code (dvc.yaml: the same deps)
+    "pipeline/constants.py",
+    "pipeline/mj.py",
+    "pipeline/robot",
+    "pipeline/data",
+    "pipeline/policy",
+    "pipeline/train",
+    "pipeline/runtime/bundle.py",
+    "pipeline/runtime/bundle_manifest.py",
+    "pipeline/runtime/bundle_tar.py",
+)
+ROBOTS = {"uam": DEFAULT_PARAMS}  # robot.name -> its parameters
+
+
+def inputs(cfg) -> list[str]:
+    """Data this stage reads (dvc.yaml deps beyond code)."""
+    return [f"{cfg.paths.policy}/{FINAL_DIR}", f"{cfg.paths.dataset}/{STATS_PATH.as_posix()}"]
+
+
+def outputs(cfg) -> list[str]:
+    """Data this stage writes (dvc.yaml outs), besides its metrics file."""
+    return [cfg.paths.bundle, f"{cfg.paths.bundle}.tar"]
+
+
+def run(cfg, tracker) -> dict:
+    """Build, pack and verify the bundle; return its figures."""
+    policy, stats = inputs(cfg)
+    out, tar = (Path(p) for p in outputs(cfg))
+    info = {"config_hash": config_hash(cfg), "preset": cfg.preset}
+    manifest = build_bundle(
+        out, policy_dir=policy, stats_path=stats, runtime=to_dict(cfg.runtime),
+        params=ROBOTS[cfg.robot.name], extra_info=info,
+    )  # fmt: skip
+    write_tar(out, tar)
+    t0 = time.perf_counter()
+    with load_bundle(tar) as bundle:
+        verify_s = time.perf_counter() - t0
+        bundle.load_policy(device="cpu")
+        load_s = time.perf_counter() - t0 - verify_s
+    tracker.log_artifact(out / MANIFEST_FILE)
+    return {
+        "n_files": len(manifest.files),
+        "bytes": manifest.n_bytes,
+        "tar_bytes": tar.stat().st_size,
+        "verify_seconds": round(verify_s, 3),
+        "policy_load_seconds": round(load_s, 3),
+        "manifest_sha256": hashlib.sha256((out / MANIFEST_FILE).read_bytes()).hexdigest(),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    return stage_main(STAGE, PARAMS, run, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

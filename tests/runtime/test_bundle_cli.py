@@ -1,0 +1,138 @@
+"""``uam-serve``: arguments, refused bundles, the wiring to the server, and one real serve.
+
+The wiring tests replace the server and inference modules by recording stand-ins in
+``sys.modules`` (the CLI imports them lazily), so no socket is opened; the last test
+serves the bundle for real on a free port and reads its metadata with the client.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import types
+from typing import ClassVar
+
+import pytest
+
+from pipeline.runtime import cli
+from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
+from tests.runtime.bundle_support import (  # noqa: F401 (fixtures)
+    RUNTIME,
+    built_fixture,
+    copy_bundle,
+    inputs_fixture,
+)
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        ([], "the following arguments are required: --bundle"),
+        (["--bundle", "b", "--port", "70000"], "port must be in [0, 65535]"),
+        (["--bundle", "b", "--port", "http"], "not a port number: 'http'"),
+        (["--bundle", "b", "--num-steps", "0"], "must be >= 1, got 0"),
+    ],
+)
+def test_bad_arguments_exit_2_saying_why(capsys, argv, message):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_defaults():
+    args = cli.parser().parse_args(["--bundle", "x.tar"])
+    assert (args.host, args.port, args.device, args.seed, args.num_steps) == (
+        "127.0.0.1", 8000, "cpu", 0, None,
+    )  # fmt: skip
+    assert not args.no_strict_versions
+
+
+def test_a_missing_or_tampered_bundle_is_refused_before_serving(tmp_path, capsys, built):
+    assert cli.main(["--bundle", str(tmp_path / "absent.tar")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("uam-serve: error: invalid bundle:") and "no such bundle" in err
+    root = copy_bundle(built, tmp_path / "b")
+    (root / "runtime.json").write_text(json.dumps({**RUNTIME, "chunk_len": 5}))
+    assert cli.main(["--bundle", str(root)]) == 2
+    err = capsys.readouterr().err
+    assert "b/runtime.json: size" in err and "(tampered)" in err
+
+
+class _Inference:
+    made: ClassVar[list] = []
+
+    def __init__(self, policy, processor, *, seed=0, num_steps=None):
+        self.policy, self.processor, self.seed, self.num_steps = policy, processor, seed, num_steps
+        _Inference.made.append(self)
+
+    @property
+    def metadata(self):
+        return {"policy_type": self.policy.policy_type}
+
+
+class _Server:
+    made: ClassVar[list] = []
+
+    def __init__(self, inference, host="127.0.0.1", port=8000, metadata=None):
+        self.inference, self.host, self.port, self.metadata = inference, host, port, metadata
+        self.served = False
+        _Server.made.append(self)
+
+    def serve_forever(self):
+        self.served = True
+        raise KeyboardInterrupt  # what Ctrl-C does; the CLI stops cleanly
+
+
+@pytest.fixture
+def stand_ins(monkeypatch):
+    inference = types.ModuleType("pipeline.runtime.inference")
+    inference.PolicyInference = _Inference
+    server = types.ModuleType("pipeline.runtime.server")
+    server.PolicyServer = _Server
+    monkeypatch.setitem(sys.modules, "pipeline.runtime.inference", inference)
+    monkeypatch.setitem(sys.modules, "pipeline.runtime.server", server)
+    _Inference.made, _Server.made = [], []
+    return _Inference, _Server
+
+
+def test_serve_loads_the_verified_bundle_and_serves_its_policy(built, stand_ins):
+    argv = ["--bundle", str(built.tar), "--host", "0.0.0.0", "--port", "0", "--seed", "7"]
+    assert cli.main([*argv, "--num-steps", "3"]) == 0
+    [inference], [server] = _Inference.made, _Server.made
+    assert server.served and server.inference is inference
+    assert (server.host, server.port) == ("0.0.0.0", 0)
+    assert (inference.seed, inference.num_steps) == (7, 3)
+    assert inference.policy.policy_type == "compact" and not inference.policy.training
+    meta = server.metadata
+    assert meta["policy_type"] == "compact" and meta["bundle"]["runtime"] == RUNTIME
+    sha = hashlib.sha256((built.dir / MANIFEST_FILE).read_bytes()).hexdigest()
+    assert meta["bundle"]["manifest_sha256"] == sha
+    assert meta["bundle"]["created"]["config_hash"] == "abc123"
+
+
+def test_a_policy_that_cannot_load_exits_2(tmp_path, built, stand_ins, capsys):
+    assert cli.main(["--bundle", str(built.dir), "--device", "no-such-device"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("uam-serve: error: cannot load the policy of") and not _Server.made
+
+
+def test_the_bundle_is_really_served_and_its_metadata_reaches_a_client(built):
+    from pipeline.runtime.client import PolicyClient
+
+    with cli.load_bundle(built.tar) as bundle:
+        server = cli.make_server(bundle, port=0, seed=1).start()
+        try:
+            with PolicyClient("127.0.0.1", server.port, timeout=30) as client:
+                meta = client.get_server_metadata()
+        finally:
+            server.stop()
+    assert meta["policy_type"] == "compact" and meta["image_size"] == [64, 64]
+    assert meta["bundle"]["runtime"] == RUNTIME
+    assert (
+        meta["bundle"]["manifest_sha256"]
+        == cli.bundle_metadata(cli.load_bundle(built.dir))["manifest_sha256"]
+    )

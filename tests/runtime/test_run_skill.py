@@ -1,0 +1,45 @@
+"""``uam-run-skill`` from a bundle, with the policy in process and with the oracle."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pipeline.config.compose import load_config
+from pipeline.config.validate import to_dict
+from pipeline.runtime import run_skill
+from tests.runtime.bundle_support import build, write_inputs
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    root = tmp_path_factory.mktemp("run_skill")
+    inputs = write_inputs(root / "inputs")
+    inputs.runtime = to_dict(load_config(["preset=smoke"]).runtime)
+    build(root / "bundle", inputs)
+    return root / "bundle"
+
+
+def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):
+    out = tmp_path / "out"
+    code = run_skill.main(["--bundle", str(bundle), "--task", "grasp_rect_block", "--seed", "0",
+                           "--condition", "C1", "--timeout", "1.5", "--out", str(out)])  # fmt: skip
+    assert code == 1  # an untrained policy does not grasp in 1.5 s
+    rec = json.loads((out / "result.json").read_text())
+    assert rec["method"] == "mpar" and rec["condition"] == "C1" and not rec["success"]
+    assert rec["metrics"]["chunks"] >= 2 and len(rec["chunks"]) == rec["metrics"]["chunks"]
+    assert (out / "trajectory.png").stat().st_size > 1000
+
+
+def test_oracle_episode_from_the_bundle_succeeds(bundle, tmp_path):
+    out = tmp_path / "oracle"
+    code = run_skill.main(["--bundle", str(bundle), "--task", "grasp_rect_block", "--source",
+                           "oracle", "--condition", "C2", "--out", str(out)])  # fmt: skip
+    rec = json.loads((out / "result.json").read_text())
+    assert code == 0 and rec["success"] and rec["metrics"]["handoffs"] > 3
+
+
+def test_bad_bundle_is_a_clear_error(tmp_path, capsys):
+    assert run_skill.main(["--bundle", str(tmp_path / "none"), "--task", "grasp_rect_block"]) == 2
+    assert "uam-run-skill: error" in capsys.readouterr().err
