@@ -161,6 +161,7 @@ stages:
       - runtime.t_target
       - runtime.t_lead
       - runtime.rtc_exec_horizon
+      - runtime.obs_period
       - runtime.projection.back
       - runtime.projection.ahead
       - runtime.projection.min_improvement

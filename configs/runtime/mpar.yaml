@@ -7,6 +7,7 @@ chunk_dt: 0.25  # s_k = (k + 1) * 0.25 s
 t_target: 0.3  # s: t_h = max(t_o + t_target, t_r + t_lead)
 t_lead: 0.1  # s reserved for planning and validation
 rtc_exec_horizon: 4  # RTC-Direct's execution horizon s (chunk entries)
+obs_period: 0.25  # s: the policy is asked at most this often (one chunk in flight)
 projection:  # W(s_nom) = [s_nom - back, s_nom + ahead] and the acceptance rule (eq. 3)
   back: 0.5
   ahead: 0.5

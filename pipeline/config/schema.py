@@ -318,6 +318,7 @@ class RuntimeConfig:
     t_target: float
     t_lead: float
     rtc_exec_horizon: int
+    obs_period: float
     projection: ProjectionConfig
     bridge: BridgeConfig
     realize: RealizeConfig
@@ -331,7 +332,8 @@ class RuntimeConfig:
                 f"runtime.chunk_len/chunk_dt must be the data contract's {C.CHUNK_LEN} and "
                 f"{C.CHUNK_DT}, got {self.chunk_len} and {self.chunk_dt}"
             )
-        _positive("runtime", t_target=self.t_target, t_lead=self.t_lead)
+        _positive("runtime", t_target=self.t_target, t_lead=self.t_lead,
+                  obs_period=self.obs_period)  # fmt: skip
         if not 1 <= self.rtc_exec_horizon <= C.CHUNK_LEN:
             raise ConfigError(f"runtime.rtc_exec_horizon must be in [1, {C.CHUNK_LEN}]")
 

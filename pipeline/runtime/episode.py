@@ -10,7 +10,8 @@ on its :class:`~pipeline.sim.clock.SimClock`:
   decides; an accepted trajectory is scheduled on the :class:`CommandStream`
   from its handoff time ``t_h`` (the committed one stays active until then),
   a rejected chunk leaves the stream as it is; the next observation is taken
-  at once;
+  at once, or ``obs_period`` after the previous one if that is later (at most
+  one chunk in flight, at most 4 inferences per second by default);
 * at ``t_h`` the measured state gives the post-hoc phase ``s*_h`` of eq. 4;
 * under C3 the reference the controller receives is frozen for 250 ms once;
 * a source that ``needs_images`` (the trained policy) gets the base and wrist
@@ -75,6 +76,7 @@ class EpisodeSettings:
     stop_after_success: float = 0.5  # s
     payload_delay: float = 0.6  # s after a close command before the payload feed-forward
     record_every: int = 25  # physics steps between recorded states
+    obs_period: float = 0.25  # s, the least time between two observations (inference rate)
 
 
 @dataclass
@@ -155,11 +157,15 @@ class AsyncEpisode:
         if res.accepted:
             self.stream.add(res.trajectory)
             self.runner.clock.schedule(res.t_h, lambda t, r=res, t_r=now: self._handoff(t, r, t_r))
-        self._observe(now)
+        t_next = t_o + self.settings.obs_period
+        if now + 1e-9 >= t_next:
+            self._observe(now)
+        else:  # the policy is asked at most every obs_period
+            self.runner.clock.schedule(t_next, self._observe)
 
     def _handoff(self, now: float, res, t_r: float) -> None:
         measured = handoff_state(self.runner.state())
-        s_star = post_hoc_phase(res.path, measured, self.scales)
+        s_star = post_hoc_phase(res.path, measured, self.scales, prefer=res.s_nom)
         projected = bool(res.alignment is not None and res.alignment.accepted)
         rec = HandoffRecord(res.path.t_obs, t_r, now, res.s_nom, res.s_tilde, s_star, projected)
         self.handoffs.append(rec)

@@ -9,6 +9,8 @@ or in process).  Both return an :class:`~pipeline.runtime.episode.AsyncEpisodeRe
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
@@ -31,6 +33,7 @@ def run_episode(
     rng = np.random.default_rng([seed, _LATENCY_STREAM])
     latency = LatencyModel(condition, settings.latency, rng)
     episode = EpisodeSettings() if episode is None else episode
+    episode = dataclasses.replace(episode, obs_period=settings.obs_period)
     ep = AsyncEpisode(scene, source, takeover, latency, instruction=instruction,
                       skill=scene.layout.task, settings=episode, scales=settings.takeover.scales,
                       params=params, renderer=renderer)  # fmt: skip

@@ -285,6 +285,24 @@ class Takeover:
                     iterations=real.iterations)  # fmt: skip
 
 
-def post_hoc_phase(path: WholeBodyPath, measured: HandoffState, scales: DisagreementScales):
-    """s*_h of eq. 4: the measured state at t_h projected onto the whole path."""
-    return project(path, measured, scales)[0]
+def post_hoc_phase(
+    path: WholeBodyPath, measured: HandoffState, scales: DisagreementScales,
+    prefer: float | None = None, tie: float = 0.02, step: float = 0.005,
+) -> float:  # fmt: skip
+    """s*_h of eq. 4: the measured state at t_h projected onto the whole path.
+
+    Where the path stands still (hover, gripper closing) D is flat in s and its
+    argmin is arbitrary; among the phases within ``tie`` of the minimum of D the
+    one closest to ``prefer`` (the method-independent nominal phase s_nom) is
+    taken, so a stationary stretch does not show up as a phase error.
+    """
+    grid = np.linspace(path.s0, path.s_end, int(np.ceil((path.s_end - path.s0) / step)) + 1)
+    d = disagreement(path, measured, grid, scales)
+    s_min, d_min = project(path, measured, scales, step=step)
+    if prefer is None:
+        return s_min
+    near = grid[d <= d_min + tie]
+    if near.size == 0:
+        return s_min
+    best = float(near[int(np.argmin(np.abs(near - prefer)))])
+    return best if abs(best - prefer) < abs(s_min - prefer) else s_min

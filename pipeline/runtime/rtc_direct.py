@@ -6,8 +6,9 @@ condition's expected latency, execution horizon ``s``), so the returned
 chunk continues what is being executed; on arrival the chunk's action
 references take over at once, on the chunk's own clock (s = t - t_o), and
 go to the controller without constrained realization or a feasibility
-check (:class:`~pipeline.runtime.trajectory.DirectTrajectory`).  Unsafe
-publication does not apply to it.
+check (:class:`~pipeline.runtime.trajectory.DirectTrajectory`); the gripper
+command of entry k is executed over [t_o + k dt, t_o + (k + 1) dt), as a
+chunk executor does.  Unsafe publication does not apply to it.
 """
 
 from __future__ import annotations
@@ -48,11 +49,10 @@ class RtcDirect:
     def __call__(self, chunk: WorldChunk, t_o: float, t_r: float, measured, active,
                  obs_state: HandoffState) -> TakeoverResult:  # fmt: skip
         start = time.perf_counter()
-        grip0 = active.command(t_o).grip
         pos = np.concatenate([obs_state.pos[None], chunk.pos])
         yaw = np.concatenate([[obs_state.yaw], chunk.yaw])
         theta = np.concatenate([obs_state.theta[None], chunk.joints])
-        grip = np.concatenate([[grip0], chunk.grip])
+        grip = np.concatenate([chunk.grip[:1], chunk.grip])  # a_0 is executed from t_o on
         phases = np.arange(C.CHUNK_LEN + 1) * C.CHUNK_DT
         path = WholeBodyPath(pos, yaw, theta, grip, t_obs=t_o, phases=phases,
                              yaw_near=active.command(t_r).yaw)  # fmt: skip

@@ -51,6 +51,7 @@ class RuntimeSettings:
     latency: LatencySettings
     limits_cfg: dict
     rtc_exec_horizon: int
+    obs_period: float
     oracle_noise: OracleNoise
 
     def limits(self, layout=None, params: UAMParams = DEFAULT_PARAMS) -> tuple[Limits, Limits]:
@@ -105,4 +106,4 @@ def runtime_settings(node) -> RuntimeSettings:
                               hold=la["hold"], hold_window=tuple(la["hold_window"]))  # fmt: skip
     noise = OracleNoise(pos=orc["noise_pos"], yaw=orc["noise_yaw"], joint=orc["noise_joint"])
     return RuntimeSettings(d["realization"], takeover, latency, dict(d["limits"]),
-                           int(d["rtc_exec_horizon"]), noise)  # fmt: skip
+                           int(d["rtc_exec_horizon"]), float(d["obs_period"]), noise)  # fmt: skip

@@ -193,3 +193,16 @@ def test_the_dense_check_prices_clearance_against_nearby_obstacles():
     free = limits(wall_beside(path, gap=1.5))
     res = _takeover(lim=free)(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
     assert res.accepted and res.feasibility["clearance"].worst > 1.0
+
+
+def test_post_hoc_phase_breaks_ties_on_stationary_stretches_toward_s_nom():
+    from pipeline.runtime.path import WholeBodyPath
+
+    k = 10
+    still = np.zeros((k, 3)) + [1.0, 2.0, 1.2]  # the path stands still (e.g. a gripper close)
+    path = WholeBodyPath(still, np.zeros(k), np.zeros((k, 3)), np.zeros(k), t_obs=0.0)
+    x = HandoffState(still[0], Z3, 0.0, 0.0, Z3, Z3)
+    assert M.post_hoc_phase(path, x, DEFAULT_SCALES, prefer=1.3) == pytest.approx(1.3, abs=0.01)
+    moving = make_path()  # on a moving path the unique minimum wins whatever is preferred
+    on = state_on(moving, 1.0).handoff()
+    assert M.post_hoc_phase(moving, on, DEFAULT_SCALES, prefer=2.0) == pytest.approx(1.0, abs=0.03)

@@ -1,0 +1,684 @@
+"""MPAR realization timing and oracle-source mechanism figures (issue 7); run on demand.
+
+    .venv/bin/python -m benchmarks.bench_mpar [--episodes 3] [--tasks ...] [--conditions ...]
+        [--methods ...] [--preset default] [--repeats 30] [--out outputs/bench_mpar.json]
+
+Every episode is :func:`pipeline.runtime.local.oracle_episode` on the scene of
+``layout_for_seed(task, seed)``, seeds ``0..N-1``, planned with ``plan_skill``
+(a scene whose plan raises or is infeasible is skipped and listed), paired:
+the same seed for every method and condition.  It prints
+
+1. realization time per chunk on one core (BLAS limited to one thread before
+   numpy loads, and ``threadpool_limits(1)``): p50/p95/max of
+   ``ChunkRecord.realize_ms`` (wall) over every chunk of every episode per
+   method, MPAR's p95 against the issue's aim (20 ms) and T_lead; then one
+   recorded takeover input (the middle accepted chunk of the first MPAR
+   episode, C2 where run) re-run ``--repeats`` times, wall and thread-CPU
+   medians: the whole call, the same call with its parts timed inside it
+   (projection + bridge search, the realization: building the
+   :class:`~pipeline.runtime.realize.ProgressProblem` and ``solve()``, the
+   dense check; the names ``Takeover.__call__`` looks up in
+   ``pipeline.runtime.mpar``, so the split follows the code as it is), and as
+   baselines in the same process ``ProgressProblem(...)``, ``solve()`` and
+   ``check_feasibility`` alone on the recorded arguments;
+2. per (method, condition): successes, phase-error P50/P95 and skipped /
+   repeated arc aggregated episode-first and task-balanced as in the paper
+   (per-episode P50/P95 over its handoffs or summed arcs, the median over
+   the episodes of each task, the median across tasks), pooled rejection,
+   collision-bearing runs and unsafe publications; a Table III layout
+   (nominal-time vs MPAR under C2/C3 with reductions), a Table II layout
+   (successes per task and condition), the paired nominal - MPAR episode
+   differences over C2 + C3 with 95 % bootstrap CIs, and the failure reasons.
+
+Everything also goes to ``--out`` as JSON (NaN written as null).
+"""
+
+# ruff: noqa: E402 (the imports follow the BLAS thread settings)
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # before numpy: L-BFGS-B is ~10x slower with 2 on 2 cores
+
+import argparse
+import json
+import math
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_info, threadpool_limits
+from tqdm import tqdm
+
+from pipeline.config.compose import load_config
+from pipeline.eval.stats import episode_first, reduction, wilson
+from pipeline.eval.stats import paired_bootstrap as bootstrap
+from pipeline.planning.feasibility import check_feasibility
+from pipeline.planning.wholebody import plan_skill
+from pipeline.robot.params import DEFAULT_PARAMS
+from pipeline.runtime import mpar
+from pipeline.runtime.episode import CommandStream
+from pipeline.runtime.latency import CONDITIONS
+from pipeline.runtime.local import oracle_episode
+from pipeline.runtime.realize import ProgressProblem
+from pipeline.runtime.settings import METHODS, RuntimeSettings, runtime_settings
+from pipeline.scene.randomiser import layout_for_seed
+from pipeline.sim.synthesis import build_scene
+from pipeline.tasks.goals import interaction_goal
+
+TASKS = ("grasp_rect_block", "water_plant", "store_block")  # the paper's Table II tasks
+AIM_MS = 20.0  # issue 7: realization per chunk on one core
+MECHANISM = ("C2", "C3")  # the paper's predesignated conditions of Table III
+BOOTSTRAP = 2000
+REDUCED = ("phase_p50_s", "phase_p95_s", "skipped_arc_cm", "repeated_arc_cm", "rejection_pct")
+
+
+# -- capturing one takeover input ---------------------------------------------------
+class _Capture:
+    """A :class:`~pipeline.runtime.mpar.Takeover` that records its inputs and results."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.calls = inner, []
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def __call__(self, chunk, t_o, t_r, measured, active):
+        snap = CommandStream(active.items[0])  # the stream as it is now: the episode adds later
+        snap.items = list(active.items)
+        res = self.inner(chunk, t_o, t_r, measured, active)
+        self.calls.append(((chunk, t_o, t_r, measured, snap), res))
+        return res
+
+
+@dataclass(frozen=True)
+class _CapturingSettings(RuntimeSettings):
+    """RuntimeSettings whose MPAR / nominal-time takeovers are wrapped in :class:`_Capture`."""
+
+    captures: list = field(default_factory=list, compare=False, hash=False)
+
+    def method(self, name: str, condition: str, layout=None, params=DEFAULT_PARAMS):
+        takeover = super().method(name, condition, layout, params)
+        if name == "rtc_direct":  # the episode asks RTC-Direct for its prefix: leave it bare
+            return takeover
+        cap = _Capture(takeover)
+        self.captures.append(cap)
+        return cap
+
+
+def _capturing(settings: RuntimeSettings) -> _CapturingSettings:
+    return _CapturingSettings(**{f.name: getattr(settings, f.name) for f in fields(settings)})
+
+
+def _representative(calls):
+    """The middle one of the accepted calls (a deterministic pick, not the first hover)."""
+    ok = [c for c in calls if c[1].accepted]
+    return ok[len(ok) // 2] if ok else None
+
+
+# -- isolated timing ----------------------------------------------------------------
+# The parts of a takeover, timed inside the real call: the names mpar.py calls, looked up in its
+# namespace at call time, so the breakdown follows whatever Takeover.__call__ does now.
+PARTS = {
+    "predict_handoff": "projection_bridge",
+    "align_phase": "projection_bridge",
+    "search_bridge": "projection_bridge",
+    "ProgressProblem": "realization",
+    "check_feasibility": "dense_check",
+    "nearby_scene": "dense_check",
+    "with_clearance": "dense_check",
+}
+
+
+class _Probe:
+    """Patch the functions of :data:`PARTS` in ``pipeline.runtime.mpar`` with timers.
+
+    ``times`` sums (wall, thread CPU) seconds per function over the calls since it was
+    cleared; a call made inside another timed call counts to the outer one only.
+    ``last`` keeps the arguments of each function's latest call (to time it alone
+    afterwards); ``ProgressProblem.solve`` is timed apart from the constructor, as ``solve``.
+    """
+
+    def __init__(self) -> None:
+        self.times: dict[str, np.ndarray] = {}
+        self.last: dict[str, tuple] = {}
+        self._depth = 0
+        self._saved: dict[str, object] = {}
+
+    def _timed(self, name: str, fn):
+        def wrapper(*args, **kwargs):
+            self.last[name] = (args, kwargs)
+            if self._depth:
+                return fn(*args, **kwargs)
+            self._depth += 1
+            t0 = _clocks()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.times[name] = self.times.get(name, 0.0) + _clocks() - t0
+                self._depth -= 1
+
+        return wrapper
+
+    def __enter__(self):
+        for name in PARTS:
+            if callable(getattr(mpar, name, None)):
+                self._saved[name] = getattr(mpar, name)
+                setattr(mpar, name, self._timed(name, self._saved[name]))
+        self._solve = ProgressProblem.solve  # called by Takeover, not by the constructor
+        ProgressProblem.solve = self._timed("solve", self._solve)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for name, fn in self._saved.items():
+            setattr(mpar, name, fn)
+        ProgressProblem.solve = self._solve
+
+
+def _clocks() -> np.ndarray:
+    """(wall, this thread's CPU) seconds: CPU time leaves out preemption on a loaded host."""
+    return np.array([time.perf_counter(), time.thread_time()])
+
+
+def _median_ms(fn, repeats: int, warmup: int = 3) -> list[float]:
+    """[wall, CPU] median milliseconds of ``fn()`` over ``repeats`` calls."""
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t0 = _clocks()
+        fn()
+        out.append(_clocks() - t0)
+    return (1e3 * np.median(out, axis=0)).tolist()
+
+
+def isolated_timing(capture: _Capture, repeats: int) -> dict:
+    """Re-run one recorded takeover, inside and apart from its parts (module doc, 1)."""
+    call = _representative(capture.calls)
+    if call is None:
+        return {"error": "no accepted chunk recorded"}
+    args, rec = call
+    tk = capture.inner
+    again = tk(*args)
+    same = (again.accepted, again.s_tilde, again.iterations) == (
+        rec.accepted,
+        rec.s_tilde,
+        rec.iterations,
+    )
+    takeover = _median_ms(lambda: tk(*args), repeats)
+    inside: dict[str, list[np.ndarray]] = {}
+    with _Probe() as probe:
+        for i in range(repeats + 3):
+            probe.times.clear()
+            t0 = _clocks()
+            tk(*args)
+            total = _clocks() - t0
+            if i < 3:  # warm-up
+                continue
+            groups = {g: np.zeros(2) for g in ("projection_bridge", "realization", "dense_check")}
+            for name, t in probe.times.items():
+                groups[PARTS.get(name, "realization")] += t
+                inside.setdefault(name, []).append(1e3 * t)
+            groups["rest"] = total - sum(groups.values())
+            for g, t in groups.items():
+                inside.setdefault(g, []).append(1e3 * t)
+            inside.setdefault("total", []).append(1e3 * total)
+        last = dict(probe.last)
+    medians = {k: np.median(v, axis=0).tolist() for k, v in inside.items()}
+    alone = {}
+    if "ProgressProblem" in last:  # the recorded problem, solved alone
+        p_args, p_kw = last["ProgressProblem"]
+        problem = ProgressProblem(*p_args, **p_kw)
+        alone["ProgressProblem(...)"] = _median_ms(lambda: ProgressProblem(*p_args, **p_kw),
+                                                   repeats)  # fmt: skip
+        alone["ProgressProblem.solve()"] = _median_ms(problem.solve, repeats)
+    if "check_feasibility" in last:
+        c_args, c_kw = last["check_feasibility"]
+        alone["check_feasibility(...)"] = _median_ms(lambda: check_feasibility(*c_args, **c_kw),
+                                                     repeats)  # fmt: skip
+    _, t_o, t_r, _, _ = args
+    return {
+        "method": tk.name,
+        "t_obs": t_o,
+        "t_arrive": t_r,
+        "recorded_ms": rec.realize_ms,
+        "iterations": rec.iterations,
+        "rerun_matches_record": bool(same),
+        "repeats": repeats,
+        "units": "[wall ms, thread CPU ms] medians",
+        "takeover_ms": takeover,
+        "inside_ms": medians,
+        "alone_ms": alone,
+    }
+
+
+# -- aggregation --------------------------------------------------------------------
+def task_balanced(eps: list[dict], key: str, scale: float = 1.0) -> float:
+    """Median over each task's episodes, then the median across tasks (NaNs left out)."""
+    by_task: dict[str, list[float]] = {}
+    for e in eps:
+        by_task.setdefault(e["task"], []).append(e[key] * scale)
+    return episode_first(by_task)
+
+
+def cell_figures(eps: list[dict]) -> dict:
+    chunks = sum(e["chunks"] for e in eps)
+    rejected = sum(e["rejected"] for e in eps)
+    handoffs = sum(e["handoffs"] for e in eps)
+    return {
+        "episodes": len(eps),
+        "success": sum(e["success"] for e in eps),
+        "phase_p50_s": task_balanced(eps, "phase_p50"),
+        "phase_p95_s": task_balanced(eps, "phase_p95"),
+        "skipped_arc_cm": task_balanced(eps, "skipped_arc", 100.0),
+        "repeated_arc_cm": task_balanced(eps, "repeated_arc", 100.0),
+        "chunks": chunks,
+        "rejected": rejected,
+        "rejection_pct": 100.0 * rejected / chunks if chunks else math.nan,
+        "collision_runs": sum(e["collisions"] > 0 for e in eps),
+        "unsafe_publications": sum(e["unsafe_publications"] for e in eps),
+        "handoffs": handoffs,
+        "projected_pct": 100.0 * sum(e["projected"] for e in eps) / handoffs
+        if handoffs
+        else math.nan,
+    }
+
+
+def paired_bootstrap(eps: list[dict], key: str, conditions, seed: int = 0,
+                     scale: float = 1.0) -> dict:  # fmt: skip
+    """Nominal - MPAR of one episode metric over paired episodes, with a 95 % bootstrap CI."""
+    by = {(e["task"], e["seed"], e["condition"], e["method"]): e[key] for e in eps}
+    pairs = [(scale * v, scale * by[(t, sd, c, "mpar")]) for (t, sd, c, m), v in by.items()
+             if m == "nominal_time" and c in conditions and (t, sd, c, "mpar") in by]  # fmt: skip
+    nom, mp = zip(*pairs, strict=True) if pairs else ((), ())
+    d = bootstrap(nom, mp, np.random.default_rng(seed), BOOTSTRAP)
+    return {"pairs": d.n, "mean": d.mean, "ci95": [d.low, d.high]}
+
+
+def _ms_acc(e: dict):
+    return e["realize_ms"], e["accepted"]
+
+
+def _pct(values, q) -> float:
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+def chunk_timing(eps: list[dict], methods, t_lead: float) -> dict:
+    out = {}
+    for m in methods:
+        ms = [t for e in eps if e["method"] == m for t in e["realize_ms"]]
+        pairs = [p for e in eps if e["method"] == m for p in zip(*_ms_acc(e), strict=True)]
+        acc = [t for t, a in pairs if a]
+        row = {"chunks": len(ms), "p50": _pct(ms, 50), "p95": _pct(ms, 95),
+               "max": max(ms) if ms else math.nan, "accepted_p95": _pct(acc, 95)}  # fmt: skip
+        row["p95_over_aim"] = row["p95"] / AIM_MS
+        row["p95_over_t_lead"] = row["p95"] / (1e3 * t_lead)
+        out[m] = row
+    return out
+
+
+def _reason_key(reason: str) -> str:
+    return reason.split(":")[0].strip()
+
+
+def failure_reasons(eps: list[dict], methods) -> dict:
+    out = {}
+    for m in methods:
+        counts: dict[str, int] = {}
+        for e in eps:
+            if e["method"] == m and not e["success"]:
+                k = "mujoco warning" if e["warning"] else _reason_key(e["reason"])
+                counts[k] = counts.get(k, 0) + 1
+        out[m] = dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+    return out
+
+
+def rejection_reasons(eps: list[dict], methods) -> dict:
+    out = {}
+    for m in methods:
+        counts: dict[str, int] = {}
+        for e in eps:
+            if e["method"] == m:
+                for k, n in e["rejection_reasons"].items():
+                    counts[k] = counts.get(k, 0) + n
+        out[m] = counts
+    return out
+
+
+# -- printing -----------------------------------------------------------------------
+def _f(v: float, fmt: str = ".3f") -> str:
+    return format(v, fmt) if isinstance(v, int | float) and math.isfinite(v) else "-"
+
+
+def print_timing(timing: dict, iso: dict | None, t_lead: float) -> None:
+    print(f"\n== Realization time per chunk (one core), ms; aim {AIM_MS:.0f} ms, "
+          f"T_lead {1e3 * t_lead:.0f} ms ==")  # fmt: skip
+    print(f"{'method':<14}{'chunks':>8}{'p50':>9}{'p95':>9}{'max':>9}{'acc p95':>9}"
+          f"{'p95/aim':>9}{'p95/Tlead':>10}")  # fmt: skip
+    for m, r in timing.items():
+        print(f"{m:<14}{r['chunks']:>8}{_f(r['p50'], '.2f'):>9}{_f(r['p95'], '.2f'):>9}"
+              f"{_f(r['max'], '.2f'):>9}{_f(r['accepted_p95'], '.2f'):>9}"
+              f"{_f(r['p95_over_aim'], '.2f'):>9}"
+              f"{_f(r['p95_over_t_lead'], '.2f'):>10}")  # fmt: skip
+    if not iso:
+        return
+    if "error" in iso:
+        print(f"isolated timing: {iso['error']}")
+        return
+    print(f"\n== One recorded {iso['method']} takeover (t_o {iso['t_obs']:.2f} s, t_r "
+          f"{iso['t_arrive']:.2f} s, {iso['iterations']} L-BFGS iterations), median of "
+          f"{iso['repeats']} runs ==")  # fmt: skip
+    print(f"recorded in the episode {iso['recorded_ms']:.2f} ms (wall); the re-run matches the "
+          f"record: {iso['rerun_matches_record']}")  # fmt: skip
+    print(f"{'':<48}{'wall ms':>9}{'CPU ms':>9}{'CPU %':>8}")
+    inside = iso["inside_ms"]
+    total = inside["total"][1]
+
+    def row(label: str, v) -> None:
+        print(f"{label:<48}{v[0]:>9.2f}{v[1]:>9.2f}{100 * v[1] / total:>7.1f}%")
+
+    row("Takeover.__call__", iso["takeover_ms"])
+    row("  instrumented call (parts timed inside)", inside["total"])
+    groups = (
+        ("projection + bridge", "projection_bridge", ("predict_handoff", "align_phase",
+                                                      "search_bridge")),
+        ("realization", "realization", ("ProgressProblem", "solve")),
+        ("dense check", "dense_check", ("check_feasibility", "nearby_scene", "with_clearance")),
+        ("rest (path, trajectory, bookkeeping)", "rest", ()),
+    )  # fmt: skip
+    for label, g, names in groups:
+        row("    " + label, inside.get(g, [math.nan, math.nan]))
+        for n in names:
+            if n in inside:
+                row("      " + n, inside[n])
+    for name, v in iso["alone_ms"].items():
+        row("  alone, same process: " + name, v)
+
+
+def print_cells(cells: dict, methods, conditions) -> None:
+    print("\n== Per method and condition (task-balanced medians; rejection pooled) ==")
+    head = (f"{'cond':<5}{'method':<14}{'succ':>7}{'P50 s':>8}{'P95 s':>8}{'skip cm':>9}"
+            f"{'rep cm':>8}{'rej %':>7}{'coll':>6}{'unsafe':>7}{'handoffs':>9}"
+            f"{'proj %':>8}")  # fmt: skip
+    print(head)
+    for c in conditions:
+        for m in methods:
+            r = cells[m][c]
+            print(f"{c:<5}{m:<14}{r['success']:>3}/{r['episodes']:<3}{_f(r['phase_p50_s']):>8}"
+                  f"{_f(r['phase_p95_s']):>8}{_f(r['skipped_arc_cm'], '.1f'):>9}"
+                  f"{_f(r['repeated_arc_cm'], '.1f'):>8}{_f(r['rejection_pct'], '.1f'):>7}"
+                  f"{r['collision_runs']:>6}{r['unsafe_publications']:>7}{r['handoffs']:>9}"
+                  f"{_f(r['projected_pct'], '.0f'):>8}")  # fmt: skip
+
+
+def print_reductions(red: dict) -> None:
+    print("\n== Reduction of MPAR vs nominal-time per condition, % (nominal - MPAR) / nominal ==")
+    print(f"{'cond':<6}" + "".join(f"{k.rsplit('_', 1)[0]:>16}" for k in REDUCED))
+    for c, row in red.items():
+        print(f"{c:<6}" + "".join(f"{_f(row[k], '.1f'):>16}" for k in REDUCED))
+
+
+def print_table3(table3: dict) -> None:
+    conds = table3["conditions"]
+    tag = "/".join(conds)
+    print(f"\n== Table III layout: nominal-time vs MPAR, task-balanced {tag} ==")
+    print(f"{'Metric':<20}{'Nominal-time':>18}{'MPAR':>18}{'Reduction %':>18}")
+    for name, row in table3["rows"].items():
+        fmt = ".1f" if "cm" in name or "%" in name else ".3f"
+        nom = "/".join(_f(row["nominal_time"][c], fmt) for c in conds)
+        mp = "/".join(_f(row["mpar"][c], fmt) for c in conds)
+        red = "/".join(_f(row["reduction_pct"][c], ".1f") for c in conds)
+        print(f"{name:<20}{nom:>18}{mp:>18}{red:>18}")
+    rp = table3["rejection_pooled"]
+    print(f"{'Rejection [%] pooled':<20}{_f(rp['nominal_time'], '.2f'):>18}"
+          f"{_f(rp['mpar'], '.2f'):>18}{_f(rp['reduction_pct'], '.1f'):>18}")  # fmt: skip
+
+
+def print_table2(table2: dict, methods) -> None:
+    print("\n== Table II layout: successes ==")
+    print(f"{'Task/condition':<20}" + "".join(f"{m:>16}" for m in methods))
+    for group in ("tasks", "conditions"):
+        for name, row in table2[group].items():
+            print(f"{name:<20}" + "".join(f"{row[m]:>16}" for m in methods))
+    print(f"{'all':<20}" + "".join(f"{table2['all'][m]:>16}" for m in methods))
+    cis = [table2["wilson95"][m] for m in methods]
+    print(
+        f"{'all, Wilson 95%':<20}"
+        + "".join(f"{f'[{_f(100 * lo, ".1f")}, {_f(100 * hi, ".1f")}]%':>16}" for lo, hi in cis)
+    )
+
+
+def print_paired(paired: dict) -> None:
+    if not paired:
+        return
+    conds = "+".join(paired["conditions"])
+    print(f"\n== Paired nominal - MPAR episode differences over {conds} "
+          f"(mean, 95% bootstrap CI, {BOOTSTRAP} resamples) ==")  # fmt: skip
+    for name, r in paired["metrics"].items():
+        lo, hi = r["ci95"]
+        print(f"{name:<20} n={r['pairs']:<4} mean {_f(r['mean'])}  CI [{_f(lo)}, {_f(hi)}]")
+
+
+# -- the run ------------------------------------------------------------------------
+def _record(task: str, seed: int, out) -> dict:
+    m = out.metrics
+    return {
+        "task": task,
+        "seed": seed,
+        "method": out.method,
+        "condition": out.condition,
+        "success": bool(out.success),
+        "reason": out.result.reason,
+        "warning": out.warning,
+        "handoffs": m.handoffs,
+        "chunks": m.chunks,
+        "rejected": m.rejected,
+        "phase_p50": m.phase_p50,
+        "phase_p95": m.phase_p95,
+        "skipped_arc": m.skipped_arc,
+        "repeated_arc": m.repeated_arc,
+        "unsafe_publications": m.unsafe_publications,
+        "collisions": m.collisions,
+        "projected": m.projected,
+        "rejection_reasons": dict(m.rejection_reasons),
+        "realize_ms": [c.realize_ms for c in out.chunks],
+        "accepted": [bool(c.accepted) for c in out.chunks],
+        "hold": list(out.hold) if out.hold else None,
+    }
+
+
+def run_grid(args, settings: _CapturingSettings, workdir: Path):
+    """Every (task, seed, condition, method) episode; the capture of the isolated timing."""
+    n_cells = len(args.conditions) * len(args.methods)
+    bar = tqdm(total=len(args.tasks) * args.episodes * n_cells, desc="episodes", unit="ep")
+    eps, skipped, errors = [], [], []
+    timing_cond = "C2" if "C2" in args.conditions else args.conditions[0]
+    timing_method = next((m for m in ("mpar", "nominal_time") if m in args.methods), None)
+    kept = None
+    for task in args.tasks:
+        for seed in range(args.episodes):
+            layout = layout_for_seed(task, seed)
+            try:
+                plan = plan_skill(layout, interaction_goal(layout))
+                why = None if plan.feasible else "plan infeasible"
+            except ValueError as exc:
+                why = f"planning failed: {exc}"
+            if why is not None:
+                skipped.append({"task": task, "seed": seed, "reason": why})
+                tqdm.write(f"skipped {task} seed {seed}: {why}")
+                bar.total -= n_cells
+                bar.refresh()
+                continue
+            scene = build_scene(layout, workdir / f"{task}_{seed}")
+            for cond in args.conditions:
+                for method in args.methods:
+                    settings.captures.clear()
+                    bar.set_postfix_str(f"{task} s{seed} {cond} {method}")
+                    try:
+                        out = oracle_episode(scene, plan, method, cond, settings, seed)
+                    except Exception as exc:  # recorded: one broken episode must not end the run
+                        errors.append({"task": task, "seed": seed, "condition": cond,
+                                       "method": method, "error": repr(exc),
+                                       "traceback": traceback.format_exc()})  # fmt: skip
+                        tqdm.write(f"error {task} seed {seed} {cond} {method}: {exc!r}")
+                        bar.update()
+                        continue
+                    eps.append(_record(task, seed, out))
+                    if kept is None and method == timing_method and cond == timing_cond:
+                        if settings.captures and _representative(settings.captures[0].calls):
+                            kept = settings.captures[0]
+                    bar.update()
+    bar.close()
+    settings.captures.clear()
+    return eps, skipped, errors, kept
+
+
+def summarise(eps: list[dict], methods, conditions, tasks, t_lead: float) -> dict:
+    cells = {
+        m: {c: cell_figures([e for e in eps if e["method"] == m and e["condition"] == c])
+            for c in conditions}
+        for m in methods
+    }  # fmt: skip
+    out: dict = {"cells": cells, "timing": chunk_timing(eps, methods, t_lead)}
+    if {"mpar", "nominal_time"} <= set(methods):
+        out["reduction_pct"] = {
+            c: {k: reduction(cells["nominal_time"][c][k], cells["mpar"][c][k]) for k in REDUCED}
+            for c in conditions
+        }
+    table2 = {"tasks": {}, "conditions": {}, "all": {}}
+    for m in methods:
+        mine = [e for e in eps if e["method"] == m]
+        for t in tasks:
+            sel = [e for e in mine if e["task"] == t]
+            table2["tasks"].setdefault(t, {})[m] = f"{sum(e['success'] for e in sel)}/{len(sel)}"
+        for c in conditions:
+            sel = [e for e in mine if e["condition"] == c]
+            table2["conditions"].setdefault(c, {})[m] = (
+                f"{sum(e['success'] for e in sel)}/{len(sel)}"
+            )
+        table2["all"][m] = f"{sum(e['success'] for e in mine)}/{len(mine)}"
+        w = wilson(sum(e["success"] for e in mine), len(mine))
+        table2.setdefault("wilson95", {})[m] = [w.low, w.high]
+    out["table2"] = table2
+    mech = [c for c in MECHANISM if c in conditions]
+    if {"mpar", "nominal_time"} <= set(methods) and mech:
+        rows = {}
+        for name, key in (("Phase P50 [s]", "phase_p50_s"), ("Phase P95 [s]", "phase_p95_s"),
+                          ("Skipped arc [cm]", "skipped_arc_cm"),
+                          ("Repeated arc [cm]", "repeated_arc_cm"),
+                          ("Rejection [%]", "rejection_pct")):  # fmt: skip
+            nom = {c: cells["nominal_time"][c][key] for c in mech}
+            mp = {c: cells["mpar"][c][key] for c in mech}
+            red = {c: reduction(nom[c], mp[c]) for c in mech}
+            rows[name] = {"nominal_time": nom, "mpar": mp, "reduction_pct": red}
+        pooled = {}
+        for m in ("nominal_time", "mpar"):
+            sel = [e for e in eps if e["method"] == m and e["condition"] in mech]
+            n = sum(e["chunks"] for e in sel)
+            pooled[m] = 100.0 * sum(e["rejected"] for e in sel) / n if n else math.nan
+        pooled["reduction_pct"] = reduction(pooled["nominal_time"], pooled["mpar"])
+        out["table3"] = {"conditions": mech, "rows": rows, "rejection_pooled": pooled}
+        out["paired"] = {
+            "conditions": mech,
+            "metrics": {
+                "phase P50 [s]": paired_bootstrap(eps, "phase_p50", mech),
+                "phase P95 [s]": paired_bootstrap(eps, "phase_p95", mech),
+                "skipped arc [cm]": paired_bootstrap(eps, "skipped_arc", mech, scale=100.0),
+                "repeated arc [cm]": paired_bootstrap(eps, "repeated_arc", mech, scale=100.0),
+            },
+        }
+    out["failure_reasons"] = failure_reasons(eps, methods)
+    out["rejection_reasons"] = rejection_reasons(eps, methods)
+    return out
+
+
+def _clean(x):
+    """JSON-safe: NaN and inf as null, tuples as lists."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.generic):
+        return _clean(x.item())
+    return x
+
+
+def write_json(path: Path, report: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_clean(report), indent=1, allow_nan=False))
+    tmp.replace(path)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=3, help="scenes (seeds 0..N-1) per task")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=CONDITIONS)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--preset", default="default")
+    parser.add_argument("--repeats", type=int, default=30, help="re-runs of the isolated takeover")
+    parser.add_argument("--out", type=Path, default=Path("outputs/bench_mpar.json"))
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()
+    with threadpool_limits(1):
+        blas = [(p["internal_api"], p["num_threads"]) for p in threadpool_info()]
+        base = runtime_settings(load_config([f"preset={args.preset}"]).runtime)
+        settings = _capturing(base)
+        t_lead = base.takeover.t_lead
+        with tempfile.TemporaryDirectory(prefix="bench_mpar_") as tmp:
+            eps, skipped, errors, capture = run_grid(args, settings, Path(tmp))
+        iso = isolated_timing(capture, args.repeats) if capture is not None else None
+    summary = summarise(eps, args.methods, args.conditions, args.tasks, t_lead)
+    wall = time.perf_counter() - t0
+    print(f"preset {args.preset}; tasks {' '.join(args.tasks)}; {args.episodes} scenes per task; "
+          f"{len(eps)} episodes in {wall:.0f} s; BLAS threads {blas}; "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; load average "
+          f"{load0[0]:.2f} -> {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
+    for s in skipped:
+        print(f"skipped scene {s['task']} seed {s['seed']}: {s['reason']}")
+    for e in errors:
+        print(f"episode error {e['task']} seed {e['seed']} {e['condition']} {e['method']}: "
+              f"{e['error']}")  # fmt: skip
+    print_timing(summary["timing"], iso, t_lead)
+    print_cells(summary["cells"], args.methods, args.conditions)
+    if "reduction_pct" in summary:
+        print_reductions(summary["reduction_pct"])
+    if "table3" in summary:
+        print_table3(summary["table3"])
+    print_table2(summary["table2"], args.methods)
+    print_paired(summary.get("paired", {}))
+    print("\n== Failure reasons (result.reason up to its first ':'), per method ==")
+    for m, counts in summary["failure_reasons"].items():
+        print(f"{m:<14}{json.dumps(counts)}")
+    print("\n== Rejection reasons (all conditions), per method ==")
+    for m, counts in summary["rejection_reasons"].items():
+        print(f"{m:<14}{json.dumps(counts)}")
+    report = {
+        "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+        "wall_s": wall,
+        "blas_threads": blas,
+        "load_average": [load0[0], os.getloadavg()[0]],
+        "t_lead_s": t_lead,
+        "aim_ms": AIM_MS,
+        "skipped_scenes": skipped,
+        "errors": errors,
+        "isolated": iso,
+        **summary,
+        "episodes": eps,
+    }
+    write_json(args.out, report)
+    print(f"\nwrote {args.out}")
+    return report
+
+
+if __name__ == "__main__":
+    main()

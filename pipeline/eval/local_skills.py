@@ -1,0 +1,182 @@
+"""Paired local-skill trials under C0-C3 (paper, Sec. VII-C, Table II) as cached shards.
+
+One trial is (task, scene seed, condition, method): the scene is drawn from
+the seed with the scenes stage's randomiser, and the same scenes, seeds and
+latency draws are used for every method and condition (paired trials).  The
+chunk source is the bundle's trained policy (in process, cameras rendered
+per observation) or the expert oracle.  Each trial is a shard
+(:mod:`pipeline.shards`) keyed by its inputs, the bundle's manifest hash
+and the code, run through the executor with its per-task timeout; a trial
+that crashes or times out is recorded as a failure with its reason
+(:func:`collect`), never dropped.  Success is decided by the task predicate
+on simulator state, never by what a component reports.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import write_json
+from pipeline.shards import ShardJob, code_fingerprint, read_marker, run_shards, shard_hash
+
+TRIAL_FILE = "trial.json"
+INDEX_FILE = "index.json"
+EVAL_CODE = ("pipeline/runtime", "pipeline/eval", "pipeline/sim", "pipeline/planning",
+             "pipeline/tasks", "pipeline/scene", "pipeline/robot", "pipeline/policy")  # fmt: skip
+_SCENE_STREAM = 0x51DE  # instruction draws, apart from the scene's own
+# (phrase of the predicate's reason, failure class) for the failure analysis
+FAILURE_KEYS = (
+    ("not grasped", "acquisition_miss"), ("drop", "drop"), ("released", "release"),
+    ("pour", "pour"), ("touches its support", "not_lifted"),
+    ("not commanded", "gripper_not_closed"),
+)  # fmt: skip
+
+
+def trial_key(task: str, seed: int, condition: str, method: str) -> str:
+    return f"{task}/{seed}/{condition}/{method}"
+
+
+def trial_jobs(
+    tasks: Sequence[str], seeds: Sequence[int], conditions: Sequence[str],
+    methods: Sequence[str], root: Path, *, source: str, runtime: Mapping,
+    bundle: str | None, bundle_sha: str | None, timeout: float,
+) -> list[ShardJob]:  # fmt: skip
+    """One shard job per paired trial (module doc), in table order."""
+    if source not in ("policy", "oracle"):
+        raise ValueError(f"eval source must be 'policy' or 'oracle', got {source!r}")
+    if source == "policy" and not bundle:
+        raise ValueError("eval source 'policy' needs the runtime bundle")
+    fingerprint = code_fingerprint(EVAL_CODE)
+    jobs = []
+    for task in tasks:
+        for seed in seeds:
+            for cond in conditions:
+                for method in methods:
+                    inputs = {"task": task, "seed": int(seed), "condition": cond,
+                              "method": method, "source": source, "runtime": dict(runtime),
+                              "bundle": bundle, "bundle_sha": bundle_sha,
+                              "timeout": float(timeout)}  # fmt: skip
+                    digest = shard_hash(inputs, fingerprint, ignore=("bundle",))
+                    key = trial_key(task, seed, cond, method)
+                    jobs.append(ShardJob(str(root), key, digest, inputs, run_trial))
+    return jobs
+
+
+@functools.lru_cache(maxsize=2)
+def _policy(bundle: str, sha: str | None):
+    """The bundle's policy wrapped for inference, loaded once per worker process."""
+    from pipeline.runtime.bundle import load_bundle
+    from pipeline.runtime.inference import PolicyInference
+
+    with load_bundle(bundle) as b:
+        policy, processor = b.load_policy("cpu")
+    return PolicyInference(policy, processor, seed=0)
+
+
+def classify_failure(out) -> str:
+    """The stage a failed trial failed in: collision, warning, rejected, acquisition, ..."""
+    res, m = out.result, out.metrics
+    if out.warning:
+        return "mujoco_warning"
+    if res.collision:
+        return "collision"
+    if m.chunks and m.rejected == m.chunks:
+        return "rejected_handoffs"
+    reason = res.reason.lower()
+    for key, name in FAILURE_KEYS:
+        if key in reason:
+            return name
+    return "timeout"
+
+
+def run_trial(folder: Path, inputs: Mapping) -> dict:
+    """Run one trial into ``folder`` (``trial.json``) and return its summary."""
+    from pipeline.runtime.client import InProcessClient
+    from pipeline.runtime.episode import EpisodeSettings
+    from pipeline.runtime.local import oracle_episode, run_episode
+    from pipeline.runtime.policy_source import PolicySource
+    from pipeline.runtime.run_skill import result_dict
+    from pipeline.runtime.settings import runtime_settings
+    from pipeline.scene.randomiser import layout_for_seed
+    from pipeline.sim.render import MultiViewRenderer
+    from pipeline.sim.synthesis import build_scene
+    from pipeline.tasks.skills import instruction
+
+    task, seed = inputs["task"], int(inputs["seed"])
+    settings = runtime_settings(inputs["runtime"])
+    layout = layout_for_seed(task, seed)
+    text = instruction(layout, np.random.default_rng([seed, _SCENE_STREAM]))
+    method, cond = inputs["method"], inputs["condition"]
+    if inputs["source"] == "oracle":
+        from pipeline.planning.wholebody import plan_skill
+        from pipeline.tasks.goals import interaction_goal
+
+        scene = build_scene(layout, folder)
+        plan = plan_skill(layout, interaction_goal(layout))
+        out = oracle_episode(scene, plan, method, cond, settings, seed, instruction=text)
+    else:
+        inference = _policy(inputs["bundle"], inputs["bundle_sha"])
+        h, w = inference.metadata["image_size"]
+        scene = build_scene(layout, folder, offscreen=(w, h))
+        source = PolicySource(InProcessClient(inference), seed=seed)
+        with MultiViewRenderer(scene.model, w, h, "fast") as renderer:
+            out = run_episode(scene, source, method, cond, settings, seed, instruction=text,
+                              episode=EpisodeSettings(timeout=inputs["timeout"]),
+                              renderer=renderer)  # fmt: skip
+    record = result_dict(out)
+    record.update(task=task, seed=seed, instruction=text,
+                  failure=None if out.success else classify_failure(out))  # fmt: skip
+    record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}
+    write_json(folder / TRIAL_FILE, record)
+    return summary(record)
+
+
+def summary(record: Mapping) -> dict:
+    """The index entry of a trial (no per-chunk records)."""
+    keys = ("task", "seed", "condition", "method", "success", "reason", "failure", "collision")
+    return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
+
+
+def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate"):
+    """Run (or reuse) every trial; crashed or timed-out ones become failure entries.
+
+    Returns (index entries in job order, built, cached).
+    """
+    from pipeline.executor import TaskFailures
+
+    failures: dict[str, str] = {}
+    try:
+        run = run_shards(jobs, root, executor, desc, [INDEX_FILE])
+        markers, built, cached = run.markers, run.built, run.cached
+    except TaskFailures as exc:
+        failures = {f.id: (f.error or "failed").splitlines()[0] for f in exc.failures}
+        markers, built, cached = None, None, None
+    index = []
+    for k, job in enumerate(jobs):
+        if markers is not None:
+            entry = dict(markers[k]["result"])
+        elif job.key in failures:
+            entry = _crashed(job, failures[job.key])
+        else:
+            entry = _read_finished(Path(root) / job.key, job)
+        index.append({"key": job.key, **entry})
+    write_json(Path(root) / INDEX_FILE, {"trials": index})
+    return index, built, cached
+
+
+def _crashed(job: ShardJob, reason: str) -> dict:
+    i = job.inputs
+    return {"task": i["task"], "seed": i["seed"], "condition": i["condition"],
+            "method": i["method"], "success": False, "reason": f"crashed: {reason}",
+            "failure": "crash", "collision": False, "metrics": {}}  # fmt: skip
+
+
+def _read_finished(folder: Path, job: ShardJob) -> dict:
+    marker = read_marker(folder)
+    if marker is None or marker.get("hash") != job.hash:
+        return _crashed(job, "no finished shard")
+    return dict(marker["result"])

@@ -1,0 +1,148 @@
+"""The evaluate stage's report: the paper's tables laid out as in the paper, ours beside theirs.
+
+:func:`write_report` writes ``report.md`` with Table II (local-skill
+success by task and by condition, per method, as counts with Wilson
+intervals), Table III (the C2/C3 mechanism figures of nominal-time and
+MPAR with reductions and paired bootstrap differences), the collision and
+failure analysis, and two plots (``success.png``: success rate by
+condition and method; ``phase_error.png``: the per-episode P50 phase-error
+distributions).  The paper's own figures are quoted from its tables.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import write_text
+from pipeline.eval.tables import MECHANISM
+
+NAMES = {"rtc_direct": "RTC-Direct", "nominal_time": "Nominal-time", "mpar": "MPAR"}
+TASK_NAMES = {"grasp_rect_block": "Grasp Rect", "water_plant": "Watering", "store_block": "Storage"}
+# Table II and III of the paper (RTC-Direct, nominal-time, MPAR)
+PAPER_SUCCESS = {
+    "grasp_rect_block": ("11/40", "14/40", "12/40"), "water_plant": ("24/40", "27/40", "32/40"),
+    "store_block": ("19/40", "30/40", "34/40"), "C0": ("18/30", "21/30", "19/30"),
+    "C1": ("10/30", "17/30", "20/30"), "C2": ("14/30", "17/30", "16/30"),
+    "C3": ("12/30", "16/30", "23/30"),
+}  # fmt: skip
+PAPER_MECHANISM = {  # (nominal C2/C3, MPAR C2/C3)
+    "phase_p50": ("0.510/0.459", "0.310/0.273"), "phase_p95": ("0.830/0.831", "0.444/0.508"),
+    "skipped_arc": ("8.8/8.7", "3.7/3.1"), "repeated_arc": ("12.1/10.3", "7.8/5.2"),
+    "rejection_pct": ("17.42", "12.81"),
+}  # fmt: skip
+
+
+def _f(x: float, digits: int = 3) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _count(p) -> str:
+    return f"{p.successes}/{p.trials}" if p.trials else "-"
+
+
+def success_markdown(table: Mapping, methods: Sequence[str]) -> list[str]:
+    head = " | ".join(NAMES.get(m, m) for m in methods)
+    lines = [f"| Task/condition | {head} | paper ({', '.join(NAMES[m] for m in NAMES)}) |",
+             "|---" * (len(methods) + 2) + "|"]  # fmt: skip
+    for group in ("task", "condition"):
+        lines.append(f"| *{group}-wise* |" + " |" * (len(methods) + 1))
+        for key, row in table[group].items():
+            ours = " | ".join(_count(row[m]) for m in methods)
+            paper = ", ".join(PAPER_SUCCESS.get(key, ("-",) * 3))
+            lines.append(f"| {TASK_NAMES.get(key, key)} | {ours} | {paper} |")
+    overall = " | ".join(str(table["overall"][m]) for m in methods)
+    lines.append(f"| **all** | {overall} | 54/120, 71/120, 78/120 |")
+    return lines
+
+
+def mechanism_markdown(mech: Mapping) -> list[str]:
+    conds = [c for c in mech if c.startswith("C")]
+    lines = ["| Metric | Nominal-time | MPAR | Reduction | paper nominal | paper MPAR |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, label, _ in MECHANISM:
+        vals = [mech[c][name] for c in conds]
+        nom = "/".join(_f(v["nominal_time"], 3) for v in vals)
+        ours = "/".join(_f(v["mpar"], 3) for v in vals)
+        red = "/".join(_f(v["reduction_pct"], 1) + "%" for v in vals)
+        p = PAPER_MECHANISM[name]
+        lines.append(f"| {label} ({'/'.join(conds)}) | {nom} | {ours} | {red} | {p[0]} | {p[1]} |")
+    r = mech["rejection_pct"]
+    p = PAPER_MECHANISM["rejection_pct"]
+    lines.append(f"| Rejection [%] (pooled) | {_f(r['nominal_time'], 2)} | {_f(r['mpar'], 2)} | "
+                 f"{_f(r['reduction_pct'], 1)}% | {p[0]} | {p[1]} |")  # fmt: skip
+    lines += ["", "Paired differences nominal-time - MPAR over C2+C3 episodes "
+              "(mean, 95% bootstrap CI): "
+              + "; ".join(f"{k} {_f(v['mean'])} [{_f(v['low'])}, {_f(v['high'])}] (n={v['n']})"
+                          for k, v in mech["paired"].items())]  # fmt: skip
+    return lines
+
+
+def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    width = 0.8 / max(len(methods), 1)
+    for i, m in enumerate(methods):
+        rates = []
+        for c in conditions:
+            cell = [e for e in entries if e["method"] == m and e["condition"] == c]
+            rates.append(np.mean([bool(e["success"]) for e in cell]) if cell else np.nan)
+        ax.bar(np.arange(len(conditions)) + i * width, rates, width, label=NAMES.get(m, m))
+    ax.set_xticks(np.arange(len(conditions)) + 0.4 - width / 2, conditions)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("success rate")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "success.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    data, labels = [], []
+    for m in ("nominal_time", "mpar"):
+        for c in conditions:
+            v = [e["metrics"].get("phase_p50") for e in entries
+                 if e["method"] == m and e["condition"] == c and e.get("metrics")]  # fmt: skip
+            data.append([x for x in v if x is not None and math.isfinite(x)] or [np.nan])
+            labels.append(f"{NAMES[m]}\n{c}")
+    ax.boxplot(data, tick_labels=labels)
+    ax.set_ylabel("episode P50 phase error [s]")
+    fig.tight_layout()
+    paths.append(out / "phase_error.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def write_report(out: Path, entries, success, mech, failures, collisions, info: Mapping) -> Path:
+    """report.md and its plots under ``out`` (created); returns the report's path."""
+    out.mkdir(parents=True, exist_ok=True)
+    methods, conditions = info["methods"], info["conditions"]
+    pngs = plots(entries, methods, conditions, out)
+    lines = ["# Evaluation report", "",
+             f"Preset `{info.get('preset')}`, chunk source `{info['source']}`, "
+             f"{info['trials_per_cell']} paired trial(s) per task, method and condition "
+             f"({len(entries)} trials).  Success is decided by the task predicates on "
+             "simulator state.", "",
+             "## Local skills under runtime disturbances (Table II)", "",
+             *success_markdown(success, methods), "",
+             "## Mechanism: nominal-time vs MPAR, C2/C3 (Table III)", "",
+             *mechanism_markdown(mech), "",
+             "## Safety and failure analysis", "",
+             "Collision-bearing runs: " + ", ".join(f"{NAMES.get(m, m)} {n}/"
+                                                    f"{sum(e['method'] == m for e in entries)}"
+                                                    for m, n in collisions.items()), "",
+             "| Method | failures by class |", "|---|---|"]  # fmt: skip
+    for m, counts in failures.items():
+        lines.append(
+            f"| {NAMES.get(m, m)} | " + ", ".join(f"{k} {v}" for k, v in counts.items()) + " |"
+        )
+    lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), ""]
+    return write_text(out / "report.md", "\n".join(lines))
