@@ -195,6 +195,36 @@ stages:
       - models/bundle.tar
       - metrics/bundle.json:
           cache: false
+  evaluate:
+    cmd: python -m stages.evaluate
+    deps:
+      - stages/evaluate.py
+      - pipeline/constants.py
+      - pipeline/mj.py
+      - pipeline/data
+      - pipeline/runtime
+      - pipeline/eval
+      - pipeline/sim
+      - pipeline/planning
+      - pipeline/tasks
+      - pipeline/scene
+      - pipeline/robot
+      - pipeline/policy
+      - models/bundle
+    params:
+      - eval.trials_per_cell
+      - eval.conditions
+      - eval.tasks
+      - eval.methods
+      - eval.source
+      - eval.seed_base
+      - eval.timeout
+    outs:
+      - data/eval:
+          persist: true
+      - reports/evaluate
+      - metrics/evaluate.json:
+          cache: false
 metrics:
   - metrics/scenes.json
   - metrics/plan.json
@@ -202,3 +232,4 @@ metrics:
   - metrics/export.json
   - metrics/train.json
   - metrics/bundle.json
+  - metrics/evaluate.json

@@ -121,6 +121,17 @@ eval:
   - C1
   - C2
   - C3
+  tasks:
+  - grasp_rect_block
+  - water_plant
+  - store_block
+  methods:
+  - rtc_direct
+  - nominal_time
+  - mpar
+  source: policy
+  seed_base: 7000
+  timeout: 30.0
 tracking:
   enabled: true
   experiment: uam-pipeline
@@ -138,6 +149,8 @@ paths:
   dataset: data/dataset
   policy: models/policy
   bundle: models/bundle
+  evaluation: data/eval
+  report: reports/evaluate
   metrics: metrics
 demo:
   task: grasp_bottle

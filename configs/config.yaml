@@ -27,6 +27,8 @@ paths:
   dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
   policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
   bundle: models/bundle  # the deployable runtime bundle, and models/bundle.tar (stage bundle)
+  evaluation: data/eval  # closed-loop trials, one shard each, + index.json (stage evaluate)
+  report: reports/evaluate  # report.md with the paper's tables and plots (stage evaluate)
   metrics: metrics
 
 # The foundation demo (scripted grasp + transfer): `make demo`, outside the DAG.

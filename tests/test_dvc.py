@@ -265,15 +265,17 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     assert _changed_after(
         smoke_repo, "params.yaml", "train:\n  steps: 4", "train:\n  steps: 5"
     ) == {"train"}
-    untracked = "trials_per_cell: 1"  # no stage reads eval yet
-    assert _changed_after(smoke_repo, "params.yaml", untracked, "trials_per_cell: 2") == set()
+    trials = "trials_per_cell: 1"  # evaluation only: the trials, not the data or the policy
+    assert _changed_after(smoke_repo, "params.yaml", trials, "trials_per_cell: 2") == {"evaluate"}
     doc = '"""Seeded scene randomiser'
-    edited = '"""Seeded  scene randomiser'
-    assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == data - {
-        "export"
+    edited = '"""Seeded  scene randomiser'  # evaluation scenes are drawn with it too
+    assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == (
+        data - {"export"}
+    ) | {"evaluate"}
+    render = '"""Synchronized offscreen'  # rendering code: never a re-plan (evaluate renders)
+    assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {
+        "render", "evaluate"
     }
-    render = '"""Synchronized offscreen'  # rendering code: render only, never a re-plan
-    assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {"render"}
     assert json.loads(dvc(smoke_repo, "status", "--json")) == {}
 
 
@@ -284,7 +286,7 @@ def test_a_render_change_reruns_render_and_what_follows_and_reuses_scenes_and_pl
     try:
         out = dvc(smoke_repo, "repro")
         ran = {s for s in STAGES if f"Running stage '{s}'" in out}
-        assert ran == {"render", "export", "train", "bundle"}
+        assert ran == {"render", "export", "train", "bundle", "evaluate"}
         info = json.loads((smoke_repo / "data/dataset/meta/info.json").read_text())
         assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
     finally:

@@ -1,8 +1,9 @@
-# Placeholder until the evaluate stage lands: ten paired trials per task,
-# method and condition under C0-C3 (paper, Sec. VII).
-trials_per_cell: 10
-conditions:
-  - C0
-  - C1
-  - C2
-  - C3
+# Closed-loop evaluation (paper, Sec. VII-C; schema: pipeline/config/schema.py EvalConfig):
+# paired local-skill trials of Table II, every method under every condition.
+trials_per_cell: 10  # scenes per task (the paper: 10 paired trials per task, method, condition)
+conditions: [C0, C1, C2, C3]
+tasks: [grasp_rect_block, water_plant, store_block]  # Table II's local skills
+methods: [rtc_direct, nominal_time, mpar]
+source: policy  # the bundle's trained policy; or oracle (the expert's reference)
+seed_base: 7000  # scene seeds seed_base .. seed_base + trials_per_cell - 1 (not training scenes)
+timeout: 40.0  # simulated s per trial

@@ -18,3 +18,4 @@ train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores
   device: cpu
 eval:
   trials_per_cell: 2
+  timeout: 30.0

@@ -17,5 +17,8 @@ train:
   holdout_every: 3  # 2 of the 6 episodes held out
   log_every: 1
   device: cpu
-eval:
+eval:  # one short trial per method on one task, C2, with the (untrained) policy
   trials_per_cell: 1
+  conditions: [C2]
+  tasks: [grasp_rect_block]
+  timeout: 2.0

@@ -43,6 +43,8 @@ class PathsConfig:
     dataset: str
     policy: str
     bundle: str  # the runtime bundle folder; its tar is ``<bundle>.tar``
+    evaluation: str  # the evaluate stage's trial shards and index
+    report: str  # the evaluate stage's report (markdown and plots)
     metrics: str
 
     def metrics_file(self, stage: str) -> str:
@@ -340,10 +342,29 @@ class RuntimeConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """Evaluation protocol (the evaluate stage's issue fills this in)."""
+    """Closed-loop evaluation protocol (paper, Sec. VII-C): paired local-skill trials.
+
+    ``trials_per_cell`` scenes per task (seeds ``seed_base ..``, apart from the
+    training scenes), each run for every method under every condition with the
+    same seed; ``source`` is the bundle's trained ``policy`` or the expert
+    ``oracle``; ``timeout`` is simulated seconds per trial.
+    """
 
     trials_per_cell: int
     conditions: tuple[str, ...]
+    tasks: tuple[str, ...]
+    methods: tuple[str, ...]
+    source: Literal["policy", "oracle"]
+    seed_base: int
+    timeout: float
+
+    def __post_init__(self) -> None:
+        _positive("eval", trials_per_cell=self.trials_per_cell, timeout=self.timeout)
+        _known("eval", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
+        _known("eval", "tasks", self.tasks, C.SKILLS)
+        _known("eval", "methods", self.methods, ("rtc_direct", "nominal_time", "mpar"))
+        if not self.conditions or not self.tasks or not self.methods:
+            raise ConfigError("eval: conditions, tasks and methods must not be empty")
 
 
 @dataclass(frozen=True)

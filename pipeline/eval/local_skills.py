@@ -180,3 +180,61 @@ def _read_finished(folder: Path, job: ShardJob) -> dict:
     if marker is None or marker.get("hash") != job.hash:
         return _crashed(job, "no finished shard")
     return dict(marker["result"])
+
+
+def evaluate_local_skills(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path | None):
+    """The evaluate stage's local-skill part: trials, tables, report; returns (metrics, report).
+
+    ``bundle_dir`` is the verified runtime bundle (its manifest hash keys the trials, its
+    runtime parameters realize the chunks); the oracle source needs none.
+    """
+    from pipeline.config.validate import to_dict
+    from pipeline.eval.report import write_report
+    from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
+    from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+
+    ev = cfg.eval
+    runtime = to_dict(cfg.runtime)
+    sha = None
+    if bundle_dir is not None:
+        import hashlib
+
+        sha = hashlib.sha256((Path(bundle_dir) / MANIFEST_FILE).read_bytes()).hexdigest()
+        runtime = json_runtime(bundle_dir)
+    seeds = [ev.seed_base + i for i in range(ev.trials_per_cell)]
+    jobs = trial_jobs(ev.tasks, seeds, ev.conditions, ev.methods, root, source=ev.source,
+                      runtime=runtime, bundle=str(bundle_dir) if bundle_dir else None,
+                      bundle_sha=sha, timeout=ev.timeout)  # fmt: skip
+    index, built, cached = collect(jobs, root, executor)
+    success = success_table(index, ev.methods, ev.tasks, ev.conditions)
+    mech_conds = tuple(c for c in ("C2", "C3") if c in ev.conditions) or tuple(ev.conditions)
+    both = all(m in ev.methods for m in ("nominal_time", "mpar"))
+    mech = mechanism_table(index, mech_conds) if both else None
+    failures, collisions = failure_counts(index), collision_runs(index, ev.methods)
+    info = {"preset": getattr(cfg, "preset", None), "source": ev.source, "methods": ev.methods,
+            "conditions": ev.conditions, "trials_per_cell": ev.trials_per_cell}  # fmt: skip
+    report = write_report(report_dir, index, success, mech, failures, collisions, info)
+    metrics = {"n_trials": len(index), "n_built": built, "n_cached": cached,
+               "n_crashed": sum(e.get("failure") == "crash" for e in index)}  # fmt: skip
+    for m in ev.methods:
+        metrics[f"success_{m}"] = round(success["overall"][m].rate, 4)
+        metrics[f"collisions_{m}"] = collisions[m]
+        for c in ev.conditions:
+            metrics[f"success_{m}_{c}"] = round(success["condition"][c][m].rate, 4)
+    if mech is not None:
+        for c in mech_conds:
+            for name in ("phase_p50", "phase_p95", "skipped_arc", "repeated_arc"):
+                for m in ("nominal_time", "mpar"):
+                    v = mech[c][name][m]
+                    metrics[f"{name}_{m}_{c}"] = None if v != v else round(v, 4)
+        for m in ("nominal_time", "mpar"):
+            v = mech["rejection_pct"][m]
+            metrics[f"rejection_pct_{m}"] = None if v != v else round(v, 3)
+    return metrics, report
+
+
+def json_runtime(bundle_dir: Path) -> dict:
+    """The runtime parameters the bundle deploys (``runtime.json``)."""
+    import json
+
+    return json.loads((Path(bundle_dir) / "runtime.json").read_text(encoding="utf-8"))

@@ -134,12 +134,14 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
              "## Local skills under runtime disturbances (Table II)", "",
              *success_markdown(success, methods), "",
              "## Mechanism: nominal-time vs MPAR, C2/C3 (Table III)", "",
-             *mechanism_markdown(mech), "",
+             *(mechanism_markdown(mech) if mech else ["Needs both nominal_time and mpar."]), "",
              "## Safety and failure analysis", "",
              "Collision-bearing runs: " + ", ".join(f"{NAMES.get(m, m)} {n}/"
                                                     f"{sum(e['method'] == m for e in entries)}"
                                                     for m, n in collisions.items()), "",
              "| Method | failures by class |", "|---|---|"]  # fmt: skip
+    crashes = sorted({e["reason"] for e in entries if e.get("failure") == "crash"})
+    lines += [f"- crash: {r[:300]}" for r in crashes[:5]]
     for m, counts in failures.items():
         lines.append(
             f"| {NAMES.get(m, m)} | " + ", ".join(f"{k} {v}" for k, v in counts.items()) + " |"

@@ -85,9 +85,19 @@ class RuntimeSettings:
         return Takeover(self.takeover, opt, check, align=name == "mpar")
 
 
+REQUIRED = ("realization", "t_target", "t_lead", "rtc_exec_horizon", "obs_period", "projection",
+            "bridge", "realize", "limits", "latency", "oracle")  # fmt: skip
+
+
 def runtime_settings(node) -> RuntimeSettings:
-    """:class:`RuntimeSettings` of the ``runtime`` group (module doc)."""
+    """:class:`RuntimeSettings` of the ``runtime`` group (module doc).
+
+    Raises ``ValueError`` naming the missing keys (e.g. a bundle built before a key existed).
+    """
     d = _plain(node)
+    missing = [k for k in REQUIRED if k not in d]
+    if missing:
+        raise ValueError(f"runtime parameters lack {missing}: rebuild the bundle with this version")
     pr, br, re_, la, orc = (d[k] for k in ("projection", "bridge", "realize", "latency", "oracle"))
     takeover = TakeoverSettings(
         t_target=float(d["t_target"]),

@@ -1,0 +1,30 @@
+# Fixed mission plan of the store_rect_block family (pipeline/scenegraph/plan.py; paper
+# Sec. VI-A, Eq. (5), and the "fixed LLM-generated task sequences" of Sec. VII-A/C): acquire the
+# rectangular block, release it into the storage box.
+format: uam-mission-plan
+version: 1
+mission: store_rect_block
+instruction: put the rectangular block into the storage box
+steps:
+  - step: navigate
+    target: &block {category: rect_block, relations: [["on", table]]}
+    purpose: grasp_rect_block
+  - step: execute_vla
+    skill: grasp_rect_block
+    target: *block
+    receptacle: null
+    instruction: pick up the rectangular block
+  - step: recover
+    kind: retreat
+    target: *block
+  - step: navigate
+    target: &box {category: storage_box}
+    purpose: store_block
+  - step: execute_vla
+    skill: store_block
+    target: *block
+    receptacle: *box
+    instruction: put the rectangular block into the storage box
+  - step: recover
+    kind: retreat
+    target: *box

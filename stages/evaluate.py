@@ -1,0 +1,61 @@
+"""DVC stage ``evaluate``: the paper's closed-loop experiments in MuJoCo, with a report.
+
+Reads the verified runtime bundle ``<paths.bundle>`` (policy, runtime
+parameters); writes ``<paths.evaluation>/<task>/<seed>/<condition>/<method>/``
+(one shard per paired trial: ``trial.json`` with outcome, metrics, every chunk
+and handoff, the base trajectory) and ``index.json``, and ``<paths.report>/``
+(``report.md`` with Tables II and III laid out as in the paper beside the
+paper's figures, ``success.png``, ``phase_error.png``).  Trials are shards
+cached by their inputs, the bundle's manifest hash and the code, run on the
+executor with its per-task timeout; a crashed trial is a failure with its
+reason.
+
+    python -m stages.evaluate                      # reads params.yaml (what dvc repro runs)
+    python -m stages.evaluate preset=smoke eval.source=oracle
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.eval.local_skills import EVAL_CODE, evaluate_local_skills
+from pipeline.executor import make_executor
+from pipeline.workflow import stage_main
+
+STAGE = "evaluate"
+PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's
+CODE = ("pipeline/constants.py", "pipeline/mj.py", "pipeline/data", *EVAL_CODE)
+
+
+def inputs(cfg) -> list[str]:
+    """Data this stage reads (dvc.yaml deps beyond code)."""
+    return [cfg.paths.bundle]
+
+
+def outputs(cfg) -> list[str]:
+    """Data folders this stage writes (dvc.yaml outs), besides its metrics file."""
+    return [cfg.paths.evaluation, cfg.paths.report]
+
+
+def run(cfg, tracker) -> dict:
+    """Run (or reuse) every paired trial, write the report, return the headline figures."""
+    from pipeline.runtime.bundle import load_bundle
+
+    bundle = Path(cfg.paths.bundle)
+    with load_bundle(bundle):  # verified before any trial trusts it
+        pass
+    with make_executor(cfg.executor) as executor:
+        metrics, report = evaluate_local_skills(
+            cfg, Path(cfg.paths.evaluation), Path(cfg.paths.report), executor, bundle
+        )
+    for path in sorted(report.parent.glob("*")):
+        tracker.log_artifact(path, "report")
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> int:
+    return stage_main(STAGE, PARAMS, run, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
