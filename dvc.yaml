@@ -210,6 +210,7 @@ stages:
       - pipeline/scene
       - pipeline/robot
       - pipeline/policy
+      - pipeline/train
       - models/bundle
     params:
       - eval.trials_per_cell
