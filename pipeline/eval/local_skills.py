@@ -94,7 +94,20 @@ def classify_failure(out) -> str:
 
 
 def run_trial(folder: Path, inputs: Mapping) -> dict:
-    """Run one trial into ``folder`` (``trial.json``) and return its summary."""
+    """Run one trial into ``folder`` (``trial.json``) and return its summary.
+
+    One BLAS and one torch thread per trial: the executor already runs one trial per
+    core, and oversubscribed threads made the realization several times slower.
+    """
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(1)
+    with threadpool_limits(1):
+        return _run_trial(folder, inputs)
+
+
+def _run_trial(folder: Path, inputs: Mapping) -> dict:
     from pipeline.runtime.client import InProcessClient
     from pipeline.runtime.episode import EpisodeSettings
     from pipeline.runtime.local import oracle_episode, run_episode

@@ -116,19 +116,27 @@ class Limits:
 
 
 def _near_obstacles(path, head: CommandState, s_join: float, limits: Limits, within: float):
-    """Whether the head or the path suffix comes within ``within`` m of the required clearance.
+    """The obstacles the head or the path suffix comes within ``within`` m of (clearance).
 
     The collision term is a hinge, zero (with a zero gradient) wherever the clearance
-    exceeds the margin; pricing it only when the reference comes close keeps each
-    evaluation cheap, and the dense check before commitment still tests every sample.
+    exceeds the margin; pricing it only for the obstacles the reference comes close to
+    keeps each evaluation cheap (its cost grows with the obstacle count), and the dense
+    check before commitment still tests every sample against every obstacle.  None when
+    no obstacle is that close.
     """
-    if limits.scene is None or not limits.scene.n_obstacles:
-        return False
+    scene = limits.scene
+    if scene is None or not scene.n_obstacles:
+        return None
     q = path.evaluate(np.linspace(s_join, path.s_end, 24), 0)
     pos = np.concatenate([head.pos[None], q[:, POS]])
     yaw = np.concatenate([[head.yaw], q[:, 3]])
-    clr = limits.spheres.clearance(limits.scene, pos, np.zeros_like(pos), yaw)
-    return bool(clr.min() < limits.clearance.margin + within)
+    per_o = limits.spheres.clearance(scene, pos, np.zeros_like(pos), yaw).min(axis=(0, 1))
+    keep = np.flatnonzero(per_o < limits.clearance.margin + within)
+    if not keep.size:
+        return None
+    n_box = len(scene.boxes)
+    return SceneGeometry([scene.boxes[i] for i in keep if i < n_box],
+                         [scene.planes[i - n_box] for i in keep if i >= n_box])  # fmt: skip
 
 
 class PathTracking(SampledPenalty):
@@ -315,9 +323,10 @@ class ProgressProblem:
         pens: list[SampledPenalty] = [self.tracking]
         pens += base_penalties(limits.base, weights.limits)
         pens += arm_penalties(limits.arm, weights.limits)
-        self.collision_active = _near_obstacles(path, head, s_join, limits, weights.activation)
-        if self.collision_active:
-            pens.append(CollisionPenalty(limits.scene, limits.params, limits.clearance,
+        near = _near_obstacles(path, head, s_join, limits, weights.activation)
+        self.collision_active = near is not None
+        if near is not None:
+            pens.append(CollisionPenalty(near, limits.params, limits.clearance,
                                          weight=weights.collision))  # fmt: skip
         self.problem = Problem(specs, T0, pens, weights.time, weights.n_intervals)
         self.x0 = np.concatenate([self.problem.initial_guess(), np.zeros(m - 1), [self.eta_rho0]])
