@@ -131,7 +131,7 @@ eval:
   - mpar
   source: policy
   seed_base: 7000
-  timeout: 30.0
+  timeout: 25.0
 tracking:
   enabled: true
   experiment: uam-pipeline

@@ -18,4 +18,4 @@ train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores
   device: cpu
 eval:
   trials_per_cell: 2
-  timeout: 30.0
+  timeout: 25.0  # simulated s per trial (the expert needs 8-14 s)
