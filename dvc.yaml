@@ -201,15 +201,15 @@ stages:
       - stages/evaluate.py
       - pipeline/constants.py
       - pipeline/mj.py
-      - pipeline/data
       - pipeline/runtime
-      - pipeline/eval
       - pipeline/sim
       - pipeline/planning
       - pipeline/tasks
       - pipeline/scene
       - pipeline/robot
       - pipeline/policy
+      - pipeline/data
+      - pipeline/eval
       - pipeline/train
       - models/bundle
     params:

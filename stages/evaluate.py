@@ -25,7 +25,7 @@ from pipeline.workflow import stage_main
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's
 # the bundle loader reads pipeline/train's checkpoint layout: a dependency of the stage
-CODE = ("pipeline/constants.py", "pipeline/mj.py", "pipeline/data", *EVAL_CODE, "pipeline/train")
+CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/train")
 
 
 def inputs(cfg) -> list[str]:

@@ -25,8 +25,13 @@ from pipeline.shards import ShardJob, code_fingerprint, read_marker, run_shards,
 
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
-EVAL_CODE = ("pipeline/runtime", "pipeline/eval", "pipeline/sim", "pipeline/planning",
-             "pipeline/tasks", "pipeline/scene", "pipeline/robot", "pipeline/policy")  # fmt: skip
+# The code a trial's result depends on (its shard hash): not the tables and the report,
+# so that rewording the report reuses every trial.
+TRIAL_CODE = ("pipeline/runtime", "pipeline/eval/local_skills.py", "pipeline/sim",
+              "pipeline/planning", "pipeline/tasks", "pipeline/scene", "pipeline/robot",
+              "pipeline/policy", "pipeline/data")  # fmt: skip
+# the stage's code (dvc.yaml deps): the trials' and the whole of pipeline/eval
+EVAL_CODE = (*(c for c in TRIAL_CODE if not c.startswith("pipeline/eval/")), "pipeline/eval")
 _SCENE_STREAM = 0x51DE  # instruction draws, apart from the scene's own
 # (phrase of the predicate's reason, failure class) for the failure analysis
 FAILURE_KEYS = (
@@ -50,7 +55,7 @@ def trial_jobs(
         raise ValueError(f"eval source must be 'policy' or 'oracle', got {source!r}")
     if source == "policy" and not bundle:
         raise ValueError("eval source 'policy' needs the runtime bundle")
-    fingerprint = code_fingerprint(EVAL_CODE)
+    fingerprint = code_fingerprint(TRIAL_CODE)
     jobs = []
     for task in tasks:
         for seed in seeds:

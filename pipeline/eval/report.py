@@ -75,7 +75,7 @@ def mechanism_markdown(mech: Mapping) -> list[str]:
     lines.append(f"| Rejection [%] (pooled) | {_f(r['nominal_time'], 2)} | {_f(r['mpar'], 2)} | "
                  f"{_f(r['reduction_pct'], 1)}% | {p[0]} | {p[1]} |")  # fmt: skip
     lines += ["", "Paired differences nominal-time - MPAR over C2+C3 episodes "
-              "(mean, 95% bootstrap CI): "
+              "(phase in s, arcs in cm; mean, 95% bootstrap CI): "
               + "; ".join(f"{k} {_f(v['mean'])} [{_f(v['low'])}, {_f(v['high'])}] (n={v['n']})"
                           for k, v in mech["paired"].items())]  # fmt: skip
     return lines

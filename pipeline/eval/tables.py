@@ -81,14 +81,15 @@ def mechanism_table(entries: Sequence[Mapping], conditions=("C2", "C3"),
 def _paired(entries, conditions, methods, rng) -> dict:
     """Paired (same task, seed, condition) differences baseline - ours of P50 and P95."""
     base, ours = methods
+    scale = {name: s for name, _, s in MECHANISM}
     by_key = {(e["task"], e["seed"], e["condition"], e["method"]): e for e in entries}
     out = {}
     for name in ("phase_p50", "phase_p95", "skipped_arc", "repeated_arc"):
         a, b = [], []
         for (task, seed, cond, m), e in by_key.items():
             if m == base and cond in conditions and (task, seed, cond, ours) in by_key:
-                a.append(_metric(e, name))
-                b.append(_metric(by_key[(task, seed, cond, ours)], name))
+                a.append(scale[name] * _metric(e, name))
+                b.append(scale[name] * _metric(by_key[(task, seed, cond, ours)], name))
         d = paired_bootstrap(a, b, rng)
         out[name] = {"mean": d.mean, "low": d.low, "high": d.high, "n": d.n}
     return out
