@@ -89,7 +89,7 @@ runtime:
     min_suffix: 0.5
   realize:
     intervals: 4
-    max_iter: 15
+    max_iter: 12
     cross_track: 400.0
     along_track: 40.0
   limits:

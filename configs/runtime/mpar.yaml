@@ -19,7 +19,7 @@ bridge:  # C2 bridge candidates: s_join = s_hat + rate * T_b
   min_suffix: 0.5  # s of path that must remain after the join
 realize:  # progress-parameterised MINCO (eq. 5-6)
   intervals: 4  # M tracking intervals after the join
-  max_iter: 15  # L-BFGS iterations (25 gives the same tracking, +5 ms)
+  max_iter: 12  # L-BFGS iterations (25 gives the same tracking, +6 ms)
   cross_track: 400.0  # J_cont weights (per m^2 s): cross-track above along-track
   along_track: 40.0
 limits:  # J_feas and the dense check before commitment

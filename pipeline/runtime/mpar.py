@@ -66,7 +66,7 @@ class BridgeSettings:
     durations: tuple[float, ...] = (0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.2)
     rates: tuple[float, ...] = (1.0, 0.6)  # progress rates ds/dt at the join, tried in order
     min_suffix: float = 0.5  # s of path that must remain after the join
-    check_dt: float = 0.01
+    check_dt: float = 0.02
 
 
 @dataclass(frozen=True)

@@ -82,7 +82,7 @@ class RealizeWeights:
     activation: float = 0.15  # m: the collision term is priced when the path comes this close
     final_rest: float = 0.6  # s, initial duration of the final interval to rest
     n_intervals: int = 8  # samples per piece of the sampled terms
-    max_iter: int = 15
+    max_iter: int = 12
     rel_tol: float = 1e-4
 
     def __post_init__(self) -> None:

@@ -199,7 +199,7 @@ def test_post_hoc_phase_breaks_ties_on_stationary_stretches_toward_s_nom():
     from pipeline.runtime.path import WholeBodyPath
 
     k = 10
-    still = np.zeros((k, 3)) + [1.0, 2.0, 1.2]  # the path stands still (e.g. a gripper close)
+    still = np.tile(np.array([1.0, 2.0, 1.2]), (k, 1))  # the path stands still (gripper close)
     path = WholeBodyPath(still, np.zeros(k), np.zeros((k, 3)), np.zeros(k), t_obs=0.0)
     x = HandoffState(still[0], Z3, 0.0, 0.0, Z3, Z3)
     assert M.post_hoc_phase(path, x, DEFAULT_SCALES, prefer=1.3) == pytest.approx(1.3, abs=0.01)
