@@ -274,7 +274,8 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     ) | {"evaluate"}
     render = '"""Synchronized offscreen'  # rendering code: never a re-plan (evaluate renders)
     assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {
-        "render", "evaluate"
+        "render",
+        "evaluate",
     }
     assert json.loads(dvc(smoke_repo, "status", "--json")) == {}
 
