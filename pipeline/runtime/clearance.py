@@ -40,6 +40,13 @@ class BodySpheres:
         return scene.signed_distance(centres) - self.radii[:, None]
 
 
+def obstacle_subset(scene: SceneGeometry, keep) -> SceneGeometry:
+    """The obstacles of ``scene`` at column indices ``keep`` (boxes first, then planes)."""
+    n_box = len(scene.boxes)
+    return SceneGeometry([scene.boxes[i] for i in keep if i < n_box],
+                         [scene.planes[i - n_box] for i in keep if i >= n_box])  # fmt: skip
+
+
 def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: float):
     """(times, per-sample minimum clearance, per-obstacle minimum) along a trajectory."""
     total = base.total_duration
@@ -62,9 +69,7 @@ def with_clearance(report: FeasibilityReport, spheres: BodySpheres, scene: Scene
     t, per_t, per_o = sample_clearance(spheres, scene, base, yaw, 0.1)
     near = np.flatnonzero(per_o < margin + cull)
     if near.size:
-        n_box = len(scene.boxes)
-        scene = SceneGeometry([scene.boxes[i] for i in near if i < n_box],
-                              [scene.planes[i - n_box] for i in near if i >= n_box])  # fmt: skip
+        scene = obstacle_subset(scene, near)
         t, per_t, per_o = sample_clearance(spheres, scene, base, yaw, report.dt)
     k = int(np.argmin(per_t))
     check = LimitCheck("clearance", float(margin), float(per_t[k]), float(margin - per_t[k]),

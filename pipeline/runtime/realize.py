@@ -57,6 +57,7 @@ from pipeline.planning.sampling import trapezoid
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.planning.timemap import duration_to_tau, tau_map
 from pipeline.robot.params import UAMParams
+from pipeline.runtime.clearance import BodySpheres, obstacle_subset
 from pipeline.runtime.path import ARM, POS, YAW, WholeBodyPath
 from pipeline.runtime.trajectory import CommandState
 
@@ -110,8 +111,6 @@ class Limits:
     @functools.cached_property
     def spheres(self):
         """The :class:`~pipeline.runtime.clearance.BodySpheres` of ``params``."""
-        from pipeline.runtime.clearance import BodySpheres
-
         return BodySpheres(self.params)
 
 
@@ -134,9 +133,7 @@ def _near_obstacles(path, head: CommandState, s_join: float, limits: Limits, wit
     keep = np.flatnonzero(per_o < limits.clearance.margin + within)
     if not keep.size:
         return None
-    n_box = len(scene.boxes)
-    return SceneGeometry([scene.boxes[i] for i in keep if i < n_box],
-                         [scene.planes[i - n_box] for i in keep if i >= n_box])  # fmt: skip
+    return obstacle_subset(scene, keep)
 
 
 class PathTracking(SampledPenalty):
