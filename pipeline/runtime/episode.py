@@ -112,14 +112,21 @@ class AsyncEpisode:
                  instruction: str = "", skill: str | None = None,
                  settings: EpisodeSettings = EpisodeSettings(),
                  scales: DisagreementScales = DEFAULT_SCALES,
-                 params: UAMParams = DEFAULT_PARAMS, renderer=None) -> None:  # fmt: skip
+                 params: UAMParams = DEFAULT_PARAMS, renderer=None, runner=None,
+                 layout=None) -> None:  # fmt: skip
+        """``runner``: go on with an existing episode runner (a mission's, from its current
+        time and state, its predicate and collision monitor as set); ``layout``: the view
+        the episode's target and held object come from (default ``scene.layout``)."""
         self.scene, self.source, self.takeover, self.latency = scene, source, takeover, latency
         if getattr(source, "needs_images", False) and renderer is None:
             raise ValueError(f"{type(source).__name__} needs camera images: pass a renderer")
         self.renderer = renderer
         self.instruction, self.settings, self.scales = instruction, settings, scales
-        self.runner = scene_runner(scene, params, skill=skill, record_every=settings.record_every)
-        layout = scene.layout
+        if runner is None:
+            runner = scene_runner(scene, params, skill=skill, record_every=settings.record_every)
+        self.runner = runner
+        self.t0 = runner.t
+        layout = scene.layout if layout is None else layout
         grasped = layout.held_id or layout.target_id  # what the gripper holds when closed
         self.target_mass = layout.asset(grasped).mass if grasped else 0.0
         self.stream = CommandStream(_hold_of(self.runner, layout.held_id is not None))
@@ -128,6 +135,8 @@ class AsyncEpisode:
         self.arcs: list[tuple[float, float]] = []
         self._held_ref = None
         self._grip_closed = layout.held_id is not None  # scene_runner set its payload
+        if self._grip_closed:
+            runner.controller.payload_mass = self.target_mass
 
     # -- events on the simulated clock ---------------------------------------------
     def _measured(self) -> MeasuredState:
@@ -195,7 +204,7 @@ class AsyncEpisode:
 
     def run(self) -> AsyncEpisodeResult:
         r, st = self.runner, self.settings
-        self._observe(0.0)
+        self._observe(r.t)
         warning = None
         n = round(st.timeout / r.clock.dt)
         base_t, base_p = [], []
@@ -215,6 +224,7 @@ class AsyncEpisode:
                     break
         except MuJoCoWarning as exc:
             warning = str(exc)
+        r.clock.clear()  # its pending observations and arrivals end with it
         result = r.result()
         metrics = episode_metrics(self.handoffs, self.chunks, self.arcs)
         metrics.collisions = int(result.collision)

@@ -51,7 +51,9 @@ class LatencySettings:
 class LatencyModel:
     """The latency of each chunk and the hold window of one episode under one condition."""
 
-    def __init__(self, condition: str, settings: LatencySettings, rng: np.random.Generator):
+    def __init__(self, condition: str, settings: LatencySettings, rng: np.random.Generator,
+                 t0: float = 0.0) -> None:  # fmt: skip
+        """``t0``: the episode's start on the simulated clock (the hold window is after it)."""
         if condition not in CONDITIONS:
             raise ValueError(
                 f"unknown latency condition {condition!r}; expected one of {CONDITIONS}"
@@ -59,7 +61,7 @@ class LatencyModel:
         self.condition, self.settings, self.rng = condition, settings, rng
         self.extra = EXTRA_LATENCY[condition]
         lo, hi = settings.hold_window
-        start = float(rng.uniform(lo, hi))
+        start = float(t0) + float(rng.uniform(lo, hi))
         self.hold = (start, start + settings.hold) if condition == "C3" else None
 
     def native(self, measured_s: float | None = None) -> float:

@@ -96,7 +96,7 @@ class OracleSource:
 
     def __init__(self, plan, *, noise: OracleNoise = OracleNoise(), rng=None,
                  scales: DisagreementScales = DEFAULT_SCALES, search: float = 1.0,
-                 grid: float = 0.01) -> None:  # fmt: skip
+                 grid: float = 0.01, t0: float = 0.0) -> None:  # fmt: skip
         if rng is None and (noise.pos or noise.yaw or noise.joint):
             raise ValueError("OracleSource: noise needs an explicit numpy Generator (rng)")
         self.plan, self.noise, self.rng, self.search = plan, noise, rng, float(search)
@@ -106,7 +106,7 @@ class OracleSource:
         self._mot = np.concatenate([tab["vel"], tab["yaw_rate"][:, None], tab["theta_dot"]], 1)
         self._w_cfg, self._w_mot = scales.weights()
         self.tau = 0.0
-        self._t_last = 0.0
+        self._t_last = float(t0)  # the episode's start on the simulated clock
 
     def progress(self, t_obs: float, state: WholeBodyState) -> float:
         """The plan time whose reference best matches ``state`` (monotone, windowed)."""

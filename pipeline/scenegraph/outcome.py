@@ -1,0 +1,118 @@
+"""What a mission run leaves behind: per-stage records and the mission outcome (Table IV).
+
+Stages, as the paper's Table IV counts them:
+
+* ``grounding``: one record per distinct target reference of the plan (the
+  object, each receptacle): resolved to the one right instance?
+* ``transfer``: one per Navigate entered: planned (route, corridor MINCO) and
+  flown without collision?
+* ``handoff``: one per completed transfer: the measured state settled inside
+  the interaction region's tolerances?
+* ``local``: one per ExecuteVLA entered: the skill's success predicate,
+  evaluated on the simulator state?
+* ``recover``: one per Recover entered (not in Table IV).
+
+The mission succeeds only when every milestone's predicate held in order,
+with no collision, no payload loss, no warning and no terminated step;
+:attr:`MissionResult.failure` is the first failed stage and its reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+STAGES = ("grounding", "transfer", "handoff", "local", "recover")
+ABLATIONS = (None, "-G", "-R", "-H")
+
+
+def check_ablation(ablation: str | None) -> str | None:
+    if ablation not in ABLATIONS:
+        raise ValueError(f"unknown ablation {ablation!r} (known: -G, -R, -H or none)")
+    return ablation
+
+
+@dataclass
+class StageRecord:
+    """One entered stage: the plan step it belongs to, whether it succeeded and why."""
+
+    stage: str
+    step: int  # plan step index (-1: the audit before motion)
+    ok: bool
+    reason: str
+    t_start: float = 0.0
+    t_end: float = 0.0
+    details: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.stage not in STAGES:
+            raise ValueError(f"StageRecord.stage must be one of {STAGES}, got {self.stage!r}")
+
+
+@dataclass
+class MissionResult:
+    """A mission run's outcome, stage records and the geometry its plot needs."""
+
+    mission: str | None
+    seed: int
+    ablation: str | None
+    instruction: str
+    plan: dict | None
+    records: list[StageRecord] = field(default_factory=list)
+    milestones: list[bool] = field(default_factory=list)  # per ExecuteVLA, the predicate held
+    expected_milestones: int = 0
+    collision: bool = False
+    nav_collision: bool = False  # a collision during a transfer or recovery
+    payload_loss: bool = False
+    warning: str | None = None
+    terminated: str | None = None  # why the FSM stopped early (None: ran to the end)
+    duration: float = 0.0  # s of simulated time
+    path: dict = field(default_factory=lambda: {"t": [], "pos": []})
+    routes: list[dict] = field(default_factory=list)  # per Navigate: points, cells, handoff, region
+    wall_s: float = 0.0
+
+    def stage(self, name: str) -> list[StageRecord]:
+        return [r for r in self.records if r.stage == name]
+
+    def counts(self) -> dict[str, tuple[int, int]]:
+        """Stage -> (successes, entries)."""
+        return {s: (sum(r.ok for r in self.stage(s)), len(self.stage(s))) for s in STAGES}
+
+    @property
+    def interface_success(self) -> bool:
+        """Every reference grounded, every transfer flown and every handoff verified."""
+        want = self.expected_milestones
+        ok = [all(r.ok for r in self.stage(s)) for s in ("grounding", "transfer", "handoff")]
+        return all(ok) and len(self.stage("handoff")) == want and not self.collision
+
+    @property
+    def success(self) -> bool:
+        return (
+            self.expected_milestones > 0
+            and len(self.milestones) == self.expected_milestones
+            and all(self.milestones)
+            and not (self.collision or self.payload_loss or self.warning or self.terminated)
+        )
+
+    @property
+    def failure(self) -> tuple[str, str] | None:
+        """(stage, reason) of the first failure, None for a success."""
+        if self.success:
+            return None
+        for r in self.records:
+            if not r.ok:
+                return r.stage, r.reason
+        if self.payload_loss:
+            return "transfer", "payload loss"
+        return "mission", self.terminated or self.warning or "a milestone was not observed"
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["path"] = {"t": [float(t) for t in self.path["t"]],
+                     "pos": np.round(np.asarray(self.path["pos"], float), 4).tolist()}  # fmt: skip
+        d["success"] = self.success
+        d["interface_success"] = self.interface_success
+        d["counts"] = {k: list(v) for k, v in self.counts().items()}
+        d["failure"] = list(self.failure) if self.failure else None
+        return d
