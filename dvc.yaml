@@ -138,6 +138,25 @@ stages:
       - models/policy
       - metrics/train.json:
           cache: false
+  missions:
+    cmd: python -m stages.missions
+    deps:
+      - stages/missions.py
+      - pipeline/constants.py
+      - pipeline/mj.py
+      - pipeline/scene
+      - pipeline/tasks
+      - pipeline/planning
+      - pipeline/robot
+      - pipeline/scenegraph
+    params:
+      - mission.families
+      - mission.seeds_per_family
+      - mission.seed_base
+    outs:
+      - data/missions
+      - metrics/missions.json:
+          cache: false
   bundle:
     cmd: python -m stages.bundle
     deps:
@@ -153,6 +172,7 @@ stages:
       - pipeline/runtime/bundle_tar.py
       - models/policy/final
       - data/dataset/meta/stats.json
+      - data/missions
     params:
       - robot.name
       - runtime.realization
@@ -232,5 +252,6 @@ metrics:
   - metrics/render.json
   - metrics/export.json
   - metrics/train.json
+  - metrics/missions.json
   - metrics/bundle.json
   - metrics/evaluate.json

@@ -114,6 +114,15 @@ runtime:
     noise_pos: 0.0
     noise_yaw: 0.0
     noise_joint: 0.0
+mission:
+  families:
+  - water_plant
+  - water_then_discard
+  - discard_empty_bottle
+  - store_rect_block
+  - store_fan_block
+  seeds_per_family: 2
+  seed_base: 9000
 eval:
   trials_per_cell: 2
   conditions:
@@ -149,6 +158,7 @@ paths:
   dataset: data/dataset
   policy: models/policy
   bundle: models/bundle
+  missions: data/missions
   evaluation: data/eval
   report: reports/evaluate
   metrics: metrics

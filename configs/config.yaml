@@ -13,6 +13,7 @@ defaults:
   - policy: pi05
   - train: lora
   - runtime: mpar
+  - mission: cross_site
   - eval: local_skills
   - tracking: mlflow
   - executor: process
@@ -27,6 +28,7 @@ paths:
   dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
   policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
   bundle: models/bundle  # the deployable runtime bundle, and models/bundle.tar (stage bundle)
+  missions: data/missions  # cross-site mission scenes (USD) and their scene graphs (stage missions)
   evaluation: data/eval  # closed-loop trials, one shard each, + index.json (stage evaluate)
   report: reports/evaluate  # report.md with the paper's tables and plots (stage evaluate)
   metrics: metrics

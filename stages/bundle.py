@@ -1,7 +1,9 @@
 """DVC stage ``bundle``: the deployable runtime bundle of the trained policy.
 
-Reads ``<paths.policy>/final/`` (the checkpoint the train stage keeps) and the
-dataset's ``meta/stats.json``; writes ``<paths.bundle>/`` (policy + processor,
+Reads ``<paths.policy>/final/`` (the checkpoint the train stage keeps), the
+dataset's ``meta/stats.json`` and the mission scenes' Scene Graphs
+(``<paths.missions>/index.json`` names them; the bundle carries them under
+``scene_graphs/``); writes ``<paths.bundle>/`` (policy + processor,
 stats, the UAM's MJCF and parameters, the ``runtime`` group as JSON, a manifest
 with versions and the sha256 of every file; :mod:`pipeline.runtime.bundle`) and
 its deterministic tar ``<paths.bundle>.tar``, then loads the tar back as the
@@ -22,7 +24,7 @@ from pathlib import Path
 from pipeline.config import config_hash, to_dict
 from pipeline.data.stats import STATS_PATH
 from pipeline.robot.params import DEFAULT_PARAMS
-from pipeline.runtime.bundle import build_bundle, load_bundle, write_tar
+from pipeline.runtime.bundle import build_bundle, indexed_scene_graphs, load_bundle, write_tar
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
 from pipeline.train.stage import FINAL_DIR
 from pipeline.workflow import stage_main
@@ -45,7 +47,8 @@ ROBOTS = {"uam": DEFAULT_PARAMS}  # robot.name -> its parameters
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [f"{cfg.paths.policy}/{FINAL_DIR}", f"{cfg.paths.dataset}/{STATS_PATH.as_posix()}"]
+    return [f"{cfg.paths.policy}/{FINAL_DIR}", f"{cfg.paths.dataset}/{STATS_PATH.as_posix()}",
+            cfg.paths.missions]  # fmt: skip
 
 
 def outputs(cfg) -> list[str]:
@@ -55,12 +58,13 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Build, pack and verify the bundle; return its figures."""
-    policy, stats = inputs(cfg)
+    policy, stats, missions = inputs(cfg)
+    graphs = indexed_scene_graphs(missions)
     out, tar = (Path(p) for p in outputs(cfg))
     info = {"config_hash": config_hash(cfg), "preset": cfg.preset}
     manifest = build_bundle(
         out, policy_dir=policy, stats_path=stats, runtime=to_dict(cfg.runtime),
-        params=ROBOTS[cfg.robot.name], extra_info=info,
+        params=ROBOTS[cfg.robot.name], scene_graphs=graphs, extra_info=info,
     )  # fmt: skip
     write_tar(out, tar)
     t0 = time.perf_counter()
@@ -71,6 +75,7 @@ def run(cfg, tracker) -> dict:
     tracker.log_artifact(out / MANIFEST_FILE)
     return {
         "n_files": len(manifest.files),
+        "n_scene_graphs": len(graphs),
         "bytes": manifest.n_bytes,
         "tar_bytes": tar.stat().st_size,
         "verify_seconds": round(verify_s, 3),

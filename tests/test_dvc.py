@@ -271,7 +271,9 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     edited = '"""Seeded  scene randomiser'  # evaluation scenes are drawn with it too
     assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == (
         data - {"export"}
-    ) | {"evaluate"}
+    ) | {"missions", "evaluate"}
+    seeds = "seeds_per_family: 1"  # mission scenes: their graphs go into the bundle
+    assert _changed_after(smoke_repo, "params.yaml", seeds, "seeds_per_family: 2") == {"missions"}
     render = '"""Synchronized offscreen'  # rendering code: never a re-plan (evaluate renders)
     assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {
         "render",

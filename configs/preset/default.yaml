@@ -16,6 +16,8 @@ train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores
   warmup_steps: 50
   log_every: 20
   device: cpu
+mission:
+  seeds_per_family: 2
 eval:
   trials_per_cell: 2
   timeout: 25.0  # simulated s per trial (the expert needs 8-14 s)

@@ -17,6 +17,9 @@ train:
   holdout_every: 3  # 2 of the 6 episodes held out
   log_every: 1
   device: cpu
+mission:  # one mission scene
+  families: [water_plant]
+  seeds_per_family: 1
 eval:  # one short trial per method on one task, C2, with the (untrained) policy
   trials_per_cell: 1
   conditions: [C2]

@@ -43,6 +43,7 @@ class PathsConfig:
     dataset: str
     policy: str
     bundle: str  # the runtime bundle folder; its tar is ``<bundle>.tar``
+    missions: str  # the missions stage's cross-site scenes and their scene graphs
     evaluation: str  # the evaluate stage's trial shards and index
     report: str  # the evaluate stage's report (markdown and plots)
     metrics: str
@@ -368,6 +369,27 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class MissionConfig:
+    """Cross-site mission scenes (paper, Sec. VII-A): ``seeds_per_family`` per family.
+
+    Seeds are the first ``seeds_per_family`` from ``seed_base`` whose mission
+    layout joins (:func:`pipeline.scenegraph.mission_scene.mission_seeds`).
+    """
+
+    families: tuple[str, ...]
+    seeds_per_family: int
+    seed_base: int
+
+    def __post_init__(self) -> None:
+        _positive("mission", seeds_per_family=self.seeds_per_family)
+        _known("mission", "families", self.families, C.MISSIONS)
+        if not self.families or len(set(self.families)) != len(self.families):
+            raise ConfigError("mission.families must be a non-empty list without repeats")
+        if self.seed_base < 0:
+            raise ConfigError(f"mission.seed_base must be >= 0, got {self.seed_base}")
+
+
+@dataclass(frozen=True)
 class TrackingConfig:
     """MLflow: experiment name, sqlite database and artifact folder under the repository root."""
 
@@ -418,6 +440,7 @@ class Config:
     policy: PolicyConfig
     train: TrainConfig
     runtime: RuntimeConfig
+    mission: MissionConfig
     eval: EvalConfig
     tracking: TrackingConfig
     executor: ExecutorConfig

@@ -148,6 +148,17 @@ def _copy_policy(src: Path, dst: Path) -> None:
     shutil.copytree(src, dst, ignore=ignore, copy_function=shutil.copyfile)
 
 
+def indexed_scene_graphs(folder: str | Path, key: str = "missions") -> list[Path]:
+    """The graph files an ``index.json`` in ``folder`` names (``{key: [{"graph": rel}, ...]}``,
+    the missions stage's index); ``BundleError`` naming a missing or malformed index."""
+    path = Path(folder) / "index.json"
+    data = _read_json(path, "scene graph index")
+    try:
+        return [Path(folder) / e["graph"] for e in data[key]]
+    except (KeyError, TypeError) as exc:
+        raise BundleError(f"{path}: not a scene graph index (no {key}[*].graph: {exc})") from exc
+
+
 def _copy_scene_graphs(paths: Sequence[str | Path], root: Path) -> list[str]:
     out = []
     for path in map(Path, paths):

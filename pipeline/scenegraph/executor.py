@@ -61,8 +61,13 @@ from pipeline.scenegraph.outcome import MissionResult, StageRecord, check_ablati
 from pipeline.scenegraph.plan import ExecuteVLA, MissionPlan, Navigate, Recover
 from pipeline.scenegraph.regions import graph_layout, interaction_candidates
 from pipeline.scenegraph.resolver import GroundingError, category_matches, resolve_unique
-from pipeline.scenegraph.routing import RouteSettings, RoutingError, plan_transfer, route
-from pipeline.scenegraph.routing import straight_route
+from pipeline.scenegraph.routing import (
+    RouteSettings,
+    RoutingError,
+    plan_transfer,
+    route,
+    straight_route,
+)
 from pipeline.scenegraph.transfer import (
     FlightLog,
     HandoffTolerance,
@@ -71,6 +76,7 @@ from pipeline.scenegraph.transfer import (
     collided,
     fly,
     verify_handoff,
+    yaw_window,
 )
 from pipeline.sim.runner import EpisodeRunner
 from pipeline.tasks.contacts import StepInfoExtractor
@@ -92,10 +98,10 @@ class ExecutorSettings:
     ablation: str | None = None  # None (full), "-G", "-R", "-H"
     method: str = "mpar"
     condition: str = "C0"
-    tolerance: HandoffTolerance = HandoffTolerance()
+    tolerance: HandoffTolerance = field(default_factory=HandoffTolerance)
     transfer_v_max: float = 1.0  # m/s
     transfer_a_max: float = 1.5  # m/s^2
-    route: RouteSettings = RouteSettings()
+    route: RouteSettings = field(default_factory=RouteSettings)
     continue_after_failure: bool = True
     payload_radius: float = 0.2  # m, a held object farther from the tool point is lost
     record_every: int = 25  # physics steps between recorded states
@@ -180,8 +186,8 @@ class MissionExecutor:
         """Execute ``plan``; ``expected``: category -> the instance the mission means."""
         wall = time.perf_counter()
         n_exec = len(plan.executions)
-        res = MissionResult(plan.mission, int(seed), self.settings.ablation,
-                            plan.instruction or "", plan.to_json(), expected_milestones=n_exec)  # fmt: skip
+        res = MissionResult(plan.mission, int(seed), self.settings.ablation, plan.instruction or "",
+                            plan.to_json(), expected_milestones=n_exec)  # fmt: skip
         run = _Run(self._runner(), res)
         run.log.add(0.0, run.runner.state().pos)
         if self._audit(plan, run, seed, expected):
@@ -205,12 +211,12 @@ class MissionExecutor:
                 node = self._ground(q, rng)
             except GroundingError as exc:
                 run.record("grounding", -1, False, f"{q.describe()}: {exc}", 0.0,
-                           query=q.describe(), reason=exc.reason)  # fmt: skip
+                           query=q.describe(), kind=exc.reason)  # fmt: skip
                 ok_all = False
                 continue
             want = (expected or {}).get(node.category)
             ok = want is None or want == node.id
-            why = "the one right instance" if ok else f"resolved {node.id}, the mission means {want}"
+            why = "the one right instance" if ok else f"{node.id}; the mission means {want}"
             run.record("grounding", -1, ok, why, 0.0, query=q.describe(), node=node.id)
             run.binding[q] = node.id
             ok_all &= ok
@@ -285,8 +291,9 @@ class MissionExecutor:
                        kind="infeasible")  # fmt: skip
             run.result.terminated = f"step {i} ({step.purpose}): infeasible transfer"
             return False
+        window = yaw_window(tr.trajectory, start.box, r.handoff.attachment.box)
         ref = TransferReference(tr.trajectory, run.runner.t, _pose(here), r.handoff.pose,
-                                self._grip(run))  # fmt: skip
+                                self._grip(run), yaw_window=window)  # fmt: skip
         flown = fly(run.runner, ref, ref.t_end, run.log, stop=self._lost(run))
         details = {"duration": ref.duration, "length": float(r.length), "route": r.kind}
         if not flown or run.result.payload_loss:
@@ -397,4 +404,3 @@ class MissionExecutor:
             return False
         run.record("recover", i, True, step.kind, t0, kind=step.kind)
         return True
-

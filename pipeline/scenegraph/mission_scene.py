@@ -119,7 +119,8 @@ def receptacle_ids(layout: SceneLayout) -> dict[str, str]:
     for a in layout.assets:
         if a.category in RECEPTACLE_SKILL:
             if a.category in out:
-                raise SceneError(f"layout has two {a.category}s: {out[a.category]}, {a.instance_id}")
+                twice = f"{out[a.category]}, {a.instance_id}"
+                raise SceneError(f"layout has two {a.category}s: {twice}")
             out[a.category] = a.instance_id
     return out
 

@@ -9,6 +9,9 @@ Algorithm 1's ExecuteTransfer and VerifyHandoff (paper, Sec. VI-C):
   joints are certified only in its approach box), each segment long enough for
   the yaw-rate and joint-rate caps.  A transfer shorter than a blend hovers at
   the handoff until it is done.
+  The yaw may be confined to a window (the executor's: after the base has left
+  the start's approach box, before it enters the handoff's, where the
+  whole body is certified only at the frozen yaw: :func:`yaw_window`).
 * :class:`PoseMove`: a rest-to-rest minimum-jerk move of the whole body (the
   Recover steps).
 * :func:`fly`: step an :class:`~pipeline.sim.runner.EpisodeRunner` along a
@@ -60,6 +63,8 @@ class TransferReference:
     grip: float
     yaw_rate: float = 0.8  # rad/s peak of the yaw blend
     joint_rate: float = 0.8  # rad/s peak of the arm blend
+    yaw_window: tuple[float, float] | None = None  # when the yaw may turn (default: all)
+    yaw_from: float = field(init=False)
     yaw_time: float = field(init=False)
     arm_time: float = field(init=False)
     arm_from: float = field(init=False)
@@ -69,13 +74,17 @@ class TransferReference:
         end = RestPose(self.end.pos, wrap_to(self.end.yaw, self.start.yaw), self.end.theta)
         object.__setattr__(self, "end", end)
         t_base = float(self.base.total_duration)
-        yaw_t = max(t_base, blend_time(end.yaw - self.start.yaw, self.yaw_rate))
+        lo, hi = self.yaw_window if self.yaw_window is not None else (0.0, t_base)
+        if not 0.0 <= lo <= hi:
+            raise ValueError(f"TransferReference.yaw_window must be 0 <= lo <= hi, got {lo}, {hi}")
+        yaw_t = max(hi - lo, blend_time(end.yaw - self.start.yaw, self.yaw_rate))
+        object.__setattr__(self, "yaw_from", float(lo))
         dq = float(np.max(np.abs(end.theta - self.start.theta)))
         arm_t = blend_time(dq, self.joint_rate)
         object.__setattr__(self, "yaw_time", yaw_t)
         object.__setattr__(self, "arm_time", arm_t)
         object.__setattr__(self, "arm_from", max(0.0, t_base - arm_t))
-        object.__setattr__(self, "duration", max(yaw_t, self.arm_from + arm_t))
+        object.__setattr__(self, "duration", max(lo + yaw_t, self.arm_from + arm_t))
 
     @property
     def t_end(self) -> float:
@@ -88,7 +97,7 @@ class TransferReference:
         p = self.base.evaluate(np.array([tb]), 0)[0]
         v, a, j = (self.base.evaluate(np.array([tb]), k)[0] if moving else np.zeros(3)
                    for k in (1, 2, 3))  # fmt: skip
-        hy, dhy = _blend(tau / self.yaw_time)
+        hy, dhy = _blend((tau - self.yaw_from) / self.yaw_time)
         dyaw = self.end.yaw - self.start.yaw
         ha, dha = _blend((tau - self.arm_from) / self.arm_time)
         dth = self.end.theta - self.start.theta
@@ -98,6 +107,24 @@ class TransferReference:
             theta=self.start.theta + ha * dth, theta_dot=dha * dth / self.arm_time,
             grip_close=self.grip,
         )  # fmt: skip
+
+
+def yaw_window(base, start_box=None, end_box=None, dt: float = 0.02) -> tuple[float, float]:
+    """(leave, enter): when ``base`` has left ``start_box`` for good and first enters
+    ``end_box`` (for good) -- Polyhedra or None; (0, T) without boxes."""
+    T = float(base.total_duration)
+    t = np.linspace(0.0, T, max(2, math.ceil(T / dt) + 1))
+    p = base.evaluate(t, 0)
+    lo, hi = 0.0, T
+    if start_box is not None:
+        inside = np.asarray(start_box.contains(p), bool)
+        if inside.any():
+            lo = float(t[min(np.flatnonzero(inside)[-1] + 1, len(t) - 1)])
+    if end_box is not None:
+        inside = np.asarray(end_box.contains(p), bool)
+        outside = np.flatnonzero(~inside)
+        hi = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < len(t) else T
+    return (lo, hi) if hi >= lo else (lo, lo)
 
 
 @dataclass(frozen=True, eq=False)

@@ -319,3 +319,13 @@ def test_robot_params_round_trip_through_json():
     assert text is not None and B.params_from_json(json.loads(text)) == DEFAULT_PARAMS
     with pytest.raises(ValueError, match="UAMParams: fields"):
         B.params_from_json({"base_mass": 1.0})
+
+
+def test_an_index_names_the_scene_graphs_and_a_bad_one_is_refused(tmp_path):
+    (tmp_path / "index.json").write_text(json.dumps({"missions": [{"graph": "graphs/a.json"}]}))
+    assert B.indexed_scene_graphs(tmp_path) == [tmp_path / "graphs" / "a.json"]
+    (tmp_path / "index.json").write_text(json.dumps({"missions": [{"stage": "x"}]}))
+    with pytest.raises(BundleError, match=r"not a scene graph index \(no missions\[\*\]\.graph"):
+        B.indexed_scene_graphs(tmp_path)
+    with pytest.raises(BundleError, match=r"scene graph index .*other/index\.json: not found"):
+        B.indexed_scene_graphs(tmp_path / "other")

@@ -46,3 +46,10 @@ def test_bad_settings_are_refused():
         LatencySettings(native="wall")
     with pytest.raises(ValueError, match="hold_window"):
         LatencySettings(hold_window=(3.0, 1.0))
+
+
+def test_an_episode_starting_later_holds_after_its_own_start():
+    first = _model("C3", seed=3)
+    later = LatencyModel("C3", LatencySettings(), np.random.default_rng(3), t0=20.0)
+    assert later.hold == pytest.approx((first.hold[0] + 20.0, first.hold[1] + 20.0))
+    assert not later.held(first.hold[0]) and later.held(first.hold[0] + 20.0)

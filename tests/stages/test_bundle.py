@@ -10,13 +10,14 @@ from mlflow import MlflowClient
 from pipeline.config import config_hash, load_config, to_dict
 from pipeline.runtime.bundle import load_bundle
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+from pipeline.scenegraph.codec import load as load_graph
 from pipeline.train.stage import FINAL_DIR
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])
 METRICS = {
-    "n_files", "bytes", "tar_bytes", "verify_seconds", "policy_load_seconds", "manifest_sha256",
-    "seconds",
+    "n_files", "n_scene_graphs", "bytes", "tar_bytes", "verify_seconds", "policy_load_seconds",
+    "manifest_sha256", "seconds",
 }  # fmt: skip
 
 
@@ -33,6 +34,11 @@ def test_the_stage_writes_a_bundle_and_its_tar_that_verify(smoke_run):
                 assert (bundle.policy_dir / name).read_bytes() == (final / name).read_bytes()
             stats = smoke_run.root / SMOKE.paths.dataset / "meta" / "stats.json"
             assert bundle.stats_path.read_bytes() == stats.read_bytes()
+            graphs = sorted((smoke_run.root / SMOKE.paths.missions / "graphs").glob("*.json"))
+            assert [p.name for p in bundle.scene_graph_paths] == [p.name for p in graphs] != []
+            assert all(a.read_bytes() == b.read_bytes()
+                       for a, b in zip(bundle.scene_graph_paths, graphs, strict=True))  # fmt: skip
+            assert load_graph(bundle.scene_graph_paths[0]).objects  # the codec reads them
 
 
 def test_the_metrics_describe_the_bundle(smoke_run):
@@ -43,6 +49,7 @@ def test_the_metrics_describe_the_bundle(smoke_run):
     tar = smoke_run.root / f"{SMOKE.paths.bundle}.tar"
     assert metrics["tar_bytes"] == tar.stat().st_size > metrics["bytes"] > 0
     assert metrics["n_files"] == len(json.loads(manifest)["files"])
+    assert metrics["n_scene_graphs"] == len(SMOKE.mission.families) * SMOKE.mission.seeds_per_family
     assert metrics["verify_seconds"] >= 0
 
 
