@@ -135,6 +135,7 @@ class AsyncEpisode:
         self.arcs: list[tuple[float, float]] = []
         self._held_ref = None
         self._grip_closed = layout.held_id is not None  # scene_runner set its payload
+        self._ended = False  # after run(), events still on a shared runner's clock are void
         if self._grip_closed:
             runner.controller.payload_mass = self.target_mass
 
@@ -145,6 +146,8 @@ class AsyncEpisode:
         return MeasuredState(handoff_state(r.state()), r.data.qacc[va : va + 3].copy())
 
     def _observe(self, now: float) -> None:
+        if self._ended:
+            return
         state = self.runner.state()
         prefix, p_len, s_len = None, 0, 0
         if hasattr(self.takeover, "prefix"):
@@ -159,6 +162,8 @@ class AsyncEpisode:
         )
 
     def _arrive(self, now: float, reply, t_o: float, obs_state) -> None:
+        if self._ended:
+            return
         kw = {"obs_state": obs_state} if hasattr(self.takeover, "prefix") else {}
         res = self.takeover(reply.chunk, t_o, now, self._measured(), self.stream, **kw)
         self.chunks.append(ChunkRecord(t_o, now, res.accepted, res.reason, res.realize_ms,
@@ -173,6 +178,8 @@ class AsyncEpisode:
             self.runner.clock.schedule(t_next, self._observe)
 
     def _handoff(self, now: float, res, t_r: float) -> None:
+        if self._ended:
+            return
         measured = handoff_state(self.runner.state())
         s_star = post_hoc_phase(res.path, measured, self.scales, prefer=res.s_nom)
         projected = bool(res.alignment is not None and res.alignment.accepted)
@@ -199,7 +206,7 @@ class AsyncEpisode:
         self._grip_closed = closed
 
     def _payload_on(self, _now: float) -> None:
-        if self._grip_closed:
+        if self._grip_closed and not self._ended:
             self.runner.controller.payload_mass = self.target_mass
 
     def run(self) -> AsyncEpisodeResult:
@@ -224,7 +231,7 @@ class AsyncEpisode:
                     break
         except MuJoCoWarning as exc:
             warning = str(exc)
-        r.clock.clear()  # its pending observations and arrivals end with it
+        self._ended = True  # its pending observations and arrivals end with it
         result = r.result()
         metrics = episode_metrics(self.handoffs, self.chunks, self.arcs)
         metrics.collisions = int(result.collision)

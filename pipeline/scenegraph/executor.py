@@ -377,6 +377,8 @@ class MissionExecutor:
             run.held = target if ok else None
         elif spec.predicate in ("store", "discard"):
             run.held = None
+        held_mass = self.layout.asset(run.held).mass if run.held is not None else 0.0
+        runner.controller.payload_mass = held_mass  # the episode's payload timer ended with it
         if out.warning:
             run.result.warning = out.warning
         if collided(runner) or out.warning:

@@ -55,10 +55,6 @@ class SimClock:
             _, _, callback = heapq.heappop(self._events)
             callback(now)
 
-    def clear(self) -> None:
-        """Drop every pending event (an episode that ends leaves none behind)."""
-        self._events.clear()
-
     def reset(self) -> None:
         self.steps = 0
         self._events.clear()

@@ -49,15 +49,3 @@ def test_nan_and_negative_delays_are_refused():
         clock.schedule(float("nan"), print)
     with pytest.raises(ValueError, match="negative delay"):
         clock.schedule_in(-0.5, print)
-
-
-def test_clear_drops_pending_events_and_keeps_the_time():
-    clock = SimClock(0.1)
-    fired = []
-    clock.schedule(0.3, fired.append)
-    clock.tick()
-    clock.clear()
-    assert clock.pending == 0
-    for _ in range(5):
-        clock.tick()
-    assert fired == [] and clock.t == pytest.approx(0.6)
