@@ -230,8 +230,10 @@ stages:
       - pipeline/policy
       - pipeline/data
       - pipeline/eval
+      - pipeline/scenegraph
       - pipeline/train
       - models/bundle
+      - data/missions
     params:
       - eval.trials_per_cell
       - eval.conditions
@@ -240,6 +242,14 @@ stages:
       - eval.source
       - eval.seed_base
       - eval.timeout
+      - eval.missions.enabled
+      - eval.missions.variants
+      - eval.missions.ablation_families
+      - eval.missions.ablation_per_family
+      - eval.missions.source
+      - eval.missions.method
+      - eval.missions.condition
+      - eval.missions.skill_timeout
     outs:
       - data/eval:
           persist: true

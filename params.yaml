@@ -141,6 +141,22 @@ eval:
   source: policy
   seed_base: 7000
   timeout: 25.0
+  missions:
+    enabled: true
+    variants:
+    - full
+    - -G
+    - -R
+    - -H
+    ablation_families:
+    - store_rect_block
+    - water_plant
+    - water_then_discard
+    ablation_per_family: 2
+    source: policy
+    method: mpar
+    condition: C0
+    skill_timeout: 25.0
 tracking:
   enabled: true
   experiment: uam-pipeline

@@ -1,11 +1,15 @@
 """DVC stage ``evaluate``: the paper's closed-loop experiments in MuJoCo, with a report.
 
 Reads the verified runtime bundle ``<paths.bundle>`` (policy, runtime
-parameters); writes ``<paths.evaluation>/<task>/<seed>/<condition>/<method>/``
-(one shard per paired trial: ``trial.json`` with outcome, metrics, every chunk
-and handoff, the base trajectory) and ``index.json``, and ``<paths.report>/``
-(``report.md`` with Tables II and III laid out as in the paper beside the
-paper's figures, ``success.png``, ``phase_error.png``).  Trials are shards
+parameters, the mission scenes' Scene Graphs) and the mission scenes of
+``<paths.missions>``; writes ``<paths.evaluation>/<task>/<seed>/<condition>/<method>/``
+(one shard per paired local-skill trial: ``trial.json`` with outcome, metrics,
+every chunk and handoff, the base trajectory),
+``<paths.evaluation>/missions/<family>/<seed>/<variant>/`` (one per mission
+trial: ``mission.json`` with the stage records, ``mission.png``) and
+``index.json``, and ``<paths.report>/`` (``report.md`` with Tables I-IV laid
+out as in the paper beside the paper's figures, ``success.png``,
+``phase_error.png``, ``mission_stages.png``, a mission plot per family).  Trials are shards
 cached by their inputs, the bundle's manifest hash and the code, run on the
 executor with its per-task timeout; a crashed trial is a failure with its
 reason.
@@ -18,19 +22,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.eval.local_skills import EVAL_CODE, evaluate_local_skills
+from pipeline.eval.evaluate import run_evaluation
+from pipeline.eval.local_skills import EVAL_CODE
 from pipeline.executor import make_executor
 from pipeline.workflow import stage_main
 
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's
 # the bundle loader reads pipeline/train's checkpoint layout: a dependency of the stage
-CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/train")
+CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/scenegraph",
+        "pipeline/train")  # fmt: skip
 
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.bundle]
+    return [cfg.paths.bundle, cfg.paths.missions]
 
 
 def outputs(cfg) -> list[str]:
@@ -46,9 +52,9 @@ def run(cfg, tracker) -> dict:
     with load_bundle(bundle):  # verified before any trial trusts it
         pass
     with make_executor(cfg.executor) as executor:
-        metrics, report = evaluate_local_skills(
-            cfg, Path(cfg.paths.evaluation), Path(cfg.paths.report), executor, bundle
-        )
+        metrics, report = run_evaluation(cfg, Path(cfg.paths.evaluation),
+                                         Path(cfg.paths.report), executor, bundle,
+                                         Path(cfg.paths.missions))  # fmt: skip
     for path in sorted(report.parent.glob("*")):
         tracker.log_artifact(path, "report")
     return metrics

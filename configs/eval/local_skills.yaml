@@ -7,3 +7,14 @@ methods: [rtc_direct, nominal_time, mpar]
 source: policy  # the bundle's trained policy; or oracle (the expert's reference)
 seed_base: 7000  # scene seeds seed_base .. seed_base + trials_per_cell - 1 (not training scenes)
 timeout: 40.0  # simulated s per trial
+# Cross-site missions on the missions stage's scenes (Tables I and IV): the full system on
+# every scene, the ablations on the scenes of ablation_families.
+missions:
+  enabled: true
+  variants: [full, -G, -R, -H]  # -G: no relational grounding, -R: no routing, -H: nominal handoff
+  ablation_families: [store_rect_block, water_plant, water_then_discard]  # Table IV's three
+  ablation_per_family: 5  # the paper: 5 paired episodes per task and variant
+  source: policy  # the bundle's policy for the local skills; or oracle
+  method: mpar
+  condition: C0
+  skill_timeout: 40.0  # simulated s per local skill with the policy

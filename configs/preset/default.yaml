@@ -21,3 +21,6 @@ mission:
 eval:
   trials_per_cell: 2
   timeout: 25.0  # simulated s per trial (the expert needs 8-14 s)
+  missions:
+    ablation_per_family: 2
+    skill_timeout: 25.0

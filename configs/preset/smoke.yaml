@@ -25,3 +25,6 @@ eval:  # one short trial per method on one task, C2, with the (untrained) policy
   conditions: [C2]
   tasks: [grasp_rect_block]
   timeout: 2.0
+  missions:  # the full system only, each skill cut short
+    variants: [full]
+    skill_timeout: 2.0

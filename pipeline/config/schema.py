@@ -341,6 +341,37 @@ class RuntimeConfig:
             raise ConfigError(f"runtime.rtc_exec_horizon must be in [1, {C.CHUNK_LEN}]")
 
 
+VARIANTS = ("full", "-G", "-R", "-H")  # the scene-graph executor's variants (Table IV)
+
+
+@dataclass(frozen=True)
+class MissionEvalConfig:
+    """Cross-site missions (paper, Sec. VII-A/D; Tables I and IV) on the missions stage's scenes.
+
+    Every mission scene runs with the ``full`` system (Table I); the other
+    ``variants`` (-G, -R, -H) run on the scenes of ``ablation_families``
+    (Table IV), the first ``ablation_per_family`` of each.  ``source``: the bundle's policy or the expert oracle for the
+    local skills; ``skill_timeout``: simulated s per policy-driven skill.
+    """
+
+    enabled: bool
+    variants: tuple[str, ...]
+    ablation_families: tuple[str, ...]
+    ablation_per_family: int  # scenes per ablation family (the first of the missions stage's)
+    source: Literal["policy", "oracle"]
+    method: Literal["mpar", "nominal_time", "rtc_direct"]
+    condition: Literal["C0", "C1", "C2", "C3"]
+    skill_timeout: float
+
+    def __post_init__(self) -> None:
+        _positive("eval.missions", skill_timeout=self.skill_timeout,
+                  ablation_per_family=self.ablation_per_family)  # fmt: skip
+        _known("eval.missions", "variants", self.variants, VARIANTS)
+        _known("eval.missions", "ablation_families", self.ablation_families, C.MISSIONS)
+        if "full" not in self.variants:
+            raise ConfigError("eval.missions.variants must include 'full' (Table I runs it)")
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """Closed-loop evaluation protocol (paper, Sec. VII-C): paired local-skill trials.
@@ -358,6 +389,7 @@ class EvalConfig:
     source: Literal["policy", "oracle"]
     seed_base: int
     timeout: float
+    missions: MissionEvalConfig
 
     def __post_init__(self) -> None:
         _positive("eval", trials_per_cell=self.trials_per_cell, timeout=self.timeout)

@@ -159,11 +159,13 @@ def summary(record: Mapping) -> dict:
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
 
 
-def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate"):
-    """Run (or reuse) every trial; crashed or timed-out ones become failure entries.
-
-    Returns (index entries in job order, built, cached).
+def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",
+            crashed=None, key: str = "trials"):  # fmt: skip
+    """Run (or reuse) every trial; crashed or timed-out ones become failure entries
+    (``crashed(job, reason)``, default the local-skill entry); the index goes to
+    ``<root>/index.json`` under ``key``.  Returns (index entries in job order, built, cached).
     """
+    crashed = crashed or _crashed
     from pipeline.executor import TaskFailures
 
     failures: dict[str, str] = {}
@@ -178,11 +180,11 @@ def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluat
         if markers is not None:
             entry = dict(markers[k]["result"])
         elif job.key in failures:
-            entry = _crashed(job, failures[job.key])
+            entry = crashed(job, failures[job.key])
         else:
-            entry = _read_finished(Path(root) / job.key, job)
+            entry = _read_finished(Path(root) / job.key, job, crashed)
         index.append({"key": job.key, **entry})
-    write_json(Path(root) / INDEX_FILE, {"trials": index})
+    write_json(Path(root) / INDEX_FILE, {key: index})
     return index, built, cached
 
 
@@ -193,37 +195,40 @@ def _crashed(job: ShardJob, reason: str) -> dict:
             "failure": "crash", "collision": False, "metrics": {}}  # fmt: skip
 
 
-def _read_finished(folder: Path, job: ShardJob) -> dict:
+def _read_finished(folder: Path, job: ShardJob, crashed) -> dict:
     marker = read_marker(folder)
     if marker is None or marker.get("hash") != job.hash:
-        return _crashed(job, "no finished shard")
+        return crashed(job, "no finished shard")
     return dict(marker["result"])
 
 
-def evaluate_local_skills(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path | None):
-    """The evaluate stage's local-skill part: trials, tables, report; returns (metrics, report).
+def bundle_runtime(cfg, bundle_dir: Path | None) -> tuple[dict, str | None]:
+    """(runtime parameters, manifest sha256): the bundle's when there is one, else the config's."""
+    import hashlib
 
-    ``bundle_dir`` is the verified runtime bundle (its manifest hash keys the trials, its
-    runtime parameters realize the chunks); the oracle source needs none.
-    """
     from pipeline.config.validate import to_dict
-    from pipeline.eval.report import write_report
-    from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
     from pipeline.runtime.bundle_manifest import MANIFEST_FILE
 
-    ev = cfg.eval
-    runtime = to_dict(cfg.runtime)
-    sha = None
-    if bundle_dir is not None:
-        import hashlib
+    if bundle_dir is None:
+        return to_dict(cfg.runtime), None
+    sha = hashlib.sha256((Path(bundle_dir) / MANIFEST_FILE).read_bytes()).hexdigest()
+    return json_runtime(bundle_dir), sha
 
-        sha = hashlib.sha256((Path(bundle_dir) / MANIFEST_FILE).read_bytes()).hexdigest()
-        runtime = json_runtime(bundle_dir)
+
+def local_jobs(cfg, root: Path, runtime: Mapping, bundle_dir: Path | None, sha: str | None):
+    """The paired local-skill trials of ``cfg.eval`` (Table II)."""
+    ev = cfg.eval
     seeds = [ev.seed_base + i for i in range(ev.trials_per_cell)]
-    jobs = trial_jobs(ev.tasks, seeds, ev.conditions, ev.methods, root, source=ev.source,
+    return trial_jobs(ev.tasks, seeds, ev.conditions, ev.methods, root, source=ev.source,
                       runtime=runtime, bundle=str(bundle_dir) if bundle_dir else None,
                       bundle_sha=sha, timeout=ev.timeout)  # fmt: skip
-    index, built, cached = collect(jobs, root, executor)
+
+
+def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:
+    """(metrics, tables) of the local-skill trials: Tables II and III, failures, collisions."""
+    from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
+
+    ev = cfg.eval
     success = success_table(index, ev.methods, ev.tasks, ev.conditions)
     mech_conds = tuple(c for c in ("C2", "C3") if c in ev.conditions) or tuple(ev.conditions)
     both = all(m in ev.methods for m in ("nominal_time", "mpar"))
@@ -231,8 +236,7 @@ def evaluate_local_skills(cfg, root: Path, report_dir: Path, executor, bundle_di
     failures, collisions = failure_counts(index), collision_runs(index, ev.methods)
     info = {"preset": getattr(cfg, "preset", None), "source": ev.source, "methods": ev.methods,
             "conditions": ev.conditions, "trials_per_cell": ev.trials_per_cell}  # fmt: skip
-    report = write_report(report_dir, index, success, mech, failures, collisions, info)
-    metrics = {"n_trials": len(index), "n_built": built, "n_cached": cached,
+    metrics = {"n_trials": len(index),
                "n_crashed": sum(e.get("failure") == "crash" for e in index)}  # fmt: skip
     for m in ev.methods:
         metrics[f"success_{m}"] = round(success["overall"][m].rate, 4)
@@ -248,7 +252,9 @@ def evaluate_local_skills(cfg, root: Path, report_dir: Path, executor, bundle_di
         for m in ("nominal_time", "mpar"):
             v = mech["rejection_pct"][m]
             metrics[f"rejection_pct_{m}"] = None if v != v else round(v, 3)
-    return metrics, report
+    tables = {"success": success, "mech": mech, "failures": failures,
+              "collisions": collisions, "info": info}  # fmt: skip
+    return metrics, tables
 
 
 def json_runtime(bundle_dir: Path) -> dict:

@@ -121,8 +121,10 @@ def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Pa
     return paths
 
 
-def write_report(out: Path, entries, success, mech, failures, collisions, info: Mapping) -> Path:
-    """report.md and its plots under ``out`` (created); returns the report's path."""
+def write_report(out: Path, entries, success, mech, failures, collisions, info: Mapping,
+                 extra: Sequence[str] = ()) -> Path:  # fmt: skip
+    """report.md and its plots under ``out`` (created); ``extra``: more markdown lines (the
+    missions' section) before the local-skill plots.  Returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
     methods, conditions = info["methods"], info["conditions"]
     pngs = plots(entries, methods, conditions, out)
@@ -146,5 +148,5 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
         lines.append(
             f"| {NAMES.get(m, m)} | " + ", ".join(f"{k} {v}" for k, v in counts.items()) + " |"
         )
-    lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), ""]
+    lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), "", *extra]
     return write_text(out / "report.md", "\n".join(lines))

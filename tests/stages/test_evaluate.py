@@ -8,6 +8,7 @@ from mlflow import MlflowClient
 
 from pipeline.config import load_config
 from pipeline.eval.local_skills import INDEX_FILE, TRIAL_FILE
+from pipeline.eval.missions import MISSION_FILE, PLOT_FILE
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])
@@ -15,7 +16,8 @@ SMOKE = load_config(["preset=smoke"])
 
 def test_every_paired_trial_ran_and_none_crashed(smoke_run):
     root = smoke_run.root / SMOKE.paths.evaluation
-    trials = json.loads((root / INDEX_FILE).read_text())["trials"]
+    index = json.loads((root / INDEX_FILE).read_text())["trials"]
+    trials = [t for t in index if not t["key"].startswith("missions/")]
     ev = SMOKE.eval
     assert len(trials) == len(ev.tasks) * ev.trials_per_cell * len(ev.conditions) * len(ev.methods)
     assert {t["method"] for t in trials} == set(ev.methods)
@@ -24,6 +26,13 @@ def test_every_paired_trial_ran_and_none_crashed(smoke_run):
         record = json.loads((root / t["key"] / TRIAL_FILE).read_text())
         assert record["metrics"]["chunks"] >= 1 and record["chunks"]
         assert record["success"] == t["success"] and record["trajectory"]["pos"]
+    missions = [t for t in index if t["key"].startswith("missions/")]
+    assert [(t["mission"], t["variant"]) for t in missions] == [("water_plant", "full")]
+    for t in missions:
+        assert t["failure"] is None or t["failure"][0] != "crash", t["failure"]
+        record = json.loads((root / t["key"] / MISSION_FILE).read_text())
+        assert record["counts"]["grounding"] == [2, 2] and record["records"]
+        assert record["success"] == t["success"] and (root / t["key"] / PLOT_FILE).is_file()
 
 
 def test_metrics_and_report(smoke_run):
@@ -34,6 +43,9 @@ def test_metrics_and_report(smoke_run):
     report = smoke_run.root / SMOKE.paths.report
     text = (report / "report.md").read_text()
     assert "Table II" in text and "Table III" in text and "Grasp Rect" in text
+    assert "Table I)" in text and "| Water plant | not run | " in text
+    assert metrics["n_missions"] == 1 and 0.0 <= metrics["mission_success_full"] <= 1.0
+    assert (report / "mission_water_plant.png").stat().st_size > 1000
     assert (report / "success.png").stat().st_size > 1000
 
 

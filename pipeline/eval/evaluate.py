@@ -1,0 +1,74 @@
+"""The evaluate stage's library call: local-skill and mission trials in one pass, one report.
+
+Local-skill trials (:mod:`.local_skills`, Tables II and III) and cross-site
+mission trials (:mod:`.missions`, Tables I and IV) are shards under one root
+(``<task>/<seed>/<condition>/<method>`` and ``missions/<family>/<seed>/<variant>``),
+run on the executor together and indexed together (``index.json``), so a
+pruning pass of one never removes the other's shards.  The report is one
+``report.md`` with all four tables.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.eval.local_skills import _crashed, bundle_runtime, collect, local_jobs, local_results
+from pipeline.eval.missions import crashed_mission, mission_jobs
+
+MISSION_PREFIX = "missions/"
+
+
+def _crashed_any(job, reason: str) -> dict:
+    return (crashed_mission if job.key.startswith(MISSION_PREFIX) else _crashed)(job, reason)
+
+
+def run_evaluation(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path | None,
+                   missions_root: Path | None) -> tuple[dict, Path]:  # fmt: skip
+    """Run (or reuse) every trial and write the report; returns (metrics, report path).
+
+    ``bundle_dir``: the verified runtime bundle (its manifest hash keys the trials, its
+    runtime parameters realize the chunks, its scene graphs guide the missions);
+    ``missions_root``: the missions stage's scenes (None, or ``eval.missions.enabled``
+    false: no mission trials).
+    """
+    from pipeline.eval.mission_report import mission_section
+    from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
+    from pipeline.eval.report import write_report
+    from pipeline.scenegraph.mission_set import read_mission_set
+
+    runtime, sha = bundle_runtime(cfg, bundle_dir)
+    jobs = local_jobs(cfg, root, runtime, bundle_dir, sha)
+    mcfg = cfg.eval.missions
+    entries = []
+    if missions_root is not None and mcfg.enabled:
+        entries = read_mission_set(missions_root)
+        bundle = str(bundle_dir) if bundle_dir else None
+        jobs += mission_jobs(entries, missions_root, root, mcfg, runtime=runtime, bundle=bundle,
+                             bundle_sha=sha)  # fmt: skip
+    index, built, cached = collect(jobs, root, executor, crashed=_crashed_any)
+    local = [e for e in index if not e["key"].startswith(MISSION_PREFIX)]
+    missions = [e for e in index if e["key"].startswith(MISSION_PREFIX)]
+    metrics, t = local_results(cfg, local)
+    metrics.update(n_built=built, n_cached=cached)
+    extra = []
+    report_dir.mkdir(parents=True, exist_ok=True)
+    if missions:
+        families = list(dict.fromkeys(e["mission"] for e in entries))
+        abl_fams = [f for f in families if f in mcfg.ablation_families]
+        cross = cross_site_table(missions, families)
+        variants = [v for v in mcfg.variants]
+        ablation = ablation_table(missions, abl_fams, variants) if len(variants) > 1 else None
+        failures = mission_failures(missions)
+        extra = mission_section(report_dir, missions, root, cross, ablation, failures, families,
+                                abl_fams)  # fmt: skip
+        ov = cross["overall"]["ours"]
+        metrics.update(n_missions=len(missions), mission_success_full=round(ov.rate, 4),
+                       mission_successes_full=ov.successes)  # fmt: skip
+        for v, row in (ablation or {}).items():
+            for key in ("grounding", "transfer", "handoff", "local", "interface", "mission",
+                        "nav_collision"):  # fmt: skip
+                k, n = row[key]
+                metrics[f"mission_{key}_{v.strip('-')}"] = round(k / n, 4) if n else None
+    report = write_report(report_dir, local, t["success"], t["mech"], t["failures"],
+                          t["collisions"], t["info"], extra)  # fmt: skip
+    return metrics, report

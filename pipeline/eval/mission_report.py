@@ -1,0 +1,123 @@
+"""The mission part of the evaluation report: Tables I and IV beside the paper's, plots.
+
+:func:`mission_section` returns the markdown lines (Table I, Table IV, the
+failure analysis) and writes ``mission_stages.png`` (stage-level success rate
+per variant) and one ``mission_<family>.png`` per family (the first full-system
+trial's plot: scene, free-space cells, route, handoff region and the executed
+trajectory) into the report folder.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from pipeline.eval.mission_tables import (
+    FAMILY_NAMES,
+    PAPER_ABLATION,
+    PAPER_CROSS_SITE,
+    PAPER_VARIANTS,
+    STAGES,
+    VARIANT_NAMES,
+)
+
+
+def _frac(pair) -> str:
+    k, n = pair
+    return f"{k}/{n}" if n else "N/A"
+
+
+def cross_site_markdown(table: Mapping) -> list[str]:
+    lines = ["| Task | Whole-task VLA | Ours | paper (whole-task, ours) |", "|---|---|---|---|"]
+    for f, row in table["family"].items():
+        base = row["baseline"]
+        b = f"{base.successes}/{base.trials}" if base else "not run"
+        o = row["ours"]
+        paper = ", ".join(PAPER_CROSS_SITE.get(f, ("-", "-")))
+        lines.append(f"| {FAMILY_NAMES.get(f, f)} | {b} | {o.successes}/{o.trials} | {paper} |")
+    ov = table["overall"]
+    base = str(ov["baseline"]) if ov["baseline"] else "not run"
+    lines.append(f"| **Overall** | {base} | {ov['ours']} | 0/50, 21/50 (42.0%, "
+                 "95% CI 29.4-55.8) |")  # fmt: skip
+    return lines
+
+
+def ablation_markdown(table: Mapping, families: Sequence[str]) -> list[str]:
+    variants = [v for v in PAPER_VARIANTS if v in table]
+    head = " | ".join(VARIANT_NAMES[v] for v in variants)
+    blank = " |" * (len(variants) + 1)
+    lines = [f"| Metric | {head} | paper (-G, -R, -H, Full) |",
+             "|---" * (len(variants) + 2) + "|", "| *stage-level* |" + blank]  # fmt: skip
+    for s in STAGES:
+        ours = " | ".join(_frac(table[v][s]) for v in variants)
+        lines.append(f"| {s.capitalize()} | {ours} | {', '.join(PAPER_ABLATION[s])} |")
+    lines.append("| *episode-level* |" + " |" * (len(variants) + 1))
+    rows = [("interface", "Interface"), *((f, FAMILY_NAMES.get(f, f)) for f in families),
+            ("mission", "Mission"), ("nav_collision", "Nav. collision")]  # fmt: skip
+    for key, label in rows:
+        ours = " | ".join(_frac(table[v][key]) for v in variants)
+        paper = ", ".join(PAPER_ABLATION.get(key, ("-",) * 4))
+        lines.append(f"| {label} | {ours} | {paper} |")
+    return lines
+
+
+def stage_plot(table: Mapping, out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    variants = [v for v in PAPER_VARIANTS if v in table]
+    keys = [*STAGES, "interface", "mission"]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    width = 0.8 / max(len(variants), 1)
+    for i, v in enumerate(variants):
+        rates = [table[v][k][0] / table[v][k][1] if table[v][k][1] else np.nan for k in keys]
+        ax.bar(np.arange(len(keys)) + i * width, rates, width, label=VARIANT_NAMES[v])
+    ax.set_xticks(np.arange(len(keys)) + 0.4 - width / 2, keys)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success / entered")
+    ax.legend(ncols=len(variants))
+    fig.tight_layout()
+    path = out / "mission_stages.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def mission_section(out: Path, entries: Sequence[Mapping], root: Path, cross: Mapping,
+                    ablation: Mapping | None, failures: Mapping, families: Sequence[str],
+                    ablation_families: Sequence[str]) -> list[str]:  # fmt: skip
+    """The report's mission lines; writes the mission plots into ``out`` (module doc)."""
+    n_full = sum(e["variant"] == "full" for e in entries)
+    lines = ["## Cross-site missions (Table I)", "",
+             f"{n_full} full-system missions (local skills from the `{entries[0]['source']}` "
+             "source, MPAR).  Success needs every milestone's predicate, in order, on "
+             "simulator state, with no collision, payload loss or terminated step.  The "
+             "monolithic whole-task baseline is not built yet: its column says so.", "",
+             *cross_site_markdown(cross), ""]  # fmt: skip
+    if ablation:
+        lines += ["## Scene-graph ablation (Table IV)", "",
+                  "Paired scenes (the first of each ablation family); grounding is counted per "
+                  "target reference, transfer per Navigate entered, handoff per completed "
+                  "transfer, local per skill invoked.", "",
+                  *ablation_markdown(ablation, ablation_families), "",
+                  f"![mission_stages]({stage_plot(ablation, out).name})", ""]  # fmt: skip
+    lines += ["### Mission failures by stage and reason", "", "| Variant | failures |",
+              "|---|---|"]  # fmt: skip
+    for v, counts in failures.items():
+        lines.append(f"| {VARIANT_NAMES.get(v, v)} | "
+                     + ", ".join(f"{k} {n}" for k, n in counts.items()) + " |")  # fmt: skip
+    lines.append("")
+    for f in families:
+        first = next((e for e in entries if e["mission"] == f and e["variant"] == "full"), None)
+        src = root / first["key"] / "mission.png" if first else None
+        if src is not None and src.is_file():
+            dst = out / f"mission_{f}.png"
+            shutil.copyfile(src, dst)
+            verdict = "success" if first["success"] else f"failed: {first['failure'][0]}"
+            lines += [f"{FAMILY_NAMES.get(f, f)}, seed {first['seed']} ({verdict}):", "",
+                      f"![mission_{f}]({dst.name})", ""]  # fmt: skip
+    return lines

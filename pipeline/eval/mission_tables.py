@@ -1,0 +1,125 @@
+"""The paper's mission tables from mission-trial index entries (Sec. VII-A/D, Tables I and IV).
+
+Entries are :func:`pipeline.eval.missions.mission_summary` records (mission,
+seed, variant, success, interface_success, counts {stage: [ok, entered]},
+nav_collision, failure [stage, reason]).
+
+* :func:`cross_site_table` - Table I: per family, the full system's mission
+  successes (and the monolithic whole-task baseline's where it was run), the
+  overall count with its Wilson interval;
+* :func:`ablation_table` - Table IV: per variant over the paired ablation
+  scenes, stage-level successes over entries (grounding per reference,
+  transfer per Navigate, handoff per completed transfer, local per skill
+  invoked), and episode-level interface success, per-family and overall
+  mission success and navigation collisions;
+* :func:`mission_failures` - every failed mission by the stage it failed in and
+  a coarse reason.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+
+from pipeline.eval.stats import wilson
+
+STAGES = ("grounding", "transfer", "handoff", "local")
+VARIANT_NAMES = {"full": "Full", "-G": "-G", "-R": "-R", "-H": "-H"}
+FAMILY_NAMES = {"water_plant": "Water plant", "water_then_discard": "Water and discard",
+                "discard_empty_bottle": "Discard empty bottle",
+                "store_rect_block": "Store rectangular block",
+                "store_fan_block": "Store fan-shaped block"}  # fmt: skip
+# Table I and IV of the paper
+PAPER_CROSS_SITE = {"water_plant": ("0/10", "5/10"), "water_then_discard": ("0/10", "3/10"),
+                    "discard_empty_bottle": ("0/10", "6/10"),
+                    "store_rect_block": ("0/10", "4/10"), "store_fan_block": ("0/10", "3/10"),
+                    "overall": ("0/50", "21/50")}  # fmt: skip
+PAPER_ABLATION = {  # -G, -R, -H, Full
+    "grounding": ("20/35", "35/35", "35/35", "35/35"),
+    "transfer": ("N/A", "27/34", "35/35", "34/35"),
+    "handoff": ("N/A", "26/27", "26/35", "34/34"), "local": ("N/A", "16/26", "15/26", "26/34"),
+    "interface": ("0/15", "8/15", "7/15", "14/15"),
+    "store_rect_block": ("0/5", "1/5", "0/5", "2/5"), "water_plant": ("0/5", "2/5", "1/5", "4/5"),
+    "water_then_discard": ("0/5", "1/5", "1/5", "3/5"),
+    "mission": ("0/15", "4/15", "2/15", "9/15"), "nav_collision": ("N/A", "4/15", "1/15", "1/15"),
+}  # fmt: skip
+PAPER_VARIANTS = ("-G", "-R", "-H", "full")
+
+
+def _of(entries, **match) -> list[Mapping]:
+    return [e for e in entries if all(e.get(k) == v for k, v in match.items())]
+
+
+def cross_site_table(entries: Sequence[Mapping], families: Sequence[str],
+                     baseline: Sequence[Mapping] = ()) -> dict:  # fmt: skip
+    """{"family": {family: {"ours": Proportion, "baseline": Proportion | None}}, "overall": ...}."""
+    out: dict = {"family": {}}
+    for f in families:
+        ours = _of(entries, mission=f, variant="full")
+        base = _of(baseline, mission=f)
+        out["family"][f] = {
+            "ours": wilson(sum(bool(e["success"]) for e in ours), len(ours)),
+            "baseline": wilson(sum(bool(e["success"]) for e in base), len(base)) if base else None,
+        }
+    full = _of(entries, variant="full")
+    out["overall"] = {
+        "ours": wilson(sum(bool(e["success"]) for e in full), len(full)),
+        "baseline": wilson(sum(bool(e["success"]) for e in baseline), len(baseline))
+        if baseline else None,
+    }  # fmt: skip
+    return out
+
+
+def paired_scenes(entries: Sequence[Mapping], variants: Sequence[str]) -> set[tuple[str, int]]:
+    """The (mission, seed) scenes every variant ran on."""
+    by = [{(e["mission"], e["seed"]) for e in _of(entries, variant=v)} for v in variants]
+    return set.intersection(*by) if by else set()
+
+
+def ablation_table(entries: Sequence[Mapping], families: Sequence[str],
+                   variants: Sequence[str]) -> dict:  # fmt: skip
+    """{variant: {stage: (ok, entered), "interface"/"mission"/family/"nav_collision": (k, n)}}."""
+    scenes = paired_scenes(entries, variants)
+    out = {}
+    for v in variants:
+        runs = [e for e in _of(entries, variant=v) if (e["mission"], e["seed"]) in scenes]
+        row: dict = {}
+        for s in STAGES:
+            ok = sum((e.get("counts") or {}).get(s, [0, 0])[0] for e in runs)
+            entered = sum((e.get("counts") or {}).get(s, [0, 0])[1] for e in runs)
+            row[s] = (ok, entered)
+        row["interface"] = (sum(bool(e.get("interface_success")) for e in runs), len(runs))
+        for f in families:
+            fr = [e for e in runs if e["mission"] == f]
+            row[f] = (sum(bool(e["success"]) for e in fr), len(fr))
+        row["mission"] = (sum(bool(e["success"]) for e in runs), len(runs))
+        row["nav_collision"] = (sum(bool(e.get("nav_collision")) for e in runs), len(runs))
+        out[v] = row
+    return out
+
+
+def _reason_class(stage: str, reason: str) -> str:
+    r = reason.lower()
+    for key, name in (("collision", "collision"), ("payload", "payload_loss"),
+                      ("ambiguous", "ambiguous"), ("the mission means", "wrong_instance"),
+                      ("no instance", "no_instance"), ("no candidate", "no_region"),
+                      ("lies in no free-space", "start_outside"), ("infeasible", "infeasible"),
+                      ("not settled", "not_settled"), ("not grasped", "acquisition_miss"),
+                      ("not commanded", "gripper_not_closed"), ("drop", "drop"),
+                      ("released", "release"), ("pour", "pour"), ("cannot plan", "planning"),
+                      ("warning", "mujoco_warning")):  # fmt: skip
+        if key in r:
+            return name
+    return "timeout" if stage == "local" else "other"
+
+
+def mission_failures(entries: Sequence[Mapping]) -> dict[str, dict[str, int]]:
+    """{variant: {"<stage>: <reason class>": count}} over the failed missions."""
+    out: dict[str, Counter] = {}
+    for e in entries:
+        if e["success"]:
+            continue
+        stage, reason = (e.get("failure") or ["mission", "a milestone was not observed"])[:2]
+        cls = "crash" if stage == "crash" else _reason_class(stage, str(reason))
+        out.setdefault(e["variant"], Counter())[f"{stage}: {cls}"] += 1
+    return {v: dict(c.most_common()) for v, c in out.items()}

@@ -1,0 +1,156 @@
+"""Cross-site mission trials (paper, Sec. VII-A/D; Tables I and IV) as cached shards.
+
+One trial is (mission scene, variant): the missions stage's USD scene is
+compiled, its Scene Graph is the one the runtime bundle carries (what a
+deployed robot would have), the instruction is drawn from the family's
+phrasings (seeded by the scene) and composed by the rule composer, and the
+:class:`~pipeline.scenegraph.executor.MissionExecutor` runs it with the
+variant's switch (``full``, ``-G``, ``-R``, ``-H``) and the local skills from
+the bundle's trained policy (cameras rendered per observation) or the expert
+oracle.  The full system runs on every scene (Table I); the ablations on the
+first ``ablation_per_family`` scenes of each ablation family (Table IV), with
+the same scenes, instructions and seeds (paired).  Trials are shards keyed by
+their inputs, the bundle's manifest hash and the code; a crashed or timed-out
+trial is a failure with its reason.  Mission success is decided from
+simulator state by the milestone predicates in order (:mod:`pipeline.scenegraph.outcome`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import write_json
+from pipeline.shards import ShardJob, code_fingerprint, shard_hash
+
+MISSION_FILE = "mission.json"
+PLOT_FILE = "mission.png"
+MISSION_TRIAL_CODE = ("pipeline/scenegraph", "pipeline/eval/missions.py", "pipeline/runtime",
+                      "pipeline/sim", "pipeline/planning", "pipeline/tasks", "pipeline/scene",
+                      "pipeline/robot", "pipeline/policy", "pipeline/data")  # fmt: skip
+_TEXT_STREAM = 0x3E55  # as uam-run-mission draws it
+
+
+def mission_key(mission: str, seed: int, variant: str) -> str:
+    return f"missions/{mission}/{seed}/{variant}"
+
+
+def mission_jobs(
+    entries: Sequence[Mapping], missions_root: Path, root: Path, cfg, *, runtime: Mapping,
+    bundle: str | None, bundle_sha: str | None,
+) -> list[ShardJob]:  # fmt: skip
+    """One shard per (scene, variant) of the ``eval.missions`` config ``cfg`` (module doc)."""
+    if cfg.source == "policy" and not bundle:
+        raise ValueError("eval.missions.source 'policy' needs the runtime bundle")
+    fingerprint = code_fingerprint(MISSION_TRIAL_CODE)
+    jobs, taken = [], {}
+    for e in entries:
+        n = taken.get(e["mission"], 0)
+        taken[e["mission"]] = n + 1
+        ablate = e["mission"] in cfg.ablation_families and n < cfg.ablation_per_family
+        for variant in cfg.variants:
+            if variant != "full" and not ablate:
+                continue
+            inputs = {"mission": e["mission"], "seed": int(e["seed"]), "variant": variant,
+                      "stage": str(Path(missions_root) / e["stage"]), "graph": e["graph"],
+                      "expected": dict(e["expected"]), "source": cfg.source,
+                      "method": cfg.method, "condition": cfg.condition,
+                      "skill_timeout": float(cfg.skill_timeout), "runtime": dict(runtime),
+                      "bundle": bundle, "bundle_sha": bundle_sha}  # fmt: skip
+            digest = shard_hash(inputs, fingerprint, ignore=("bundle", "stage"))
+            key = mission_key(e["mission"], e["seed"], variant)
+            jobs.append(ShardJob(str(root), key, digest, inputs, run_mission_trial))
+    return jobs
+
+
+def run_mission_trial(folder: Path, inputs: Mapping) -> dict:
+    """One mission trial into ``folder`` (``mission.json``, ``mission.png``); its summary."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(1)
+    with threadpool_limits(1):
+        return _run(folder, inputs)
+
+
+def _graph(inputs: Mapping):
+    """The Scene Graph the bundle carries for this scene (the missions stage's without one)."""
+    from pipeline.scenegraph.codec import load
+
+    name = Path(inputs["graph"]).name
+    if inputs["bundle"]:
+        from pipeline.runtime.bundle import load_bundle
+
+        with load_bundle(inputs["bundle"]) as b:
+            carried = {p.name: p for p in b.scene_graph_paths}
+            if name not in carried:
+                have = sorted(carried)
+                raise ValueError(f"the bundle carries no scene graph {name} (has {have})")
+            return load(carried[name])
+    return load(Path(inputs["stage"]).parents[2] / inputs["graph"])
+
+
+def _run(folder: Path, inputs: Mapping) -> dict:
+    from pipeline.runtime.client import InProcessClient
+    from pipeline.runtime.settings import runtime_settings
+    from pipeline.scene.compiler import compile_stage
+    from pipeline.scenegraph.composer import RuleComposer
+    from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
+    from pipeline.scenegraph.mission_plot import plot_mission
+    from pipeline.scenegraph.run_mission import PolicySkills, mission_instruction
+    from pipeline.sim.render import MultiViewRenderer
+
+    seed, variant = int(inputs["seed"]), inputs["variant"]
+    runtime = runtime_settings(inputs["runtime"])
+    graph = _graph(inputs)
+    renderer = None
+    if inputs["source"] == "policy":
+        from pipeline.eval.local_skills import _policy
+
+        inference = _policy(inputs["bundle"], inputs["bundle_sha"])
+        h, w = inference.metadata["image_size"]
+        scene = compile_stage(inputs["stage"], offscreen=(w, h))
+        renderer = MultiViewRenderer(scene.model, w, h, "fast")
+        skills = PolicySkills(InProcessClient(inference), renderer, seed, inputs["skill_timeout"])
+    else:
+        scene = compile_stage(inputs["stage"])
+        skills = OracleSkills(runtime)
+    try:
+        text = mission_instruction(scene.layout, np.random.default_rng([seed, _TEXT_STREAM]))
+        plan = RuleComposer().compose(text, graph)
+        settings = ExecutorSettings(
+            ablation=None if variant == "full" else variant,
+            method=inputs["method"],
+            condition=inputs["condition"],
+        )
+        res = MissionExecutor(scene, graph, runtime, skills, settings).run(
+            plan, seed, inputs["expected"]
+        )
+    finally:
+        if renderer is not None:
+            renderer.close()
+    record = res.to_json()
+    record.update(variant=variant, source=inputs["source"])
+    write_json(folder / MISSION_FILE, record)
+    plot_mission(graph, record, folder / PLOT_FILE)
+    return mission_summary(record)
+
+
+def mission_summary(record: Mapping) -> dict:
+    """The index entry of a mission trial (no path, routes or per-chunk records)."""
+    keys = ("mission", "seed", "variant", "source", "success", "interface_success", "failure",
+            "collision", "nav_collision", "payload_loss", "terminated", "duration", "wall_s",
+            "milestones", "expected_milestones", "counts", "instruction")  # fmt: skip
+    return {k: record.get(k) for k in keys}
+
+
+def crashed_mission(job: ShardJob, reason: str) -> dict:
+    """The index entry of a trial that crashed or timed out: a failure with its reason."""
+    i = job.inputs
+    return {"mission": i["mission"], "seed": i["seed"], "variant": i["variant"],
+            "source": i["source"], "success": False, "interface_success": False,
+            "failure": ["crash", reason], "collision": False, "nav_collision": False,
+            "payload_loss": False, "terminated": f"crashed: {reason}", "counts": {},
+            "milestones": [], "expected_milestones": None}  # fmt: skip

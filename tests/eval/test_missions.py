@@ -1,0 +1,97 @@
+"""Mission trials with the oracle: shards, paired variants, Tables I and IV, crashes, reuse."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pipeline.config import load_config
+from pipeline.eval import missions as M
+from pipeline.eval.evaluate import run_evaluation
+from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
+from pipeline.executor import SerialExecutor
+from pipeline.scenegraph.mission_set import build_mission_set
+
+OVERRIDES = ["preset=smoke", "eval.source=oracle", "eval.tasks=[store_block]",
+             "eval.methods=[mpar]", "eval.conditions=[C0]", "eval.timeout=20",
+             "eval.missions.source=oracle",
+             "eval.missions.variants=[full,-R]", "eval.missions.ablation_families=[water_plant]",
+             "eval.missions.ablation_per_family=1", "mission.seeds_per_family=2"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    base = tmp_path_factory.mktemp("mission_eval")
+    cfg = load_config(OVERRIDES)
+    missions = base / "missions"
+    build_mission_set(cfg.mission, missions)
+    root, report = base / "eval", base / "report"
+    metrics, path = run_evaluation(cfg, root, report, SerialExecutor(), None, missions)
+    return cfg, base, root, report, metrics, path
+
+
+def test_the_full_system_runs_every_scene_and_the_ablation_the_first(evaluated):
+    _, _, root, _, metrics, _ = evaluated
+    index = json.loads((root / "index.json").read_text())["trials"]
+    missions = [e for e in index if e["key"].startswith("missions/")]
+    seeds = sorted({e["seed"] for e in missions})
+    assert [(e["variant"], e["seed"]) for e in missions] == [
+        ("full", seeds[0]), ("-R", seeds[0]), ("full", seeds[1])]  # fmt: skip
+    full = [e for e in missions if e["variant"] == "full"]
+    assert all(e["success"] for e in full), [e["failure"] for e in full]  # oracle skills
+    straight = next(e for e in missions if e["variant"] == "-R")
+    assert not straight["success"] and straight["nav_collision"]
+    assert metrics["n_missions"] == 3 and metrics["mission_success_full"] == 1.0
+    assert metrics["mission_nav_collision_R"] == 1.0 and metrics["mission_transfer_full"] == 1.0
+    record = json.loads((root / straight["key"] / M.MISSION_FILE).read_text())
+    assert record["routes"][-1]["kind"] == "straight" and record["variant"] == "-R"
+
+
+def test_the_report_lays_out_tables_one_and_four(evaluated):
+    *_, report, _, path = evaluated
+    text = path.read_text()
+    assert "## Cross-site missions (Table I)" in text
+    assert "## Scene-graph ablation (Table IV)" in text
+    assert "| Water plant | not run | 2/2 | 0/10, 5/10 |" in text
+    assert "| Transfer | 1/2 | 2/2 | N/A, 27/34, 35/35, 34/35 |" in text  # -R, Full
+    assert "| Nav. collision | 1/1 | 0/1 |" in text
+    assert (report / "mission_stages.png").is_file()
+    assert (report / "mission_water_plant.png").is_file()
+
+
+def test_a_second_run_reuses_every_shard(evaluated):
+    cfg, base, root, _, _, _ = evaluated
+    metrics, _ = run_evaluation(cfg, root, base / "report2", SerialExecutor(), None,
+                                base / "missions")  # fmt: skip
+    assert metrics["n_built"] == 0 and metrics["n_cached"] == 1 + 3
+
+
+def test_tables_count_stages_per_entry_and_crashes_are_failures():
+    entries = [
+        {"mission": "water_plant", "seed": 1, "variant": "full", "success": True,
+         "interface_success": True, "nav_collision": False, "failure": None,
+         "counts": {"grounding": [2, 2], "transfer": [2, 2], "handoff": [2, 2], "local": [2, 2]}},
+        {"mission": "water_plant", "seed": 1, "variant": "-G", "success": False,
+         "interface_success": False, "nav_collision": False,
+         "failure": ["grounding", "bottle: resolved bottle_1; the mission means bottle_0"],
+         "counts": {"grounding": [1, 2], "transfer": [0, 0]}},
+        {"mission": "water_plant", "seed": 2, "variant": "full", "success": False,
+         "interface_success": False, "nav_collision": False, "failure": ["crash", "boom"],
+         "counts": {}},
+    ]  # fmt: skip
+    t4 = ablation_table(entries, ["water_plant"], ["full", "-G"])
+    assert t4["full"]["grounding"] == (2, 2) and t4["-G"]["grounding"] == (1, 2)  # seed 1 only
+    assert t4["-G"]["transfer"] == (0, 0) and t4["-G"]["mission"] == (0, 1)
+    t1 = cross_site_table(entries, ["water_plant"])
+    assert (t1["overall"]["ours"].successes, t1["overall"]["ours"].trials) == (1, 2)
+    assert mission_failures(entries) == {"-G": {"grounding: wrong_instance": 1},
+                                         "full": {"crash: crash": 1}}  # fmt: skip
+    job = M.ShardJob("r", "missions/water_plant/3/full", "h",
+                     {"mission": "water_plant", "seed": 3, "variant": "full", "source": "oracle"},
+                     M.run_mission_trial)  # fmt: skip
+    crashed = M.crashed_mission(job, "timed out after 600 s")
+    assert crashed["failure"] == ["crash", "timed out after 600 s"] and not crashed["success"]
+    with pytest.raises(ValueError, match="needs the runtime bundle"):
+        M.mission_jobs([], ".", ".", load_config(["preset=smoke"]).eval.missions, runtime={},
+                       bundle=None, bundle_sha=None)  # fmt: skip
