@@ -350,8 +350,9 @@ class MissionEvalConfig:
 
     Every mission scene runs with the ``full`` system (Table I); the other
     ``variants`` (-G, -R, -H) run on the scenes of ``ablation_families``
-    (Table IV), the first ``ablation_per_family`` of each.  ``source``: the bundle's policy or the expert oracle for the
-    local skills; ``skill_timeout``: simulated s per policy-driven skill.
+    (Table IV), the first ``ablation_per_family`` of each.  ``source``: the
+    bundle's policy or the expert oracle for the local skills;
+    ``skill_timeout``: simulated s per policy-driven skill.
     """
 
     enabled: bool

@@ -120,4 +120,8 @@ def mission_section(out: Path, entries: Sequence[Mapping], root: Path, cross: Ma
             verdict = "success" if first["success"] else f"failed: {first['failure'][0]}"
             lines += [f"{FAMILY_NAMES.get(f, f)}, seed {first['seed']} ({verdict}):", "",
                       f"![mission_{f}]({dst.name})", ""]  # fmt: skip
+            video = root / first["key"] / "mission.mp4"
+            if video.is_file():
+                shutil.copyfile(video, out / f"mission_{f}.mp4")
+                lines += [f"Rollout video: [mission_{f}.mp4](mission_{f}.mp4)", ""]
     return lines

@@ -27,6 +27,7 @@ from pipeline.shards import ShardJob, code_fingerprint, shard_hash
 
 MISSION_FILE = "mission.json"
 PLOT_FILE = "mission.png"
+VIDEO_FILE = "mission.mp4"  # the first full-system trial of each family
 MISSION_TRIAL_CODE = ("pipeline/scenegraph", "pipeline/eval/missions.py", "pipeline/runtime",
                       "pipeline/sim", "pipeline/planning", "pipeline/tasks", "pipeline/scene",
                       "pipeline/robot", "pipeline/policy", "pipeline/data")  # fmt: skip
@@ -50,6 +51,7 @@ def mission_jobs(
         n = taken.get(e["mission"], 0)
         taken[e["mission"]] = n + 1
         ablate = e["mission"] in cfg.ablation_families and n < cfg.ablation_per_family
+        video = n == 0  # one rollout video per family, of the full system
         for variant in cfg.variants:
             if variant != "full" and not ablate:
                 continue
@@ -58,7 +60,8 @@ def mission_jobs(
                       "expected": dict(e["expected"]), "source": cfg.source,
                       "method": cfg.method, "condition": cfg.condition,
                       "skill_timeout": float(cfg.skill_timeout), "runtime": dict(runtime),
-                      "bundle": bundle, "bundle_sha": bundle_sha}  # fmt: skip
+                      "bundle": bundle, "bundle_sha": bundle_sha,
+                      "video": video and variant == "full"}  # fmt: skip
             digest = shard_hash(inputs, fingerprint, ignore=("bundle", "stage"))
             key = mission_key(e["mission"], e["seed"], variant)
             jobs.append(ShardJob(str(root), key, digest, inputs, run_mission_trial))
@@ -135,6 +138,10 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     record.update(variant=variant, source=inputs["source"])
     write_json(folder / MISSION_FILE, record)
     plot_mission(graph, record, folder / PLOT_FILE)
+    if inputs.get("video") and len(res.trace["t"]) >= 2:
+        from pipeline.eval.video import render_video
+
+        render_video(inputs["stage"], res.trace["t"], res.trace["qpos"], folder / VIDEO_FILE)
     return mission_summary(record)
 
 

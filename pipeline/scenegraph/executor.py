@@ -199,6 +199,8 @@ class MissionExecutor:
         res.collision = collided(run.runner)
         res.warning = res.warning or run.log.warning
         res.path = {"t": run.log.t, "pos": run.log.pos}
+        tr = run.runner.trace
+        res.trace = {"t": np.asarray(tr.t, float), "qpos": np.asarray(tr.qpos, float)}
         res.wall_s = time.perf_counter() - wall
         return res
 

@@ -71,6 +71,7 @@ class MissionResult:
     path: dict = field(default_factory=lambda: {"t": [], "pos": []})
     routes: list[dict] = field(default_factory=list)  # per Navigate: points, cells, handoff, region
     wall_s: float = 0.0
+    trace: dict = field(default_factory=dict, repr=False)  # t, qpos at 20 Hz (not in to_json)
 
     def stage(self, name: str) -> list[StageRecord]:
         return [r for r in self.records if r.stage == name]
@@ -109,6 +110,7 @@ class MissionResult:
 
     def to_json(self) -> dict:
         d = asdict(self)
+        d.pop("trace")
         d["path"] = {"t": [float(t) for t in self.path["t"]],
                      "pos": np.round(np.asarray(self.path["pos"], float), 4).tolist()}  # fmt: skip
         d["success"] = self.success

@@ -58,6 +58,8 @@ def test_the_report_lays_out_tables_one_and_four(evaluated):
     assert "| Nav. collision | 1/1 | 0/1 |" in text
     assert (report / "mission_stages.png").is_file()
     assert (report / "mission_water_plant.png").is_file()
+    assert "Rollout video: [mission_water_plant.mp4]" in text
+    assert (report / "mission_water_plant.mp4").stat().st_size > 10_000
 
 
 def test_a_second_run_reuses_every_shard(evaluated):
