@@ -157,6 +157,118 @@ stages:
       - data/missions
       - metrics/missions.json:
           cache: false
+  whole_task:
+    cmd: python -m stages.whole_task
+    deps:
+      - stages/whole_task.py
+      - pipeline/constants.py
+      - pipeline/mj.py
+      - pipeline/robot
+      - pipeline/scene
+      - pipeline/tasks
+      - pipeline/planning
+      - pipeline/runtime
+      - pipeline/scenegraph
+      - pipeline/policy
+      - pipeline/train/checkpoint.py
+      - pipeline/sim/clock.py
+      - pipeline/sim/runner.py
+      - pipeline/sim/episode.py
+      - pipeline/sim/expert.py
+      - pipeline/sim/synthesis.py
+      - pipeline/sim/render.py
+      - pipeline/sim/rollouts.py
+      - pipeline/sim/replay.py
+      - pipeline/data
+    params:
+      - whole_task.families
+      - whole_task.seeds_per_family
+      - whole_task.seed_base
+      - whole_task.repo_id
+      - runtime.realization
+      - runtime.chunk_len
+      - runtime.chunk_dt
+      - runtime.t_target
+      - runtime.t_lead
+      - runtime.rtc_exec_horizon
+      - runtime.obs_period
+      - runtime.projection.back
+      - runtime.projection.ahead
+      - runtime.projection.min_improvement
+      - runtime.projection.max_disagreement
+      - runtime.bridge.durations
+      - runtime.bridge.rates
+      - runtime.bridge.min_suffix
+      - runtime.realize.intervals
+      - runtime.realize.max_iter
+      - runtime.realize.cross_track
+      - runtime.realize.along_track
+      - runtime.limits.v_max
+      - runtime.limits.a_max
+      - runtime.limits.tilt_max
+      - runtime.limits.body_rate_max
+      - runtime.limits.yaw_rate_max
+      - runtime.limits.joint_rate_fraction
+      - runtime.limits.opt_tighten
+      - runtime.limits.clearance
+      - runtime.latency.native
+      - runtime.latency.native_median
+      - runtime.latency.native_log_sd
+      - runtime.latency.native_min
+      - runtime.latency.hold
+      - runtime.latency.hold_window
+      - runtime.oracle.noise_pos
+      - runtime.oracle.noise_yaw
+      - runtime.oracle.noise_joint
+      - render.preset
+      - render.width
+      - render.height
+      - dataset.fps
+      - dataset.vcodec
+    outs:
+      - data/whole_task:
+          persist: true
+      - metrics/whole_task.json:
+          cache: false
+  whole_task_train:
+    cmd: python -m stages.whole_task_train
+    deps:
+      - stages/whole_task_train.py
+      - pipeline/constants.py
+      - pipeline/data
+      - pipeline/policy
+      - pipeline/train
+      - data/whole_task/dataset
+    params:
+      - policy.name
+      - policy.lora_rank_language
+      - policy.lora_rank_action_expert
+      - policy.flow_steps
+      - policy.d_model
+      - policy.expert_layers
+      - policy.expert_heads
+      - policy.pretrained
+      - policy.dtype
+      - policy.gradient_checkpointing
+      - train.steps
+      - train.batch_size
+      - train.lr_peak
+      - train.lr_final
+      - train.warmup_steps
+      - train.weight_decay
+      - train.grad_clip_norm
+      - train.final_step
+      - train.holdout_every
+      - train.mixed_precision
+      - train.log_every
+      - train.ckpt_every
+      - train.device
+      - train.seed
+      - whole_task.repo_id
+    outs:
+      - models/whole_task_policy
+      - metrics/whole_task_train.json:
+          cache: false
   bundle:
     cmd: python -m stages.bundle
     deps:
@@ -234,6 +346,7 @@ stages:
       - pipeline/train
       - models/bundle
       - data/missions
+      - models/whole_task_policy/final
     params:
       - eval.trials_per_cell
       - eval.conditions
@@ -243,6 +356,8 @@ stages:
       - eval.seed_base
       - eval.timeout
       - eval.missions.enabled
+      - eval.missions.baseline
+      - eval.missions.baseline_timeout
       - eval.missions.variants
       - eval.missions.ablation_families
       - eval.missions.ablation_per_family
@@ -263,5 +378,7 @@ metrics:
   - metrics/export.json
   - metrics/train.json
   - metrics/missions.json
+  - metrics/whole_task.json
+  - metrics/whole_task_train.json
   - metrics/bundle.json
   - metrics/evaluate.json

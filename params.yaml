@@ -123,6 +123,16 @@ mission:
   - store_fan_block
   seeds_per_family: 2
   seed_base: 9000
+whole_task:
+  families:
+  - water_plant
+  - water_then_discard
+  - discard_empty_bottle
+  - store_rect_block
+  - store_fan_block
+  seeds_per_family: 3
+  seed_base: 0
+  repo_id: local/uam-whole-task
 eval:
   trials_per_cell: 2
   conditions:
@@ -143,6 +153,8 @@ eval:
   timeout: 25.0
   missions:
     enabled: true
+    baseline: true
+    baseline_timeout: 60.0
     variants:
     - full
     - -G
@@ -175,6 +187,8 @@ paths:
   policy: models/policy
   bundle: models/bundle
   missions: data/missions
+  whole_task: data/whole_task
+  whole_task_policy: models/whole_task_policy
   evaluation: data/eval
   report: reports/evaluate
   metrics: metrics

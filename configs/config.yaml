@@ -14,6 +14,7 @@ defaults:
   - train: lora
   - runtime: mpar
   - mission: cross_site
+  - whole_task: complete_missions
   - eval: local_skills
   - tracking: mlflow
   - executor: process
@@ -29,6 +30,8 @@ paths:
   policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
   bundle: models/bundle  # the deployable runtime bundle, and models/bundle.tar (stage bundle)
   missions: data/missions  # cross-site mission scenes (USD) and their scene graphs (stage missions)
+  whole_task: data/whole_task  # complete-mission demonstrations: rollouts/, frames/, dataset/ (stage whole_task)
+  whole_task_policy: models/whole_task_policy  # the monolithic baseline's checkpoints (stage whole_task_train)
   evaluation: data/eval  # closed-loop trials, one shard each, + index.json (stage evaluate)
   report: reports/evaluate  # report.md with the paper's tables and plots (stage evaluate)
   metrics: metrics

@@ -25,6 +25,7 @@ from pathlib import Path
 from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.local_skills import EVAL_CODE
 from pipeline.executor import make_executor
+from pipeline.train.stage import FINAL_DIR
 from pipeline.workflow import stage_main
 
 STAGE = "evaluate"
@@ -36,7 +37,7 @@ CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/scenegr
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.bundle, cfg.paths.missions]
+    return [cfg.paths.bundle, cfg.paths.missions, f"{cfg.paths.whole_task_policy}/{FINAL_DIR}"]
 
 
 def outputs(cfg) -> list[str]:
@@ -54,7 +55,8 @@ def run(cfg, tracker) -> dict:
     with make_executor(cfg.executor) as executor:
         metrics, report = run_evaluation(cfg, Path(cfg.paths.evaluation),
                                          Path(cfg.paths.report), executor, bundle,
-                                         Path(cfg.paths.missions))  # fmt: skip
+                                         Path(cfg.paths.missions),
+                                         Path(inputs(cfg)[2]))  # fmt: skip
     for path in sorted(report.parent.glob("*")):
         tracker.log_artifact(path, "report")
     return metrics

@@ -260,23 +260,25 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     assert _changed_after(smoke_repo, "params.yaml", "settle: 0.5", "settle: 0.6") == {"plan"}
     assert _changed_after(smoke_repo, "params.yaml", "width: 64", "width: 96") == {"render"}
     assert _changed_after(smoke_repo, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
-        "export"
+        "export",
+        "whole_task",  # the baseline's dataset is exported the same way
     }
     assert _changed_after(
         smoke_repo, "params.yaml", "train:\n  steps: 4", "train:\n  steps: 5"
-    ) == {"train"}
+    ) == {"train", "whole_task_train"}  # the same recipe for both policies
     trials = "trials_per_cell: 1"  # evaluation only: the trials, not the data or the policy
     assert _changed_after(smoke_repo, "params.yaml", trials, "trials_per_cell: 2") == {"evaluate"}
     doc = '"""Seeded scene randomiser'
     edited = '"""Seeded  scene randomiser'  # evaluation scenes are drawn with it too
     assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == (
         data - {"export"}
-    ) | {"missions", "evaluate"}
+    ) | {"missions", "whole_task", "evaluate"}
     seeds = "seeds_per_family: 1"  # mission scenes: their graphs go into the bundle
     assert _changed_after(smoke_repo, "params.yaml", seeds, "seeds_per_family: 2") == {"missions"}
     render = '"""Synchronized offscreen'  # rendering code: never a re-plan (evaluate renders)
     assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {
         "render",
+        "whole_task",
         "evaluate",
     }
     assert json.loads(dvc(smoke_repo, "status", "--json")) == {}
@@ -289,7 +291,8 @@ def test_a_render_change_reruns_render_and_what_follows_and_reuses_scenes_and_pl
     try:
         out = dvc(smoke_repo, "repro")
         ran = {s for s in STAGES if f"Running stage '{s}'" in out}
-        assert ran == {"render", "export", "train", "bundle", "evaluate"}
+        assert ran == {"render", "export", "train", "bundle", "whole_task", "whole_task_train",
+                       "evaluate"}  # fmt: skip
         info = json.loads((smoke_repo / "data/dataset/meta/info.json").read_text())
         assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
     finally:

@@ -18,9 +18,12 @@ train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores
   device: cpu
 mission:
   seeds_per_family: 2
+whole_task:  # 3 complete missions per family for the monolithic baseline
+  seeds_per_family: 3
 eval:
   trials_per_cell: 2
   timeout: 25.0  # simulated s per trial (the expert needs 8-14 s)
   missions:
     ablation_per_family: 2
     skill_timeout: 25.0
+    baseline_timeout: 60.0

@@ -20,11 +20,15 @@ train:
 mission:  # one mission scene
   families: [water_plant]
   seeds_per_family: 1
+whole_task:  # one complete mission
+  families: [water_plant]
+  seeds_per_family: 1
 eval:  # one short trial per method on one task, C2, with the (untrained) policy
   trials_per_cell: 1
   conditions: [C2]
   tasks: [grasp_rect_block]
   timeout: 2.0
-  missions:  # the full system only, each skill cut short
+  missions:  # the full system only, each skill cut short, and a short baseline
     variants: [full]
     skill_timeout: 2.0
+    baseline_timeout: 3.0

@@ -44,6 +44,8 @@ class PathsConfig:
     policy: str
     bundle: str  # the runtime bundle folder; its tar is ``<bundle>.tar``
     missions: str  # the missions stage's cross-site scenes and their scene graphs
+    whole_task: str  # complete-mission demonstrations: rollouts, frames, dataset (baseline)
+    whole_task_policy: str  # the monolithic whole-task policy's checkpoints (baseline)
     evaluation: str  # the evaluate stage's trial shards and index
     report: str  # the evaluate stage's report (markdown and plots)
     metrics: str
@@ -356,6 +358,8 @@ class MissionEvalConfig:
     """
 
     enabled: bool
+    baseline: bool  # also run the monolithic whole-task policy (Table I's first column)
+    baseline_timeout: float  # simulated s of one monolithic mission
     variants: tuple[str, ...]
     ablation_families: tuple[str, ...]
     ablation_per_family: int  # scenes per ablation family (the first of the missions stage's)
@@ -366,6 +370,7 @@ class MissionEvalConfig:
 
     def __post_init__(self) -> None:
         _positive("eval.missions", skill_timeout=self.skill_timeout,
+                  baseline_timeout=self.baseline_timeout,
                   ablation_per_family=self.ablation_per_family)  # fmt: skip
         _known("eval.missions", "variants", self.variants, VARIANTS)
         _known("eval.missions", "ablation_families", self.ablation_families, C.MISSIONS)
@@ -423,6 +428,28 @@ class MissionConfig:
 
 
 @dataclass(frozen=True)
+class WholeTaskConfig:
+    """The monolithic baseline's demonstrations (paper, Sec. VII-A): complete missions.
+
+    ``seeds_per_family`` mission scenes per family from ``seed_base`` (apart from
+    the evaluation's), each executed end to end by the expert through the Scene
+    Graph executor and kept when it succeeds; the dataset's ``repo_id``.  The
+    policy trains on it with the ``train`` group's recipe.
+    """
+
+    families: tuple[str, ...]
+    seeds_per_family: int
+    seed_base: int
+    repo_id: str
+
+    def __post_init__(self) -> None:
+        _positive("whole_task", seeds_per_family=self.seeds_per_family)
+        _known("whole_task", "families", self.families, C.MISSIONS)
+        if not self.families or self.seed_base < 0 or not self.repo_id:
+            raise ConfigError("whole_task: families, seed_base >= 0 and repo_id are required")
+
+
+@dataclass(frozen=True)
 class TrackingConfig:
     """MLflow: experiment name, sqlite database and artifact folder under the repository root."""
 
@@ -474,6 +501,7 @@ class Config:
     train: TrainConfig
     runtime: RuntimeConfig
     mission: MissionConfig
+    whole_task: WholeTaskConfig
     eval: EvalConfig
     tracking: TrackingConfig
     executor: ExecutorConfig

@@ -96,7 +96,10 @@ def mission_section(out: Path, entries: Sequence[Mapping], root: Path, cross: Ma
              f"{n_full} full-system missions (local skills from the `{entries[0]['source']}` "
              "source, MPAR).  Success needs every milestone's predicate, in order, on "
              "simulator state, with no collision, payload loss or terminated step.  The "
-             "monolithic whole-task baseline is not built yet: its column says so.", "",
+             "whole-task VLA is the monolithic policy trained on complete missions with the "
+             "same recipe, run from the mission start with the mission instruction through "
+             "MPAR and judged by the same milestone predicates in order (\"not run\" where "
+             "it was not).", "",
              *cross_site_markdown(cross), ""]  # fmt: skip
     if ablation:
         lines += ["## Scene-graph ablation (Table IV)", "",

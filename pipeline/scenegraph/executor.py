@@ -30,7 +30,10 @@ step to the last, a collision monitor over all of it):
    predicate saw in the simulator.  After a failed skill the plan goes on
    while the run is safe (``continue_after_failure``), as the paper does.
 4. *Recover*: ``retreat`` flies back to the last handoff with the arm in
-   the carry (holding) or hover pose; ``rehover`` keeps the handoff's arm.
+   the carry (holding) or hover pose and on to the nearest point well inside a
+   free-space cell (:func:`free_point`; the next route then starts in a cell,
+   not through an approach box grown for another skill's arm); ``rehover``
+   returns to the handoff with its arm.
 
 Collisions, MuJoCo warnings and the loss of a held object (farther than
 ``payload_radius`` from the tool point during a transfer or recovery) end the
@@ -59,7 +62,7 @@ from pipeline.scenegraph.mission_scene import step_layout
 from pipeline.scenegraph.model import SceneGraph
 from pipeline.scenegraph.outcome import MissionResult, StageRecord, check_ablation
 from pipeline.scenegraph.plan import ExecuteVLA, MissionPlan, Navigate, Recover
-from pipeline.scenegraph.regions import graph_layout, interaction_candidates
+from pipeline.scenegraph.regions import cell_boxes, graph_layout, interaction_candidates
 from pipeline.scenegraph.resolver import GroundingError, category_matches, resolve_unique
 from pipeline.scenegraph.routing import (
     RouteSettings,
@@ -105,6 +108,8 @@ class ExecutorSettings:
     continue_after_failure: bool = True
     payload_radius: float = 0.2  # m, a held object farther from the tool point is lost
     record_every: int = 25  # physics steps between recorded states
+    retreat_inset: float = 0.15  # m inside a free-space cell where a retreat ends
+    retreat_reach: float = 1.0  # m, the farthest a retreat goes from the handoff for one
 
     def __post_init__(self) -> None:
         check_ablation(self.ablation)
@@ -140,6 +145,20 @@ class OracleSkills:
 
 def _pose(state) -> RestPose:
     return RestPose(state.pos, state.yaw, state.theta)
+
+
+def free_point(graph: SceneGraph, pos, inset: float, reach: float) -> np.ndarray | None:
+    """The nearest point at least ``inset`` inside a free-space box cell, if within ``reach``."""
+    _, lo, hi = cell_boxes(graph)
+    lo, hi = lo + inset, hi - inset
+    ok = np.all(hi > lo, axis=1)
+    if not ok.any():
+        return None
+    p = np.asarray(pos, float)
+    near = np.clip(p, lo[ok], hi[ok])
+    d = np.linalg.norm(near - p, axis=1)
+    k = int(np.argmin(d))
+    return near[k] if d[k] <= reach else None
 
 
 @dataclass
@@ -398,8 +417,19 @@ class MissionExecutor:
         arm = run.handoff.theta if step.kind == "rehover" else (
             CARRY_ARM if run.held is not None else HOVER_ARM)  # fmt: skip
         goal = RestPose(run.handoff.pos, run.handoff.yaw, arm)
-        move = PoseMove(run.runner.t, here, goal, self._grip(run))
-        flown = fly(run.runner, move, move.t_end + 0.5, run.log, stop=self._lost(run))
+        legs = [goal]
+        if step.kind == "retreat":  # on into free space, so the next route starts in a cell
+            st = self.settings
+            inside = free_point(self.graph, goal.pos, st.retreat_inset, st.retreat_reach)
+            if inside is not None and np.linalg.norm(inside - goal.pos) > 1e-6:
+                legs.append(RestPose(inside, goal.yaw, arm))
+        flown = True
+        for leg in legs:
+            move = PoseMove(run.runner.t, here, leg, self._grip(run))
+            flown = fly(run.runner, move, move.t_end + 0.3, run.log, stop=self._lost(run))
+            here = leg
+            if not flown or run.result.payload_loss:
+                break
         if not flown or run.result.payload_loss:
             why = self._why_stopped(run)
             run.result.nav_collision |= collided(run.runner)

@@ -145,3 +145,14 @@ def test_a_skill_the_source_cannot_run_is_a_local_failure(world, monkeypatch):
     res = _executor(world, continue_after_failure=False).run(plan, SEED, expected)
     assert [(r.stage, r.ok) for r in res.records][-1] == ("local", False)
     assert res.failure == ("local", "cannot run grasp_bottle") and res.milestones == [False]
+
+
+def test_a_retreat_ends_inside_a_free_space_cell(world):
+    graph = world.graph
+    cell = graph.cells[0]
+    inside = X.free_point(graph, cell.centre, 0.15, 1.0)
+    assert np.allclose(inside, cell.centre)  # already well inside: stays
+    outside = np.asarray(world.layout.asset(world.layout.target_id).pose.pos)  # on the table
+    p = X.free_point(graph, outside, 0.15, 5.0)
+    assert p is not None and graph.cells_containing(p) and np.linalg.norm(p - outside) > 0.1
+    assert X.free_point(graph, outside, 0.15, 1e-3) is None  # out of reach

@@ -16,7 +16,18 @@ def smoke_run(tmp_path_factory, mlflow_db) -> SimpleNamespace:
     Returns the folder (``root``), the pipeline run id of its MLflow runs and
     the tracking URI.  Tests must not modify what is under ``root``: copy it.
     """
-    from stages import bundle, evaluate, export, missions, plan, render, scenes, train
+    from stages import (
+        bundle,
+        evaluate,
+        export,
+        missions,
+        plan,
+        render,
+        scenes,
+        train,
+        whole_task,
+        whole_task_train,
+    )
 
     root = Path(tmp_path_factory.mktemp("smoke_stages"))
     run_id = f"test-{uuid.uuid4().hex[:10]}"
@@ -28,6 +39,7 @@ def smoke_run(tmp_path_factory, mlflow_db) -> SimpleNamespace:
         mp.setenv("HF_HUB_OFFLINE", "1")
         mp.delenv("DVC_EXP_NAME", raising=False)
         mp.delenv("DVC_ROOT", raising=False)
-        for stage in (scenes, plan, render, export, train, missions, bundle, evaluate):
+        for stage in (scenes, plan, render, export, train, missions, whole_task,
+                      whole_task_train, bundle, evaluate):  # fmt: skip
             assert stage.main(["preset=smoke"]) == 0, stage.STAGE
     return SimpleNamespace(root=root, run_id=run_id, uri=mlflow_db)

@@ -17,7 +17,7 @@ SMOKE = load_config(["preset=smoke"])
 def test_every_paired_trial_ran_and_none_crashed(smoke_run):
     root = smoke_run.root / SMOKE.paths.evaluation
     index = json.loads((root / INDEX_FILE).read_text())["trials"]
-    trials = [t for t in index if not t["key"].startswith("missions/")]
+    trials = [t for t in index if not t["key"].startswith(("missions/", "whole_task/"))]
     ev = SMOKE.eval
     assert len(trials) == len(ev.tasks) * ev.trials_per_cell * len(ev.conditions) * len(ev.methods)
     assert {t["method"] for t in trials} == set(ev.methods)
@@ -33,6 +33,13 @@ def test_every_paired_trial_ran_and_none_crashed(smoke_run):
         record = json.loads((root / t["key"] / MISSION_FILE).read_text())
         assert record["counts"]["grounding"] == [2, 2] and record["records"]
         assert record["success"] == t["success"] and (root / t["key"] / PLOT_FILE).is_file()
+    whole = [t for t in index if t["key"].startswith("whole_task/")]
+    scenes = [(m["mission"], m["seed"]) for m in missions]
+    assert [(t["mission"], t["seed"]) for t in whole] == scenes
+    for t in whole:
+        assert t["failure"] != "crash", t["reason"]
+        record = json.loads((root / t["key"] / "whole_task.json").read_text())
+        assert record["expected_milestones"] == 2 and record["metrics"]["chunks"] >= 1
 
 
 def test_metrics_and_report(smoke_run):
@@ -43,7 +50,7 @@ def test_metrics_and_report(smoke_run):
     report = smoke_run.root / SMOKE.paths.report
     text = (report / "report.md").read_text()
     assert "Table II" in text and "Table III" in text and "Grasp Rect" in text
-    assert "Table I)" in text and "| Water plant | not run | " in text
+    assert "Table I)" in text and "| Water plant | 0/1 | " in text  # the 3 s baseline: nothing
     assert metrics["n_missions"] == 1 and 0.0 <= metrics["mission_success_full"] <= 1.0
     assert (report / "mission_water_plant.png").stat().st_size > 1000
     assert (report / "success.png").stat().st_size > 1000

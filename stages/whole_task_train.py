@@ -1,0 +1,49 @@
+"""DVC stage ``whole_task_train``: the monolithic whole-task VLA, with the same recipe.
+
+Trains ``cfg.policy`` with the ``train`` group (initialisation, LoRA, optimisation
+budget, fixed final checkpoint) on the complete-mission dataset
+``<paths.whole_task>/dataset`` (normalisation from its own stats) into
+``<paths.whole_task_policy>/`` (:func:`pipeline.train.stage.train_stage`, as the
+train stage does for the local skills).  The evaluate stage runs it as Table I's
+baseline.
+
+    python -m stages.whole_task_train            # reads params.yaml (what dvc repro runs)
+    python -m stages.whole_task_train preset=smoke
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from pipeline.train.stage import train_stage
+from pipeline.workflow import stage_main
+
+STAGE = "whole_task_train"
+PARAMS = ("policy", "train", "whole_task.repo_id")  # config keys read (dvc.yaml: leaf keys)
+CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
+
+
+def inputs(cfg) -> list[str]:
+    """Data this stage reads (dvc.yaml deps beyond code)."""
+    return [f"{cfg.paths.whole_task}/dataset"]
+
+
+def outputs(cfg) -> list[str]:
+    """Data folders this stage writes (dvc.yaml outs), besides its metrics file."""
+    return [cfg.paths.whole_task_policy]
+
+
+def run(cfg, tracker) -> dict:
+    """Train on the whole-task dataset and keep the fixed final checkpoint."""
+    paths = replace(cfg.paths, dataset=inputs(cfg)[0])
+    whole = replace(cfg, paths=paths, dataset=replace(cfg.dataset, repo_id=cfg.whole_task.repo_id))
+    return train_stage(whole, Path(cfg.paths.whole_task_policy), tracker)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return stage_main(STAGE, PARAMS, run, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
