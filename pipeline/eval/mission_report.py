@@ -77,9 +77,10 @@ def stage_plot(table: Mapping, out: Path) -> Path:
         rates = [table[v][k][0] / table[v][k][1] if table[v][k][1] else np.nan for k in keys]
         ax.bar(np.arange(len(keys)) + i * width, rates, width, label=VARIANT_NAMES[v])
     ax.set_xticks(np.arange(len(keys)) + 0.4 - width / 2, keys)
-    ax.set_ylim(0, 1.05)
+    ax.set_ylim(0, 1.3)
+    ax.set_yticks(np.linspace(0, 1, 6))
     ax.set_ylabel("success / entered")
-    ax.legend(ncols=len(variants))
+    ax.legend(ncols=len(variants), loc="upper center")
     fig.tight_layout()
     path = out / "mission_stages.png"
     fig.savefig(path, dpi=100)

@@ -9,8 +9,8 @@ nav_collision, failure [stage, reason]).
   overall count with its Wilson interval;
 * :func:`ablation_table` - Table IV: per variant over the paired ablation
   scenes, stage-level successes over entries (grounding per reference,
-  transfer per Navigate, handoff per completed transfer, local per skill
-  invoked), and episode-level interface success, per-family and overall
+  invoked), and episode-level interface success (:func:`interface_ok`), per-family
+  and overall
   mission success and navigation collisions;
 * :func:`mission_failures` - every failed mission by the stage it failed in and
   a coarse reason.
@@ -70,6 +70,16 @@ def cross_site_table(entries: Sequence[Mapping], families: Sequence[str],
     return out
 
 
+def interface_ok(entry: Mapping) -> bool:
+    """Table IV's interface success: no entered grounding, transfer or handoff failed and no
+    navigation collision (a local failure, even one that ends the mission, is not the
+    interface's)."""
+    counts = entry.get("counts") or {}
+    grounded = counts.get("grounding", [0, 0])
+    entered_ok = all(ok == n for ok, n in (counts.get(s, [0, 0]) for s in STAGES[:3]))
+    return bool(grounded[1]) and entered_ok and not entry.get("nav_collision")
+
+
 def paired_scenes(entries: Sequence[Mapping], variants: Sequence[str]) -> set[tuple[str, int]]:
     """The (mission, seed) scenes every variant ran on."""
     by = [{(e["mission"], e["seed"]) for e in _of(entries, variant=v)} for v in variants]
@@ -88,7 +98,7 @@ def ablation_table(entries: Sequence[Mapping], families: Sequence[str],
             ok = sum((e.get("counts") or {}).get(s, [0, 0])[0] for e in runs)
             entered = sum((e.get("counts") or {}).get(s, [0, 0])[1] for e in runs)
             row[s] = (ok, entered)
-        row["interface"] = (sum(bool(e.get("interface_success")) for e in runs), len(runs))
+        row["interface"] = (sum(interface_ok(e) for e in runs), len(runs))
         for f in families:
             fr = [e for e in runs if e["mission"] == f]
             row[f] = (sum(bool(e["success"]) for e in fr), len(fr))

@@ -32,7 +32,9 @@ TRIAL_FILE = "whole_task.json"
 PREFIX = "whole_task/"
 WHOLE_TASK_TRIAL_CODE = ("pipeline/eval/monolithic.py", "pipeline/runtime", "pipeline/sim",
                          "pipeline/planning", "pipeline/tasks", "pipeline/scene",
-                         "pipeline/robot", "pipeline/policy", "pipeline/data")  # fmt: skip
+                         "pipeline/robot", "pipeline/policy", "pipeline/data",
+                         "pipeline/scenegraph/mission_scene.py",
+                         "pipeline/scenegraph/run_mission.py")  # fmt: skip
 _TEXT_STREAM = 0x3E55  # the mission instruction, as the full system's trials draw it
 _LATENCY_STREAM = 0x7A7E
 

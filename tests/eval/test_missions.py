@@ -83,6 +83,7 @@ def test_tables_count_stages_per_entry_and_crashes_are_failures():
          "counts": {}},
     ]  # fmt: skip
     t4 = ablation_table(entries, ["water_plant"], ["full", "-G"])
+    assert t4["full"]["interface"] == (1, 1) and t4["-G"]["interface"] == (0, 1)
     assert t4["full"]["grounding"] == (2, 2) and t4["-G"]["grounding"] == (1, 2)  # seed 1 only
     assert t4["-G"]["transfer"] == (0, 0) and t4["-G"]["mission"] == (0, 1)
     t1 = cross_site_table(entries, ["water_plant"])
@@ -97,3 +98,14 @@ def test_tables_count_stages_per_entry_and_crashes_are_failures():
     with pytest.raises(ValueError, match="needs the runtime bundle"):
         M.mission_jobs([], ".", ".", load_config(["preset=smoke"]).eval.missions, runtime={},
                        bundle=None, bundle_sha=None)  # fmt: skip
+
+
+def test_interface_success_is_the_interface_stages_and_navigation_only():
+    from pipeline.eval.mission_tables import interface_ok
+
+    local_crash = {"counts": {"grounding": [3, 3], "transfer": [1, 1], "handoff": [1, 1],
+                              "local": [0, 1]}, "nav_collision": False}  # fmt: skip
+    assert interface_ok(local_crash)  # the skill collided, the interface did its part
+    assert not interface_ok({**local_crash, "nav_collision": True})
+    assert not interface_ok({"counts": {"grounding": [2, 3]}, "nav_collision": False})
+    assert not interface_ok({"counts": {}, "nav_collision": False})  # nothing grounded
