@@ -258,7 +258,10 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
         "scenes"
     }
     assert _changed_after(smoke_repo, "params.yaml", "settle: 0.5", "settle: 0.6") == {"plan"}
-    assert _changed_after(smoke_repo, "params.yaml", "width: 64", "width: 96") == {"render"}
+    assert _changed_after(smoke_repo, "params.yaml", "width: 64", "width: 96") == {
+        "render",
+        "whole_task",  # the baseline's frames are rendered the same way
+    }
     assert _changed_after(smoke_repo, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
         "export",
         "whole_task",  # the baseline's dataset is exported the same way

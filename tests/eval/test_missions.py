@@ -17,7 +17,7 @@ OVERRIDES = ["preset=smoke", "eval.source=oracle", "eval.tasks=[store_block]",
              "eval.methods=[mpar]", "eval.conditions=[C0]", "eval.timeout=20",
              "eval.missions.source=oracle",
              "eval.missions.variants=[full,-R]", "eval.missions.ablation_families=[water_plant]",
-             "eval.missions.ablation_per_family=1", "mission.seeds_per_family=2"]  # fmt: skip
+             "eval.missions.ablation_per_family=1", "mission.seeds_per_family=1"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -31,18 +31,17 @@ def evaluated(tmp_path_factory):
     return cfg, base, root, report, metrics, path
 
 
-def test_the_full_system_runs_every_scene_and_the_ablation_the_first(evaluated):
+def test_the_full_system_and_the_ablation_run_paired_on_the_scene(evaluated):
     _, _, root, _, metrics, _ = evaluated
     index = json.loads((root / "index.json").read_text())["trials"]
     missions = [e for e in index if e["key"].startswith("missions/")]
-    seeds = sorted({e["seed"] for e in missions})
-    assert [(e["variant"], e["seed"]) for e in missions] == [
-        ("full", seeds[0]), ("-R", seeds[0]), ("full", seeds[1])]  # fmt: skip
+    assert [e["variant"] for e in missions] == ["full", "-R"]
+    assert len({e["seed"] for e in missions}) == 1
     full = [e for e in missions if e["variant"] == "full"]
     assert all(e["success"] for e in full), [e["failure"] for e in full]  # oracle skills
     straight = next(e for e in missions if e["variant"] == "-R")
     assert not straight["success"] and straight["nav_collision"]
-    assert metrics["n_missions"] == 3 and metrics["mission_success_full"] == 1.0
+    assert metrics["n_missions"] == 2 and metrics["mission_success_full"] == 1.0
     assert metrics["mission_nav_collision_R"] == 1.0 and metrics["mission_transfer_full"] == 1.0
     record = json.loads((root / straight["key"] / M.MISSION_FILE).read_text())
     assert record["routes"][-1]["kind"] == "straight" and record["variant"] == "-R"
@@ -53,7 +52,7 @@ def test_the_report_lays_out_tables_one_and_four(evaluated):
     text = path.read_text()
     assert "## Cross-site missions (Table I)" in text
     assert "## Scene-graph ablation (Table IV)" in text
-    assert "| Water plant | not run | 2/2 | 0/10, 5/10 |" in text
+    assert "| Water plant | not run | 1/1 | 0/10, 5/10 |" in text
     assert "| Transfer | 1/2 | 2/2 | N/A, 27/34, 35/35, 34/35 |" in text  # -R, Full
     assert "| Nav. collision | 1/1 | 0/1 |" in text
     assert (report / "mission_stages.png").is_file()
@@ -66,7 +65,7 @@ def test_a_second_run_reuses_every_shard(evaluated):
     cfg, base, root, _, _, _ = evaluated
     metrics, _ = run_evaluation(cfg, root, base / "report2", SerialExecutor(), None,
                                 base / "missions")  # fmt: skip
-    assert metrics["n_built"] == 0 and metrics["n_cached"] == 1 + 3
+    assert metrics["n_built"] == 0 and metrics["n_cached"] == 1 + 2
 
 
 def test_tables_count_stages_per_entry_and_crashes_are_failures():
@@ -109,3 +108,15 @@ def test_interface_success_is_the_interface_stages_and_navigation_only():
     assert not interface_ok({**local_crash, "nav_collision": True})
     assert not interface_ok({"counts": {"grounding": [2, 3]}, "nav_collision": False})
     assert not interface_ok({"counts": {}, "nav_collision": False})  # nothing grounded
+
+
+def test_every_scene_runs_the_full_system_and_the_first_ones_the_ablations():
+    cfg = load_config(OVERRIDES).eval.missions
+    entries = [{"mission": m, "seed": s, "stage": f"{m}/{s}/scene.usda", "graph": f"g/{m}_{s}.json",
+                "expected": {}} for m, s in (("water_plant", 1), ("water_plant", 2),
+                                             ("store_fan_block", 1))]  # fmt: skip
+    jobs = M.mission_jobs(entries, ".", ".", cfg, runtime={}, bundle=None, bundle_sha=None)
+    assert [j.key for j in jobs] == ["missions/water_plant/1/full", "missions/water_plant/1/-R",
+                                     "missions/water_plant/2/full",
+                                     "missions/store_fan_block/1/full"]  # fmt: skip
+    assert [j.inputs["video"] for j in jobs] == [True, False, False, True]  # one per family
