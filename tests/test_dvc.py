@@ -20,6 +20,7 @@ import pytest
 import yaml
 
 from pipeline.config import flatten, load_params, select
+from tests.imports import pipeline_imports
 from tests.mlflow_query import runs_of
 
 REPO = Path(__file__).resolve().parent.parent
@@ -65,50 +66,10 @@ def test_dvc_yaml_agrees_with_the_config_and_the_stage_module(name):
     assert outs[metrics] == {"cache": False} and metrics in DVC_YAML["metrics"]
 
 
-# Workflow scaffolding a stage imports that never changes what it computes.
-INFRA = {
-    "atomic",
-    "executor",
-    "executor_ray",
-    "progress",
-    "shards",
-    "tracking",
-    "workflow",
-    "config",
-}
-
-
-def _pipeline_imports(module: str) -> set[Path]:
-    """Files of the pipeline modules ``module`` imports, transitively (static, from the AST)."""
-    seen: set[str] = set()
-    todo = [module]
-    while todo:
-        name = todo.pop()
-        path = REPO / (name.replace(".", "/") + ".py")
-        if not path.is_file():
-            path = REPO / name.replace(".", "/") / "__init__.py"
-        if name in seen or not path.is_file():
-            continue
-        seen.add(name)
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                todo += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            elif isinstance(node, ast.Import):
-                todo += [a.name for a in node.names]
-    files = set()
-    for name in seen:
-        parts = name.split(".")
-        if parts[0] != "pipeline" or len(parts) == 1 or parts[1] in INFRA:
-            continue
-        path = REPO / (name.replace(".", "/") + ".py")
-        files.add(path if path.is_file() else REPO / name.replace(".", "/") / "__init__.py")
-    return {f.relative_to(REPO) for f in files}
-
-
 @pytest.mark.parametrize("name", sorted(STAGES))
 def test_a_stage_depends_on_every_pipeline_module_it_imports(name):
     code = [Path(c) for c in importlib.import_module(f"stages.{name}").CODE]
-    for f in _pipeline_imports(f"stages.{name}"):
+    for f in pipeline_imports(f"stages.{name}"):
         if f.name == "__init__.py" and f.parent == Path("pipeline"):
             continue
         assert any(f == c or c in f.parents for c in code), f"stage {name}: CODE misses {f}"

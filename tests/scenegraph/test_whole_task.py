@@ -3,7 +3,6 @@ exported, cached and reproduced (pipeline/scenegraph/whole_task.py)."""
 
 from __future__ import annotations
 
-import ast
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -21,6 +20,7 @@ from pipeline.scenegraph import whole_task as W
 from pipeline.sim import replay
 from pipeline.sim.rollouts import ROLLOUT_FILE
 from pipeline.sim.synthesis import load_record
+from tests.imports import pipeline_imports
 
 MISSION, SEED_BASE = "store_rect_block", 0
 REPO = Path(__file__).resolve().parents[2]
@@ -122,33 +122,7 @@ def test_a_failed_mission_is_rejected_with_its_first_failure():
     assert W.mission_outcome(res).kind == "collision"
 
 
-def _imports(module: str) -> set[Path]:
-    """Files of the pipeline modules ``module`` imports, transitively (as tests/test_dvc.py)."""
-    infra = {"atomic", "executor", "executor_ray", "progress", "shards", "tracking", "workflow",
-             "config"}  # fmt: skip
-    seen, todo = set(), [module]
-    while todo:
-        name = todo.pop()
-        path = REPO / (name.replace(".", "/") + ".py")
-        path = path if path.is_file() else REPO / name.replace(".", "/") / "__init__.py"
-        if name in seen or not path.is_file():
-            continue
-        seen.add(name)
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                todo += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            elif isinstance(node, ast.Import):
-                todo += [a.name for a in node.names]
-    out = set()
-    for name in seen:
-        parts = name.split(".")
-        if parts[0] == "pipeline" and len(parts) > 1 and parts[1] not in infra:
-            path = REPO / (name.replace(".", "/") + ".py")
-            out.add(path if path.is_file() else REPO / name.replace(".", "/") / "__init__.py")
-    return {f.relative_to(REPO) for f in out}
-
-
 def test_the_code_fingerprint_covers_every_module_it_imports():
     code = [Path(c) for c in W.WHOLE_TASK_CODE]
-    for f in _imports("pipeline.scenegraph.whole_task"):
+    for f in pipeline_imports("pipeline.scenegraph.whole_task"):
         assert any(f == c or c in f.parents for c in code), f"WHOLE_TASK_CODE misses {f}"
