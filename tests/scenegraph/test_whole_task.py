@@ -23,7 +23,6 @@ from pipeline.sim.synthesis import load_record
 from tests.imports import pipeline_imports
 
 MISSION, SEED_BASE = "store_rect_block", 0
-REPO = Path(__file__).resolve().parents[2]
 REPO_ID = "local/uam-whole-task"
 
 
