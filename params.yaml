@@ -1,7 +1,7 @@
 robot:
   name: uam
 scene:
-  n_per_skill: 10
+  n_per_skill: 30
   first_seed: 0
   seed_stride: 100000
   max_retries: 100
@@ -44,7 +44,7 @@ policy:
   dtype: float32
   gradient_checkpointing: false
 train:
-  steps: 800
+  steps: 2000
   batch_size: 16
   lr_peak: 0.001
   lr_final: 0.0001

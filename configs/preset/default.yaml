@@ -1,15 +1,15 @@
 # @package _global_
 defaults:
   - override /policy: compact
-# The README's main job (`make repro`) on one 2-core CPU machine, well under an hour.
+# The README's main job (`make repro`) on one 2-core CPU machine, about 95 minutes cold.
 preset: default
-scene:
-  n_per_skill: 10
+scene:  # 30 expert episodes per skill (180): 10 per skill left the policy at ~1/17 closed loop
+  n_per_skill: 30
 render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
   width: 128
   height: 128
-train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores
-  steps: 800
+train:  # the compact policy from its pretrained backbones, ~18 min on 2 cores
+  steps: 2000
   batch_size: 16
   lr_peak: 1.0e-3
   lr_final: 1.0e-4
