@@ -1,14 +1,14 @@
 # @package _global_
 defaults:
   - override /policy: compact
-# The README's main job (`make repro`) on one 2-core CPU machine, about 95 minutes cold.
+# The README's main job (`make repro`) on one 2-core CPU machine, about an hour cold.
 preset: default
-scene:  # 30 expert episodes per skill (180): 10 per skill left the policy at ~1/17 closed loop
+scene:  # 30 expert episodes per skill, 180 in all
   n_per_skill: 30
 render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
   width: 128
   height: 128
-train:  # the compact policy from its pretrained backbones, ~18 min on 2 cores
+train:  # the compact policy from its pretrained backbones, ~13 min on 2 cores
   steps: 2000
   batch_size: 16
   lr_peak: 1.0e-3
