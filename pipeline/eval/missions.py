@@ -31,7 +31,6 @@ VIDEO_FILE = "mission.mp4"  # the first full-system trial of each family
 MISSION_TRIAL_CODE = ("pipeline/scenegraph", "pipeline/eval/missions.py", "pipeline/runtime",
                       "pipeline/sim", "pipeline/planning", "pipeline/tasks", "pipeline/scene",
                       "pipeline/robot", "pipeline/policy", "pipeline/data")  # fmt: skip
-_TEXT_STREAM = 0x3E55  # as uam-run-mission draws it
 
 
 def mission_key(mission: str, seed: int, variant: str) -> str:
@@ -102,7 +101,11 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     from pipeline.scenegraph.composer import RuleComposer
     from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
     from pipeline.scenegraph.mission_plot import plot_mission
-    from pipeline.scenegraph.run_mission import PolicySkills, mission_instruction
+    from pipeline.scenegraph.run_mission import (
+        MISSION_TEXT_STREAM,
+        PolicySkills,
+        mission_instruction,
+    )
     from pipeline.sim.render import MultiViewRenderer
 
     seed, variant = int(inputs["seed"]), inputs["variant"]
@@ -121,7 +124,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
         scene = compile_stage(inputs["stage"])
         skills = OracleSkills(runtime)
     try:
-        text = mission_instruction(scene.layout, np.random.default_rng([seed, _TEXT_STREAM]))
+        text = mission_instruction(scene.layout, np.random.default_rng([seed, MISSION_TEXT_STREAM]))
         plan = RuleComposer().compose(text, graph)
         settings = ExecutorSettings(
             ablation=None if variant == "full" else variant,

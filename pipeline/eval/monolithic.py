@@ -35,7 +35,6 @@ WHOLE_TASK_TRIAL_CODE = ("pipeline/eval/monolithic.py", "pipeline/runtime", "pip
                          "pipeline/robot", "pipeline/policy", "pipeline/data",
                          "pipeline/scenegraph/mission_scene.py",
                          "pipeline/scenegraph/run_mission.py")  # fmt: skip
-_TEXT_STREAM = 0x3E55  # the mission instruction, as the full system's trials draw it
 _LATENCY_STREAM = 0x7A7E
 
 
@@ -146,7 +145,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     from pipeline.runtime.policy_source import PolicySource
     from pipeline.runtime.settings import runtime_settings
     from pipeline.scene.compiler import compile_stage
-    from pipeline.scenegraph.run_mission import mission_instruction
+    from pipeline.scenegraph.run_mission import MISSION_TEXT_STREAM, mission_instruction
     from pipeline.sim.render import MultiViewRenderer
     from pipeline.sim.runner import EpisodeRunner
     from pipeline.tasks.contacts import StepInfoExtractor
@@ -158,7 +157,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     h, w = inference.metadata["image_size"]
     scene = compile_stage(inputs["stage"], offscreen=(w, h))
     layout, model = scene.layout, scene.model
-    text = mission_instruction(layout, np.random.default_rng([seed, _TEXT_STREAM]))
+    text = mission_instruction(layout, np.random.default_rng([seed, MISSION_TEXT_STREAM]))
     sequence = milestone_sequence(layout)
     runner = EpisodeRunner(
         model, keyframe=scene.init_key, predicate=sequence,

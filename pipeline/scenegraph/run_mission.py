@@ -31,7 +31,7 @@ from pipeline import constants as C
 from pipeline.atomic import write_json
 
 PROG = "uam-run-mission"
-_TEXT_STREAM = 0x3E55
+MISSION_TEXT_STREAM = 0x3E55  # seed stream of the mission instruction, beside the mission seed
 
 # phrasings the rule composer understands ({obj}: the object by colour; receptacles by noun)
 PHRASINGS = {
@@ -172,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ms = prepare(args.mission, args.seed, out)
             skills = OracleSkills(runtime)
         text = args.instruction or mission_instruction(
-            ms.layout, np.random.default_rng([args.seed, _TEXT_STREAM])
+            ms.layout, np.random.default_rng([args.seed, MISSION_TEXT_STREAM])
         )
         try:
             plan = compose(ms, text, args.composer)

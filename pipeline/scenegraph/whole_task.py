@@ -53,7 +53,12 @@ from pipeline.scene.schema import STAGE_FILE
 from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
 from pipeline.scenegraph.mission_scene import mission_seeds
 from pipeline.scenegraph.outcome import MissionResult
-from pipeline.scenegraph.run_mission import _TEXT_STREAM, compose, mission_instruction, prepare
+from pipeline.scenegraph.run_mission import (
+    MISSION_TEXT_STREAM,
+    compose,
+    mission_instruction,
+    prepare,
+)
 from pipeline.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.sim.expert import REF_KEYS, Outcome, _coarse
 from pipeline.sim.rollouts import ROLLOUT_FILE, RolloutSetReport, failure_summary
@@ -191,7 +196,7 @@ def record_mission(
 
     t0 = time.perf_counter()
     ms = prepare(mission, seed, workdir, offscreen=(64, 64))
-    text = mission_instruction(ms.layout, np.random.default_rng([int(seed), _TEXT_STREAM]))
+    text = mission_instruction(ms.layout, np.random.default_rng([int(seed), MISSION_TEXT_STREAM]))
     try:
         plan = compose(ms, text)
     except CompositionError as exc:
