@@ -9,9 +9,9 @@ nav_collision, failure [stage, reason]).
   overall count with its Wilson interval;
 * :func:`ablation_table` - Table IV: per variant over the paired ablation
   scenes, stage-level successes over entries (grounding per reference,
-  invoked), and episode-level interface success (:func:`interface_ok`), per-family
-  and overall
-  mission success and navigation collisions;
+  transfer per Navigate, handoff per completed transfer, local per skill
+  invoked), episode-level interface success (:func:`interface_ok`), per-family
+  and overall mission success, and navigation collisions;
 * :func:`mission_failures` - every failed mission by the stage it failed in and
   a coarse reason.
 """
