@@ -101,6 +101,8 @@ runtime:
     joint_rate_fraction: 1.0
     opt_tighten: 0.1
     clearance: 0.03
+    whole_body: true
+    whole_body_check: 0.5
   latency:
     native: distribution
     native_median: 0.08

@@ -31,6 +31,8 @@ limits:  # J_feas and the dense check before commitment
   joint_rate_fraction: 1.0  # of the servo rate limits
   opt_tighten: 0.1  # the optimiser targets limits 10% inside the checked ones
   clearance: 0.03  # m, base body vs the static scene
+  whole_body: true  # links, gripper and held object vs the skill's obstacle groups (the expert's margins)
+  whole_body_check: 0.5  # the dense check before commitment keeps half of those margins
 latency:  # C0-C3 (Sec. VII-C) on the simulated clock
   native: distribution  # or measured: the source's own inference time
   native_median: 0.08  # s, native inference + communication

@@ -277,8 +277,14 @@ class LimitsConfig:
     joint_rate_fraction: float
     opt_tighten: float
     clearance: float
+    whole_body: bool  # also the links, gripper and a held object against the skill's groups
+    whole_body_check: float  # the dense check keeps this fraction of the expert's margins
 
     def __post_init__(self) -> None:
+        if not 0 <= self.whole_body_check <= 1:
+            raise ConfigError(
+                f"runtime.limits.whole_body_check must be in [0, 1], got {self.whole_body_check}"
+            )
         _positive("runtime.limits", v_max=self.v_max, a_max=self.a_max, tilt_max=self.tilt_max,
                   body_rate_max=self.body_rate_max, yaw_rate_max=self.yaw_rate_max,
                   joint_rate_fraction=self.joint_rate_fraction)  # fmt: skip

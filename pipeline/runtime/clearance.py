@@ -1,13 +1,20 @@
-"""Clearance of the UAM's base body from the static scene, for the runtime's checks.
+"""Clearance of the UAM from the scene, for the runtime's dense check before commitment.
 
-MPAR checks the base body (hull and rotors: the spheres on body ``base``)
-against the static scene; the arm and gripper are meant to touch the task
-objects and their support.  Those spheres sit at fixed offsets in the base
-frame, so their centres are ``p + R(acc, psi) l`` with the flat attitude of
-:func:`pipeline.robot.flatness.flat_rotation` and no arm kinematics: the same
-distances as :func:`pipeline.planning.collision.clearances` on the body
-spheres (a test compares them), several times faster.  :func:`with_clearance`
-adds the dense clearance check to a :class:`~pipeline.planning.feasibility.FeasibilityReport`.
+Two parts:
+
+* the base body (hull and rotors: the spheres on body ``base``) against the
+  static scene, at the runtime's ``limits.clearance``.  Those spheres sit at
+  fixed offsets in the base frame, so their centres are ``p + R(acc, psi) l``
+  with the flat attitude of :func:`pipeline.robot.flatness.flat_rotation`
+  and no arm kinematics: the same distances as
+  :func:`pipeline.planning.collision.clearances` on the body spheres (a test
+  compares them), several times faster.  :func:`with_clearance` adds it to a
+  :class:`~pipeline.planning.feasibility.FeasibilityReport`;
+* the whole body (links, wrist, palm, fingers and a held object) against the
+  skill's obstacle groups, a :class:`~pipeline.runtime.envelope.SkillEnvelope`
+  (what the expert keeps in every phase of the skill: the gripper may come
+  close to the support and touch the grasp target, nothing else), with arm
+  kinematics.  :func:`with_envelope` adds one check per group.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ import dataclasses
 
 import numpy as np
 
-from pipeline.planning.collision import local_spheres
+from pipeline.planning.collision import clearances, local_spheres
 from pipeline.planning.feasibility import FeasibilityReport, LimitCheck
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot import flatness
@@ -53,6 +60,39 @@ def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: 
     t = np.append(np.arange(0.0, total, dt), total)
     clr = spheres.clearance(scene, base.evaluate(t), base.evaluate(t, 2), yaw.evaluate(t)[:, 0])
     return t, clr.min(axis=(1, 2)), clr.min(axis=(0, 1))
+
+
+def _group_clearance(group, params, t, base, yaw, arm):
+    """(per-sample minimum clearance (T,), per-obstacle minimum (O,)) of one group."""
+    d = clearances(group.scene, params, base.evaluate(t), base.evaluate(t, 2),
+                   yaw.evaluate(t)[:, 0], arm.evaluate(t))[:, list(group.spheres), :]  # fmt: skip
+    return d.min(axis=(1, 2)), d.min(axis=(0, 1))
+
+
+def with_envelope(report: FeasibilityReport, envelope, base, yaw, arm,
+                  cull: float = 0.5) -> FeasibilityReport:  # fmt: skip
+    """``report`` plus one ``clearance <group>`` check (>= its margin) per envelope group.
+
+    Dense (the report's dt) against the group's obstacles within ``cull`` m of
+    the coarse (0.1 s) samples, as :func:`with_clearance` does; a group with no
+    obstacle that close passes on its coarse samples.
+    """
+    if envelope is None or not envelope.groups:
+        return report
+    total = base.total_duration
+    coarse = np.append(np.arange(0.0, total, 0.1), total)
+    dense = np.append(np.arange(0.0, total, report.dt), total)
+    checks = []
+    for g in envelope.groups:
+        t, (per_t, per_o) = coarse, _group_clearance(g, envelope.params, coarse, base, yaw, arm)
+        near = np.flatnonzero(per_o < g.margin + cull)
+        if near.size:
+            g = dataclasses.replace(g, scene=obstacle_subset(g.scene, near))
+            t, (per_t, _) = dense, _group_clearance(g, envelope.params, dense, base, yaw, arm)
+        k = int(np.argmin(per_t))
+        checks.append(LimitCheck(f"clearance {g.name}", float(g.margin), float(per_t[k]),
+                                 float(g.margin - per_t[k]), float(t[k])))  # fmt: skip
+    return dataclasses.replace(report, checks=(*report.checks, *checks))
 
 
 def with_clearance(report: FeasibilityReport, spheres: BodySpheres, scene: SceneGeometry | None,

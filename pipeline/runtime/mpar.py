@@ -33,7 +33,7 @@ from pipeline.data.encoding import WorldChunk
 from pipeline.planning.feasibility import FeasibilityReport, check_feasibility
 from pipeline.planning.poly import PolyTrajectory, deriv_factors
 from pipeline.robot.state import wrap_angle
-from pipeline.runtime.clearance import with_clearance
+from pipeline.runtime.clearance import with_clearance, with_envelope
 from pipeline.runtime.path import (
     ARM,
     POS,
@@ -273,6 +273,8 @@ class Takeover:
                                    arm_bounds=lim.arm, dt=st.check_dt)  # fmt: skip
         report = with_clearance(report, self.spheres, lim.scene, real.base, real.yaw,
                                 lim.clearance.margin, st.cull_distance)  # fmt: skip
+        report = with_envelope(report, lim.envelope, real.base, real.yaw, real.arm,
+                               st.cull_distance)  # fmt: skip
         if st.check_before_commit and not report.ok:
             return done(accepted=False, reason=f"dense check: {report.summary()}",
                         s_tilde=s_tilde, alignment=alignment, bridge=bridge, feasibility=report,

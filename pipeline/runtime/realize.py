@@ -25,8 +25,10 @@ the next.  The objective (eq. 6) is
   variation between intervals, anti-stagnation below a minimum rate and a
   reach term ``(1 - rho)^2``;
 * J_feas: the planner's sampled limit penalties (speed, acceleration, thrust,
-  tilt, body rate, yaw rate, joint position and rate) and whole-body
-  collision against the scene.
+  tilt, body rate, yaw rate, joint position and rate) and collision: the
+  base body against the static scene and, where the limits carry the
+  skill's :class:`~pipeline.runtime.envelope.SkillEnvelope`, the whole
+  body (links, gripper, held object) against the envelope's groups.
 
 Every gradient is exact (finite-difference tests in
 ``tests/runtime/test_realize.py``).  The bridge piece is not tracked: it only
@@ -37,14 +39,15 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from pipeline.planning import _jit
 from pipeline.planning import minco as mc
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
-from pipeline.planning.collision import CollisionPenalty
+from pipeline.planning.collision import CollisionPenalty, clearances, sphere_centers
+from pipeline.planning.obstacles import GroupedCollisionPenalty
 from pipeline.planning.optimize import (
     SEARCH_DURATIONS,
     LbfgsOptions,
@@ -58,6 +61,7 @@ from pipeline.planning.sdf import SceneGeometry
 from pipeline.planning.timemap import duration_to_tau, tau_map
 from pipeline.robot.params import UAMParams
 from pipeline.runtime.clearance import BodySpheres, obstacle_subset
+from pipeline.runtime.envelope import SkillEnvelope
 from pipeline.runtime.path import ARM, POS, YAW, WholeBodyPath
 from pipeline.runtime.trajectory import CommandState
 
@@ -107,11 +111,54 @@ class Limits:
     params: UAMParams  # collision spheres: the ones MPAR checks (e.g. the body's)
     scene: SceneGeometry | None = None
     clearance: ClearanceBounds = field(default_factory=lambda: ClearanceBounds(0.03))
+    envelope: SkillEnvelope | None = None  # whole-body groups of the skill (arm kinematics)
 
     @functools.cached_property
     def spheres(self):
         """The :class:`~pipeline.runtime.clearance.BodySpheres` of ``params``."""
         return BodySpheres(self.params)
+
+
+def _reference_samples(path, head: CommandState, s_join: float, n: int = 24):
+    """(pos, yaw, theta) of the head and ``n`` phases of the path suffix from ``s_join``."""
+    q = path.evaluate(np.linspace(s_join, path.s_end, n), 0)
+    return (np.concatenate([head.pos[None], q[:, POS]]), np.concatenate([[head.yaw], q[:, 3]]),
+            np.concatenate([head.theta[None], q[:, ARM]]))  # fmt: skip
+
+
+def _near_groups(path, head: CommandState, s_join: float, envelope, within: float):
+    """The envelope's groups cut to the obstacles the reference comes within ``within`` m of
+    (their margin added); groups with none that close are left out (see _near_obstacles)."""
+    pos, yaw, theta = _reference_samples(path, head, s_join)
+    out = []
+    for g in envelope.groups:
+        d = clearances(g.scene, envelope.params, pos, np.zeros_like(pos), yaw, theta)
+        keep = np.flatnonzero(d[:, list(g.spheres), :].min(axis=(0, 1)) < g.margin + within)
+        if keep.size:
+            out.append(replace(g, scene=obstacle_subset(g.scene, keep)))
+    return tuple(out)
+
+
+def clear_pose(envelope, pos, yaw: float, theta, iters: int = 8, tol: float = 1e-4):
+    """The base position ``pos`` moved (arm and yaw kept) until the hover pose keeps every
+    envelope margin: each step moves it along the outward normal of the worst
+    violation by its depth.  Returns ``pos`` itself where nothing is violated."""
+    pos = np.asarray(pos, float)
+    theta = np.asarray(theta, float)
+    for _ in range(iters):
+        centres = sphere_centers(envelope.params, pos, np.zeros(3), yaw, theta)
+        worst, normal = tol, None
+        for g in envelope.groups:
+            d, grad = g.scene.signed_distance_and_grad(centres[list(g.spheres)])
+            radii = np.array([envelope.params.collision_spheres[i].radius for i in g.spheres])
+            deficit = g.margin + radii[:, None] - d  # (S, O)
+            k = np.unravel_index(int(np.argmax(deficit)), deficit.shape)
+            if deficit[k] > worst:
+                worst, normal = float(deficit[k]), grad[k]
+        if normal is None:
+            return pos
+        pos = pos + (worst + tol) * normal / max(float(np.linalg.norm(normal)), 1e-9)
+    return pos
 
 
 def _near_obstacles(path, head: CommandState, s_join: float, limits: Limits, within: float):
@@ -126,9 +173,7 @@ def _near_obstacles(path, head: CommandState, s_join: float, limits: Limits, wit
     scene = limits.scene
     if scene is None or not scene.n_obstacles:
         return None
-    q = path.evaluate(np.linspace(s_join, path.s_end, 24), 0)
-    pos = np.concatenate([head.pos[None], q[:, POS]])
-    yaw = np.concatenate([[head.yaw], q[:, 3]])
+    pos, yaw, _ = _reference_samples(path, head, s_join)
     per_o = limits.spheres.clearance(scene, pos, np.zeros_like(pos), yaw).min(axis=(0, 1))
     keep = np.flatnonzero(per_o < limits.clearance.margin + within)
     if not keep.size:
@@ -298,6 +343,8 @@ class ProgressProblem:
         phi, *_ = vertex_phases(np.zeros(m - 1), self.eta_rho0, s_join, self.s_end)
         wp = path.evaluate(np.concatenate([[s_join], phi]), 0)  # (M + 1, 7)
         tail_q = path.evaluate(np.array([self.s_end]), 0)[0]
+        if limits.envelope is not None:  # the rest at the end is fixed: clear it first
+            tail_q[POS] = clear_pose(limits.envelope, tail_q[POS], tail_q[YAW][0], tail_q[ARM])
         T0 = np.concatenate([[t_bridge], np.diff(np.concatenate([[s_join], phi])),
                              [self.s_end - phi[-1] + weights.final_rest]])  # fmt: skip
 
@@ -325,6 +372,13 @@ class ProgressProblem:
         if near is not None:
             pens.append(CollisionPenalty(near, limits.params, limits.clearance,
                                          weight=weights.collision))  # fmt: skip
+        groups = ()
+        if limits.envelope is not None:
+            groups = _near_groups(path, head, s_join, limits.envelope, weights.activation)
+        if groups:
+            pens.append(GroupedCollisionPenalty(groups, limits.envelope.params,
+                                                weight=weights.collision))  # fmt: skip
+        self.collision_active = self.collision_active or bool(groups)
         self.problem = Problem(specs, T0, pens, weights.time, weights.n_intervals)
         self.x0 = np.concatenate([self.problem.initial_guess(), np.zeros(m - 1), [self.eta_rho0]])
 

@@ -4,8 +4,10 @@
 an OmegaConf node or the plain dict a bundle stores) into a :class:`RuntimeSettings`;
 :meth:`RuntimeSettings.limits` builds the optimiser's and the dense check's
 :class:`~pipeline.runtime.realize.Limits` for a scene layout (the base body's
-collision spheres against the static scene), and :meth:`RuntimeSettings.method`
-the takeover of one method under one latency condition.
+collision spheres against the static scene, and with ``limits.whole_body`` the
+skill's whole-body envelope, its margins times ``limits.whole_body_check`` in
+the dense check), and :meth:`RuntimeSettings.method` the takeover of one
+method under one latency condition.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass, replace
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
 from pipeline.planning.obstacles import static_scene
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
+from pipeline.runtime.envelope import SkillEnvelope, skill_envelope
 from pipeline.runtime.latency import LatencySettings
 from pipeline.runtime.mpar import BridgeSettings, ProjectionSettings, Takeover, TakeoverSettings
 from pipeline.runtime.realize import Limits, RealizeWeights
@@ -24,6 +27,7 @@ from pipeline.runtime.rtc_direct import RtcDirect
 from pipeline.runtime.sources import OracleNoise
 
 METHODS = ("rtc_direct", "nominal_time", "mpar")
+BODY_GROUPS = ("static/body", "support/body")  # the base body against the static scene
 
 
 def _plain(node) -> dict:
@@ -60,18 +64,33 @@ class RuntimeSettings:
         body = tuple(s for s in params.collision_spheres if s.body == "base")
         p_body = replace(params, collision_spheres=body)
         scene = static_scene(layout) if layout is not None else None
+        envelope = self.envelope(layout, params)
         base = BaseBounds.from_params(params, v_max=c["v_max"], a_max=c["a_max"],
                                       tilt_max=c["tilt_max"], body_rate_max=c["body_rate_max"],
                                       yaw_rate_max=c["yaw_rate_max"])  # fmt: skip
         frac = float(c["joint_rate_fraction"])
         clearance = ClearanceBounds(float(c["clearance"]))
         check = Limits(base, ArmBounds.from_limits(params.joint_limits, 0.0, frac), p_body,
-                       scene, clearance)  # fmt: skip
+                       scene, clearance,
+                       envelope and envelope.scaled(float(c["whole_body_check"])))  # fmt: skip
         tight = float(c["opt_tighten"])
         opt = Limits(base.tightened(tight),
                      ArmBounds.from_limits(params.joint_limits, 0.02, frac * (1 - tight)),
-                     p_body, scene, clearance)  # fmt: skip
+                     p_body, scene, clearance, envelope)  # fmt: skip
         return opt, check
+
+    def envelope(self, layout, params: UAMParams = DEFAULT_PARAMS) -> SkillEnvelope | None:
+        """The whole-body groups of a local skill's layout (None: off, no layout, or not a
+        local skill's, e.g. a whole mission's), less the body-vs-static ones that
+        ``limits.clearance`` already prices."""
+        if layout is None or not self.limits_cfg["whole_body"]:
+            return None
+        try:
+            full = skill_envelope(layout, params)
+        except ValueError:  # not a local skill's layout (e.g. the whole-task baseline's)
+            return None
+        groups = tuple(g for g in full.groups if g.name not in BODY_GROUPS)
+        return SkillEnvelope(full.params, groups)
 
     def method(self, name: str, condition: str, layout=None, params: UAMParams = DEFAULT_PARAMS):
         """The takeover of method ``name`` (one of METHODS) under latency ``condition``."""
@@ -88,6 +107,10 @@ class RuntimeSettings:
 REQUIRED = ("realization", "t_target", "t_lead", "rtc_exec_horizon", "obs_period", "projection",
             "bridge", "realize", "limits", "latency", "oracle")  # fmt: skip
 
+LIMIT_KEYS = ("v_max", "a_max", "tilt_max", "body_rate_max", "yaw_rate_max",
+              "joint_rate_fraction", "opt_tighten", "clearance", "whole_body",
+              "whole_body_check")  # fmt: skip
+
 
 def runtime_settings(node) -> RuntimeSettings:
     """:class:`RuntimeSettings` of the ``runtime`` group (module doc).
@@ -96,6 +119,7 @@ def runtime_settings(node) -> RuntimeSettings:
     """
     d = _plain(node)
     missing = [k for k in REQUIRED if k not in d]
+    missing += [f"limits.{k}" for k in LIMIT_KEYS if k not in d.get("limits", {})]
     if missing:
         raise ValueError(f"runtime parameters lack {missing}: rebuild the bundle with this version")
     pr, br, re_, la, orc = (d[k] for k in ("projection", "bridge", "realize", "latency", "oracle"))

@@ -73,3 +73,26 @@ def wall_beside(path: WholeBodyPath, gap: float = 0.2) -> SceneGeometry:
     q = path.evaluate(np.array([1.3]))[0]
     centre = q[:3] + np.array([0.0, gap + 0.25, 0.0])
     return SceneGeometry([OrientedBox.from_pose(centre, (1, 0, 0, 0), (0.4, 0.1, 0.4), "wall")])
+
+
+def table_below(path: WholeBodyPath, gap: float, margin: float = 0.008):
+    """A whole-body envelope: a table whose top is ``gap`` m below the path's lowest
+    gripper sphere (the planning model), kept ``margin`` m from the gripper spheres."""
+    from pipeline.planning.collision import clearances
+    from pipeline.planning.obstacles import CollisionGroup, planning_params
+
+    params, sets = planning_params(DEFAULT_PARAMS)
+    q = path.evaluate(np.linspace(path.s0, path.s_end, 60))
+    far = SceneGeometry([OrientedBox.from_pose((0.4, 0.0, -5.0), (1, 0, 0, 0), (3.0, 3.0, 0.4),
+                                               "table")])  # fmt: skip
+    d = clearances(far, params, q[:, :3], np.zeros((60, 3)), q[:, 3], q[:, 4:7])
+    lift = float(d[:, list(sets.gripper), 0].min()) - gap
+    table = SceneGeometry([OrientedBox.from_pose((0.4, 0.0, -5.0 + lift), (1, 0, 0, 0),
+                                                 (3.0, 3.0, 0.4), "table")])  # fmt: skip
+    from pipeline.runtime.envelope import SkillEnvelope
+
+    return SkillEnvelope(params, (CollisionGroup("support/gripper", table, sets.gripper, margin),))
+
+
+def with_envelope(lim: Limits, envelope) -> Limits:
+    return replace(lim, envelope=envelope)

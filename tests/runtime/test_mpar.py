@@ -206,3 +206,20 @@ def test_post_hoc_phase_breaks_ties_on_stationary_stretches_toward_s_nom():
     moving = make_path()  # on a moving path the unique minimum wins whatever is preferred
     on = state_on(moving, 1.0).handoff()
     assert M.post_hoc_phase(moving, on, DEFAULT_SCALES, prefer=2.0) == pytest.approx(1.0, abs=0.03)
+
+
+def test_the_dense_check_prices_the_whole_body_envelope():
+    from tests.runtime.support import table_below
+
+    path = make_path()
+    active = hold_at(path, 0.25)
+    measured = _measured(active.command(0.6))
+    above = dataclasses.replace(limits(), envelope=table_below(path, -0.3))  # 30 cm too high
+    res = _takeover(lim=above)(_chunk(), 0.0, 0.6, measured, active)
+    assert not res.accepted and "clearance support/gripper" in res.reason
+    assert res.feasibility["clearance support/gripper"].worst < 0.0
+    below = dataclasses.replace(limits(), envelope=table_below(path, 0.05))
+    res = _takeover(lim=below)(_chunk(), 0.0, 0.6, measured, active)
+    assert res.accepted
+    check = res.feasibility["clearance support/gripper"]
+    assert check.limit == 0.008 and check.limit < check.worst < 0.05  # the tilt swings the arm

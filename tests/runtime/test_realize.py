@@ -9,15 +9,16 @@ import pytest
 
 from pipeline.planning import _jit
 from pipeline.runtime import realize as R
-from tests.runtime.support import limits, make_path, state_on, wall_beside
+from tests.runtime.support import limits, make_path, state_on, table_below, wall_beside
 
 
-def _problem(scene=None, jitter: float = 0.0, **w):
-    path = make_path()
+def _problem(scene=None, jitter: float = 0.0, envelope=None, path=None, **w):
+    path = make_path() if path is None else path
     head = state_on(path, 0.55, rate=0.9)
     head = dataclasses.replace(head, pos=head.pos + np.array([0.02, -0.01, 0.005]))
     weights = dataclasses.replace(R.RealizeWeights(), **w)
-    return R.ProgressProblem(path, head, 0.55, 0.8, 0.25, limits(scene), weights)
+    lim = dataclasses.replace(limits(scene), envelope=envelope)
+    return R.ProgressProblem(path, head, 0.55, 0.8, 0.25, lim, weights)
 
 
 def _fd(fun, x, h=1e-6):
@@ -30,11 +31,14 @@ def _fd(fun, x, h=1e-6):
 
 
 @pytest.mark.parametrize("jit", [True, False])
-@pytest.mark.parametrize("scene", [False, True])
+@pytest.mark.parametrize("scene", ["none", "wall", "table"])
 def test_cost_gradient_matches_finite_differences(jit, scene):
     with _jit.enabled(jit):
-        pp = _problem(wall_beside(make_path(), 0.05) if scene else None)
-        assert pp.collision_active == scene
+        wall = wall_beside(make_path(), 0.05) if scene == "wall" else None
+        # the table cuts 1 cm into the gripper's path: the whole-body term is active
+        env = table_below(make_path(), -0.01) if scene == "table" else None
+        pp = _problem(wall, envelope=env)
+        assert pp.collision_active == (scene != "none")
         rng = np.random.default_rng(3)
         x = pp.x0 + 0.03 * rng.standard_normal(pp.x0.size)
         cost, g = pp.cost_and_grad(x)
@@ -115,6 +119,45 @@ def test_the_solution_starts_at_the_active_command_and_follows_the_path():
 def test_collision_term_is_only_priced_near_obstacles():
     assert not _problem(wall_beside(make_path(), 2.0)).collision_active
     assert _problem(wall_beside(make_path(), 0.05)).collision_active
+    assert not _problem(envelope=table_below(make_path(), 1.0)).collision_active
+    assert _problem(envelope=table_below(make_path(), 0.05)).collision_active
+
+
+def test_the_whole_body_term_lifts_the_gripper_out_of_the_table():
+    from pipeline.planning.collision import clearances
+    from pipeline.runtime.path import WholeBodyPath
+    from tests.runtime.support import chunk_arrays
+
+    pos, yaw, theta, grip = chunk_arrays()
+    s = (np.arange(pos.shape[0]) + 1) * 0.25
+    pos[:, 2] -= 0.08 * np.exp(-(((s - 1.6) / 0.35) ** 2))  # an 8 cm dip after the takeover
+    path = WholeBodyPath(pos, yaw, theta, grip, t_obs=0.0)
+    env = table_below(path, -0.03)  # the dip puts the gripper 3 cm into the table
+    group = env.groups[0]
+
+    def lowest(r):
+        t = np.linspace(0.0, r.base.total_duration, 400)
+        d = clearances(group.scene, env.params, r.base.evaluate(t), r.base.evaluate(t, 2),
+                       r.yaw.evaluate(t)[:, 0], r.arm.evaluate(t))  # fmt: skip
+        return float(d[:, list(group.spheres), :].min())
+
+    free = _problem(path=path).solve()  # without the envelope the realization follows it in
+    assert lowest(free) < -0.01
+    assert lowest(_problem(path=path, envelope=env).solve()) > 0.0
+
+
+UP10 = np.array([0.0, 0.0, 0.1])
+
+
+def test_clear_pose_moves_a_hover_out_of_the_envelopes_margins():
+    path = make_path()
+    env = table_below(path, -0.03)
+    q = path.evaluate(np.array([path.s0]))[0]
+    out = R.clear_pose(env, q[:3], float(q[3]), q[4:7])
+    assert out[2] - q[2] == pytest.approx(0.03 + 0.008, abs=2e-3)  # straight up, margin kept
+    np.testing.assert_array_equal(out[:2], q[:2])
+    high = R.clear_pose(env, q[:3] + UP10, float(q[3]), q[4:7])
+    np.testing.assert_array_equal(high, q[:3] + UP10)  # already clear: untouched
 
 
 def test_weights_are_validated():
