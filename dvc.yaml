@@ -211,6 +211,8 @@ stages:
       - runtime.limits.joint_rate_fraction
       - runtime.limits.opt_tighten
       - runtime.limits.clearance
+      - runtime.limits.whole_body
+      - runtime.limits.whole_body_check
       - runtime.latency.native
       - runtime.latency.native_median
       - runtime.latency.native_log_sd
@@ -313,6 +315,8 @@ stages:
       - runtime.limits.joint_rate_fraction
       - runtime.limits.opt_tighten
       - runtime.limits.clearance
+      - runtime.limits.whole_body
+      - runtime.limits.whole_body_check
       - runtime.latency.native
       - runtime.latency.native_median
       - runtime.latency.native_log_sd
