@@ -47,6 +47,7 @@ stages:
       - planner.name
       - planner.record_every
       - planner.settle
+      - planner.perturb
     outs:
       - data/rollouts:
           persist: true

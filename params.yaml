@@ -23,6 +23,7 @@ planner:
   name: wholebody
   record_every: 25
   settle: 0.5
+  perturb: 0.05
 render:
   preset: fast
   width: 128

@@ -106,11 +106,14 @@ class PlannerConfig:
     name: Literal["wholebody"]
     record_every: int  # physics steps between recorded states; must divide the 0.25 s window
     settle: float  # s held at the final reference after the plan ends
+    perturb: float  # m, peak base offset tracked during the approach (DART-style; 0: off)
 
     def __post_init__(self) -> None:
         _positive("planner", record_every=self.record_every)
         if self.settle < 0:
             raise ConfigError(f"planner.settle must be >= 0, got {self.settle!r}")
+        if not 0 <= self.perturb <= 0.2:
+            raise ConfigError(f"planner.perturb must be in [0, 0.2] m, got {self.perturb!r}")
         steps = C.CHUNK_DT / (self.record_every * C.PHYSICS_TIMESTEP)
         if abs(steps - round(steps)) > 1e-9:
             raise ConfigError(

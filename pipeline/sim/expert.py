@@ -11,6 +11,14 @@ on the first unintended contact, a MuJoCo warning, or after the plan plus a
 settle time (capped by the skill's time limit); the rollout is *kept* only
 if the predicate held without collision, otherwise it is rejected with one
 of the reasons of :func:`classify`.
+
+With ``ExecutionOptions.perturb`` > 0 the execution is perturbed DART-style
+(:class:`Perturbation`): during the approach phase the controller tracks the
+plan plus a smooth seeded offset of the base position (peak ``perturb`` m,
+faded in at the start and out over the last ``ramp`` s of the approach), while
+the recorded references stay the clean plan's.  The recorded states then
+leave the plan and the targets lead back to it, so the dataset holds the
+corrections a policy needs once its own errors take it off the plan.
 """
 
 from __future__ import annotations
@@ -44,8 +52,11 @@ class ExecutionOptions:
     stop_on_collision: bool = True
     stop_after_success: float | None = None  # s after success to stop (None: run the plan)
     timeout: float | None = None  # s; default the skill's time limit
+    perturb: float = 0.0  # m, peak base-position offset tracked during the approach (DART)
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.perturb) and self.perturb >= 0):
+            raise ValueError(f"ExecutionOptions.perturb must be >= 0, got {self.perturb!r}")
         if not (math.isfinite(self.settle) and self.settle >= 0):
             raise ValueError(f"ExecutionOptions.settle must be >= 0, got {self.settle!r}")
         if not (isinstance(self.record_every, int) and self.record_every >= 1):
@@ -118,20 +129,74 @@ class Rollout:
 class _TableSource:
     """The plan sampled at the physics step: a constant-time reference source."""
 
-    def __init__(self, plan: WholeBodyPlan, dt: float, until: float) -> None:
+    def __init__(self, plan: WholeBodyPlan, dt: float, until: float,
+                 perturbation: Perturbation | None = None) -> None:  # fmt: skip
         self.dt = dt
-        self.table = plan.sample_times(np.arange(round(until / dt) + 2) * dt)
+        self.table = plan.sample_times(np.arange(round(until / dt) + 2) * dt)  # the clean plan
         self.n = self.table["t"].size
+        self.tracked = self.table if perturbation is None else _perturbed(
+            self.table, perturbation, dt
+        )  # fmt: skip
 
     def index(self, t: float) -> int:
         return min(round(t / self.dt), self.n - 1)
 
     def __call__(self, t: float, state=None) -> WholeBodyReference:
-        k, s = self.index(t), self.table
+        k, s = self.index(t), self.tracked
         return WholeBodyReference(
             s["pos"][k], s["vel"][k], s["acc"][k], s["jerk"][k], float(s["yaw"][k]),
             float(s["yaw_rate"][k]), s["theta"][k], s["theta_dot"][k], float(s["grip"][k]),
         )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class Perturbation:
+    """A smooth base-position offset over the plan's approach phase, on the physics grid.
+
+    Per axis, the sum of ``waves`` sinusoids with frequencies drawn in
+    ``band`` Hz and random phases, scaled so its peak is at most ``amplitude``;
+    times a smoothstep gate that rises over the first ``ramp`` s of the
+    approach and falls to zero over its last ``ramp`` s (zero everywhere else,
+    so contact and release run on the clean plan).  ``offsets(t)`` gives the
+    offset and its first two time derivatives (finite differences on the grid).
+    """
+
+    amplitude: float
+    t_end: float  # s, end of the approach phase
+    rng: np.random.Generator
+    ramp: float = 1.0
+    waves: int = 3
+    band: tuple[float, float] = (0.15, 0.5)
+
+    def __post_init__(self) -> None:
+        freq = self.rng.uniform(*self.band, (self.waves, 3))
+        phase = self.rng.uniform(0.0, 2 * math.pi, (self.waves, 3))
+        object.__setattr__(self, "_freq", freq)
+        object.__setattr__(self, "_phase", phase)
+
+    def gate(self, t) -> np.ndarray:
+        t = np.asarray(t, float)
+        r = min(self.ramp, 0.5 * self.t_end) if self.t_end > 0 else 1.0
+        x = np.clip(np.minimum(t, self.t_end - t) / r, 0.0, 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
+    def offset(self, t) -> np.ndarray:
+        """(n, 3) offsets at times ``t`` (n,)."""
+        t = np.asarray(t, float)
+        w = np.sin(2 * math.pi * self._freq[None] * t[:, None, None] + self._phase[None])
+        return self.amplitude / self.waves * w.sum(1) * self.gate(t)[:, None]
+
+
+def _perturbed(table: dict[str, np.ndarray], pert: Perturbation, dt: float) -> dict:
+    """The reference table with the perturbation's offset (and its derivatives) added."""
+    off = pert.offset(table["t"])
+    vel = np.gradient(off, dt, axis=0)
+    acc = np.gradient(vel, dt, axis=0)
+    jerk = np.gradient(acc, dt, axis=0)
+    out = dict(table)
+    for k, d in (("pos", off), ("vel", vel), ("acc", acc), ("jerk", jerk)):
+        out[k] = table[k] + d
+    return out
 
 
 def _horizon(plan: WholeBodyPlan, opt: ExecutionOptions) -> float:
@@ -170,16 +235,24 @@ def execute_plan(
     *,
     capture: Callable | None = None,
     capture_times: Sequence[float] = (),
+    rng: np.random.Generator | None = None,
 ) -> Rollout:
     """Run ``plan`` on ``scene`` and classify the rollout (module doc).
 
     ``capture(data)`` is called at each of ``capture_times`` (simulated s),
-    e.g. a renderer; its results come back in ``Rollout.captures``.
+    e.g. a renderer; its results come back in ``Rollout.captures``.  ``rng``
+    draws the perturbation (needed when ``options.perturb`` > 0).
     """
     opt = ExecutionOptions() if options is None else options
+    if opt.perturb > 0 and rng is None:
+        raise ValueError("execute_plan: a perturbed execution needs an explicit rng")
     runner = scene_runner(scene, params, skill=plan.skill, record_every=opt.record_every)
     dt, horizon = runner.clock.dt, _horizon(plan, opt)
-    source = _TableSource(plan, dt, horizon)
+    pert = None
+    if opt.perturb > 0:
+        approach = plan.phases[0]
+        pert = Perturbation(opt.perturb, approach.t0 + approach.duration, rng)
+    source = _TableSource(plan, dt, horizon, pert)
     ctrl = runner.controller
     for t, mass in plan.payload:
         runner.clock.schedule(t, lambda _now, m=mass: setattr(ctrl, "payload_mass", m))

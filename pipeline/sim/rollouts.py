@@ -48,6 +48,7 @@ ROLLOUT_CODE = (
     "pipeline/sim/rollouts.py",
 )
 _INSTRUCTION_STREAM = 0x1A57  # seeds the instruction's rng apart from the scene's own draws
+_PERTURB_STREAM = 0xDA27  # the execution's perturbation (planner.perturb)
 
 
 @dataclass(frozen=True)
@@ -75,10 +76,12 @@ def plan_episode(folder: Path, inputs: Mapping) -> dict:
         outcome = classify(planning_error=error)
         rec = EpisodeRecord(inputs["task"], inputs["seed"], outcome, t_plan, 0.0, 0.0)
         return _summary(rec, text)
-    options = ExecutionOptions(settle=inputs["settle"], record_every=inputs["record_every"])
+    options = ExecutionOptions(settle=inputs["settle"], record_every=inputs["record_every"],
+                               perturb=inputs["perturb"])  # fmt: skip
     scene = compile_stage(Path(inputs["stage"]), offscreen=(64, 64))
     t0 = time.perf_counter()
-    rollout = execute_plan(scene, plan, options)
+    perturb_rng = np.random.default_rng([int(inputs["seed"]), _PERTURB_STREAM])
+    rollout = execute_plan(scene, plan, options, rng=perturb_rng)
     res = rollout.result
     rec = EpisodeRecord(
         inputs["task"], inputs["seed"], rollout.outcome, t_plan, time.perf_counter() - t0,
@@ -109,6 +112,7 @@ def rollout_jobs(scene_index: list[dict], scenes_root: Path, root: Path, planner
             "scene_hash": entry["hash"],
             "record_every": planner.record_every,
             "settle": planner.settle,
+            "perturb": planner.perturb,
         }
         key = f"{entry['skill']}/{entry['seed']}"
         digest = shard_hash(inputs, fingerprint, ignore=("stage",))  # content, not location

@@ -142,3 +142,39 @@ def test_records_round_trip_through_safetensors(tmp_path):
     assert loaded.keys() == arrays.keys()
     for k, v in arrays.items():
         np.testing.assert_array_equal(loaded[k], v)
+
+
+def test_a_perturbed_execution_leaves_the_plan_in_the_approach_and_records_the_clean_plan(
+    tmp_path,
+):
+    scene, plan = _planned("grasp_rect_block", tmp_path)
+    clean = execute_plan(scene, plan)
+    opt = ExecutionOptions(perturb=0.05)
+    runs = [execute_plan(scene, plan, opt, rng=np.random.default_rng(7)) for _ in range(2)]
+    a, c = runs[0].arrays, clean.arrays
+    assert runs[0].kept, runs[0].outcome.reason
+    n = min(a["t"].size, c["t"].size)
+    np.testing.assert_array_equal(a["ref_pos"][:n], c["ref_pos"][:n])  # targets: the clean plan
+    dev = np.linalg.norm(a["base_pos"][:n] - c["base_pos"][:n], axis=1)
+    t_app = plan.phases[0].t0 + plan.phases[0].duration
+    during = (a["t"][:n] > 1.0) & (a["t"][:n] < t_app - 1.0)
+    assert 0.01 < dev[during].max() < 0.08  # off the plan by centimetres during the approach
+    assert dev[a["t"][:n] > t_app + 1.0].max() < 0.01  # back on it for the contact
+    np.testing.assert_array_equal(a["qpos"], runs[1].arrays["qpos"])  # same seed, same bytes
+    other = execute_plan(scene, plan, opt, rng=np.random.default_rng(8)).arrays
+    assert not np.array_equal(other["qpos"][:n], a["qpos"][:n])
+
+
+def test_the_perturbation_is_smooth_gated_and_validated():
+    from pipeline.sim.expert import Perturbation
+
+    p = Perturbation(0.05, 4.0, np.random.default_rng(0))
+    t = np.linspace(-1.0, 6.0, 7001)
+    off = p.offset(t)
+    assert np.abs(off).max() <= 0.05 + 1e-12 and np.abs(off).max() > 0.01
+    assert np.all(off[(t <= 0.0) | (t >= 4.0)] == 0.0)  # only inside the approach
+    assert np.abs(np.diff(off, axis=0)).max() < 1e-3  # continuous: at most 1 mm per ms
+    with pytest.raises(ValueError, match="perturb"):
+        ExecutionOptions(perturb=-0.01)
+    with pytest.raises(ValueError, match="rng"):
+        execute_plan(None, None, ExecutionOptions(perturb=0.05))
