@@ -29,7 +29,10 @@ step to the last, a collision monitor over all of it):
    the method configured) on the same runner.  The milestone is what the
    predicate saw in the simulator.  After a failed skill the plan goes on
    while the run is safe (``continue_after_failure``), as the paper does.
-4. *Recover*: ``retreat`` flies back to the last handoff with the arm in
+4. *Recover*: from below the handoff's height (a local skill that ended
+   low, e.g. a failed grasp hovering over its table) it first climbs
+   straight up to that height with the arm as it is, so the gripper does not
+   sweep the support; then ``retreat`` flies back to the last handoff with the arm in
    the carry (holding) or hover pose and on to the nearest point well inside a
    free-space cell (:func:`free_point`; the next route then starts in a cell,
    not through an approach box grown for another skill's arm); ``rehover``
@@ -145,6 +148,18 @@ class OracleSkills:
 
 def _pose(state) -> RestPose:
     return RestPose(state.pos, state.yaw, state.theta)
+
+
+def recover_legs(here: RestPose, goal: RestPose, inside=None) -> list[RestPose]:
+    """The rest poses a recovery flies through: straight up to the goal's height first
+    when below it (arm and yaw as they are), the goal, then ``inside`` (a free point)."""
+    legs = [goal]
+    if here.pos[2] < goal.pos[2] - 1e-3:
+        up = np.array([here.pos[0], here.pos[1], goal.pos[2]])
+        legs.insert(0, RestPose(up, here.yaw, here.theta))
+    if inside is not None and np.linalg.norm(np.asarray(inside) - goal.pos) > 1e-6:
+        legs.append(RestPose(np.asarray(inside, float), goal.yaw, goal.theta))
+    return legs
 
 
 def free_point(graph: SceneGraph, pos, inset: float, reach: float) -> np.ndarray | None:
@@ -417,12 +432,11 @@ class MissionExecutor:
         arm = run.handoff.theta if step.kind == "rehover" else (
             CARRY_ARM if run.held is not None else HOVER_ARM)  # fmt: skip
         goal = RestPose(run.handoff.pos, run.handoff.yaw, arm)
-        legs = [goal]
+        inside = None
         if step.kind == "retreat":  # on into free space, so the next route starts in a cell
             st = self.settings
             inside = free_point(self.graph, goal.pos, st.retreat_inset, st.retreat_reach)
-            if inside is not None and np.linalg.norm(inside - goal.pos) > 1e-6:
-                legs.append(RestPose(inside, goal.yaw, arm))
+        legs = recover_legs(here, goal, inside)
         flown = True
         for leg in legs:
             move = PoseMove(run.runner.t, here, leg, self._grip(run))

@@ -156,3 +156,18 @@ def test_a_retreat_ends_inside_a_free_space_cell(world):
     p = X.free_point(graph, outside, 0.15, 5.0)
     assert p is not None and graph.cells_containing(p) and np.linalg.norm(p - outside) > 0.1
     assert X.free_point(graph, outside, 0.15, 1e-3) is None  # out of reach
+
+
+def test_a_recovery_from_below_the_handoff_climbs_straight_up_first():
+    from pipeline.planning.ik import RestPose
+
+    goal = RestPose(np.array([1.0, 0.0, 1.2]), 0.3, np.array([0.2, 0.1, 0.0]))
+    low = RestPose(np.array([1.3, 0.2, 0.9]), 0.5, np.array([0.9, 0.8, 0.4]))
+    legs = X.recover_legs(low, goal, inside=np.array([0.5, 0.0, 1.2]))
+    assert len(legs) == 3 and legs[1] is goal
+    np.testing.assert_allclose(legs[0].pos, [1.3, 0.2, 1.2])  # up over where it is
+    assert legs[0].yaw == 0.5 and np.array_equal(legs[0].theta, low.theta)  # arm kept
+    np.testing.assert_allclose(legs[2].pos, [0.5, 0.0, 1.2])
+    assert legs[2].yaw == goal.yaw and np.array_equal(legs[2].theta, goal.theta)
+    high = RestPose(np.array([1.3, 0.2, 1.5]), 0.5, low.theta)
+    assert X.recover_legs(high, goal) == [goal]  # level or above: straight back
