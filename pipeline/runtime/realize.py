@@ -343,7 +343,10 @@ class ProgressProblem:
         phi, *_ = vertex_phases(np.zeros(m - 1), self.eta_rho0, s_join, self.s_end)
         wp = path.evaluate(np.concatenate([[s_join], phi]), 0)  # (M + 1, 7)
         tail_q = path.evaluate(np.array([self.s_end]), 0)[0]
-        if limits.envelope is not None:  # the rest at the end is fixed: clear it first
+        # the rest at the end is fixed: its joints inside the (tightened) limits, its pose
+        # clear of the envelope, or no penalty could make the realization feasible there
+        tail_q[ARM] = np.clip(tail_q[ARM], limits.arm.lower, limits.arm.upper)
+        if limits.envelope is not None:
             tail_q[POS] = clear_pose(limits.envelope, tail_q[POS], tail_q[YAW][0], tail_q[ARM])
         T0 = np.concatenate([[t_bridge], np.diff(np.concatenate([[s_join], phi])),
                              [self.s_end - phi[-1] + weights.final_rest]])  # fmt: skip

@@ -167,3 +167,18 @@ def test_weights_are_validated():
         R.RealizeWeights(intervals=0)
     with pytest.raises(ValueError, match="s_join"):
         R.ProgressProblem(make_path(), state_on(make_path(), 0.5), 0.5, 2.6, 0.2, limits())
+
+
+def test_the_rest_at_the_path_end_is_held_inside_the_joint_limits():
+    from pipeline.runtime.path import WholeBodyPath
+    from tests.runtime.support import chunk_arrays
+
+    pos, yaw, theta, grip = chunk_arrays()
+    lim = limits()
+    theta[-3:, 2] = lim.arm.upper[2] + 0.2  # the chunk ends 0.2 rad past joint 3's limit
+    path = WholeBodyPath(pos, yaw, theta, grip, t_obs=0.0)
+    real = _problem(path=path).solve()
+    end = real.arm.evaluate(np.array([real.arm.total_duration]))[0]
+    assert end[2] == pytest.approx(lim.arm.upper[2])
+    assert np.all(real.arm.evaluate(np.linspace(0, real.arm.total_duration, 200))[:, 2]
+                  < lim.arm.upper[2] + 0.05)  # fmt: skip
