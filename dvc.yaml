@@ -121,6 +121,7 @@ stages:
       - policy.pretrained
       - policy.dtype
       - policy.gradient_checkpointing
+      - policy.velocity_dropout
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -253,6 +254,7 @@ stages:
       - policy.pretrained
       - policy.dtype
       - policy.gradient_checkpointing
+      - policy.velocity_dropout
       - train.steps
       - train.batch_size
       - train.lr_peak

@@ -35,7 +35,7 @@ dataset:
   vcodec: libsvtav1
 policy:
   name: compact
-  lora_rank_language: 16
+  lora_rank_language: 0
   lora_rank_action_expert: 32
   flow_steps: 10
   d_model: 128
@@ -44,8 +44,9 @@ policy:
   pretrained: null
   dtype: float32
   gradient_checkpointing: false
+  velocity_dropout: 1.0
 train:
-  steps: 2000
+  steps: 16000
   batch_size: 16
   lr_peak: 0.001
   lr_final: 0.0001

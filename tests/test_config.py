@@ -69,11 +69,19 @@ def test_skills_get_disjoint_seeds_that_do_not_depend_on_the_skill_subset():
         ("render.preset=fastest", r"render.preset: 'fastest' is not one of .*did you mean 'fast'"),
         ("task.skills=[grasp_botle]", r"task.skills: unknown 'grasp_botle' \(did you mean"),
         ("train.device=true", r"train.device: True is not one of"),
+        ("policy.velocity_dropout=1.5", r"policy.velocity_dropout must be in \[0, 1\], got 1.5"),
+        ("policy.lora_rank_language=-1", r"policy.lora_rank_language must be >= 0 for compact"),
     ],
 )
 def test_a_bad_override_is_an_error_naming_the_key_with_a_suggestion(override, message):
     with pytest.raises(ConfigError, match=message):
         load_config([override])
+
+
+def test_language_rank_zero_freezes_compacts_minilm_but_pi05_needs_its_lora():
+    assert load_config(["policy.lora_rank_language=0"]).policy.lora_rank_language == 0
+    with pytest.raises(ConfigError, match=r"policy.lora_rank_language must be >= 1 for pi05"):
+        load_config(["policy=pi05", "policy.lora_rank_language=0"])
 
 
 def test_a_params_file_with_an_unknown_or_missing_key_is_refused_naming_it(tmp_path):

@@ -10,3 +10,4 @@ expert_heads: 4
 pretrained: null  # pi05 only
 dtype: float32  # pi05 only
 gradient_checkpointing: false  # pi05 only
+velocity_dropout: 0.0  # share of training samples with v^B hidden (1.0: never seen)

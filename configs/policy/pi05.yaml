@@ -10,3 +10,4 @@ expert_heads: 4  # compact only
 pretrained: lerobot/pi05_base  # a local folder or a hub id (null: tiny random, for tests)
 dtype: bfloat16
 gradient_checkpointing: true
+velocity_dropout: 0.0  # compact only

@@ -8,8 +8,11 @@ scene:  # 30 expert episodes per skill, 180 in all
 render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
   width: 128
   height: 128
-train:  # the compact policy from its pretrained backbones, ~13 min on 2 cores
-  steps: 2000
+policy:  # CPU-sized recipe (configs/policy/compact.yaml keeps the paper's rank-16 LoRA):
+  lora_rank_language: 0  # MiniLM frozen, its features cached: an update is ~7x cheaper
+  velocity_dropout: 1.0  # the policy never sees v^B (no "keep moving" shortcut)
+train:  # the compact policy from its pretrained backbones, ~15 min on 2 cores
+  steps: 16000
   batch_size: 16
   lr_peak: 1.0e-3
   lr_final: 1.0e-4

@@ -175,12 +175,22 @@ class PolicyConfig:
     pretrained: str | None  # pi05: local checkpoint folder or hub id (None: tiny random)
     dtype: Literal["float32", "bfloat16"]
     gradient_checkpointing: bool
+    velocity_dropout: float  # compact: share of training samples with v^B hidden (1: always)
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.velocity_dropout <= 1.0:
+            raise ConfigError(
+                f"policy.velocity_dropout must be in [0, 1], got {self.velocity_dropout}"
+            )
+        if self.lora_rank_language < (1 if self.name == "pi05" else 0):
+            raise ConfigError(
+                f"policy.lora_rank_language must be >= {1 if self.name == 'pi05' else 0} for "
+                f"{self.name} (compact: 0 freezes MiniLM), got {self.lora_rank_language}"
+            )
         _positive(
-            "policy", lora_rank_language=self.lora_rank_language,
-            lora_rank_action_expert=self.lora_rank_action_expert, flow_steps=self.flow_steps,
-            d_model=self.d_model, expert_layers=self.expert_layers, expert_heads=self.expert_heads,
+            "policy", lora_rank_action_expert=self.lora_rank_action_expert,
+            flow_steps=self.flow_steps, d_model=self.d_model, expert_layers=self.expert_layers,
+            expert_heads=self.expert_heads,
         )  # fmt: skip
         if self.d_model % self.expert_heads:
             raise ConfigError(

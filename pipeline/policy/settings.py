@@ -19,6 +19,7 @@ def policy_kwargs(policy_cfg) -> tuple[str, dict]:
             "expert_layers": p.expert_layers,
             "expert_heads": p.expert_heads,
             "flow_steps": p.flow_steps,
+            "velocity_dropout": p.velocity_dropout,
         }
     if p.name == "pi05":
         kwargs = {

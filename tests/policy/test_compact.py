@@ -50,11 +50,13 @@ def test_config_round_trip_and_checks():
         CompactConfig.from_dict({"d_model": 64}, strict=True)
     for bad in (
         {"d_model": 65, "expert_heads": 4},
-        {"lora_rank": 0},
+        {"lora_rank": -1},
         {"image_size": (16, 16)},
         {"lora_dropout": 1.0},
         {"language_pooling": "cls"},
         {"flow_steps": 0},
+        {"velocity_dropout": -0.1},
+        {"velocity_dropout": 1.5},
     ):
         with pytest.raises(ValueError, match="CompactConfig"):
             CompactConfig(**bad)
@@ -118,6 +120,62 @@ def test_flow_times_follow_the_config():
     assert float(tau.min()) >= 0.2 and float(tau.max()) <= 1.0
     # Beta(1.5, 1) has mean 0.6: 0.2 + 0.8 * 0.6
     assert float(tau.mean()) == pytest.approx(0.68, abs=0.02)
+
+
+# -- velocity dropout -------------------------------------------------------------------------
+def _with_velocity(batch: dict, value: float) -> dict:
+    state = batch[C.OBS_STATE].clone()
+    state[:, 3:6] = value
+    return {**batch, C.OBS_STATE: state}
+
+
+def _loss_and_sample(policy, batch):
+    with torch.no_grad():
+        loss, _ = policy(_fixed_flow(batch))
+        chunk = policy.sample_chunk(
+            {k: v for k, v in batch.items() if k not in (C.TARGET_CHUNK, C.TARGET_CHUNK_PAD)},
+            generator=torch.Generator().manual_seed(0),
+        )
+    return loss, chunk
+
+
+def test_velocity_dropout_one_hides_the_velocity_in_training_and_inference():
+    hidden = new_policy(velocity_dropout=1.0)
+    shown = new_policy(velocity_dropout=0.0)  # the same weights (same seed)
+    batch = make_batch(3)
+    for mode in (True, False):
+        hidden.train(mode)
+        shown.train(mode)
+        la, ca = _loss_and_sample(hidden, _with_velocity(batch, -1.5))
+        lb, cb = _loss_and_sample(hidden, _with_velocity(batch, 2.0))
+        assert torch.equal(la, lb) and torch.equal(ca, cb)
+        la, ca = _loss_and_sample(shown, _with_velocity(batch, -1.5))
+        lb, cb = _loss_and_sample(shown, _with_velocity(batch, 2.0))
+        assert not torch.allclose(la, lb) and not torch.allclose(ca, cb)
+    state = batch[C.OBS_STATE].clone()
+    state[:, 0] += 1.0  # the other state entries still count
+    hidden.eval()
+    moved = {**batch, C.OBS_STATE: state}
+    assert not torch.equal(_loss_and_sample(hidden, batch)[1], _loss_and_sample(hidden, moved)[1])
+
+
+def test_partial_velocity_dropout_hides_a_seeded_share_of_training_samples_only():
+    policy = new_policy(velocity_dropout=0.5, seed=3)
+    state = torch.randn(4000, C.STATE_DIM, generator=torch.Generator().manual_seed(1))
+    policy.train()
+    out = policy._drop_velocity(state)
+    hidden = (out[:, 3:6] == 0).all(1)
+    assert 0.45 < float(hidden.float().mean()) < 0.55
+    assert torch.equal(out[~hidden], state[~hidden])
+    assert torch.equal(out[:, [0, 1, 2, 6, 7]], state[:, [0, 1, 2, 6, 7]])
+    again = new_policy(velocity_dropout=0.5, seed=3).train()._drop_velocity(state)
+    assert torch.equal(out, again)  # drawn from the seeded train_generator
+    policy.eval()
+    assert torch.equal(policy._drop_velocity(state), state)  # inference sees it
+    untouched = new_policy(velocity_dropout=0.0, seed=3).train()
+    before = untouched.train_generator.get_state()
+    assert untouched._drop_velocity(state) is state
+    assert torch.equal(untouched.train_generator.get_state(), before)  # no draw at 0
 
 
 # -- sampling --------------------------------------------------------------------------------
@@ -286,3 +344,40 @@ def test_language_cache_follows_weight_changes():
         with torch.no_grad():
             lora_b.sub_(0.5)
     assert torch.allclose(sample(), before, atol=1e-6)
+
+
+def test_lora_rank_zero_freezes_minilm_and_caches_its_features_in_training_too():
+    policy = new_policy(lora_rank=0).train()
+    assert not policy.language.trainable and not policy.language.model.training
+    assert not any("language" in n for n, _ in policy.named_parameters() if n in policy._trainable)
+    frozen = {n: p.detach().clone() for n, p in policy.language.named_parameters()}
+    calls = []
+    original = policy.language.forward
+
+    def counting(texts):
+        calls.append(list(texts))
+        return original(texts)
+
+    policy.language.forward = counting
+    batch = _fixed_flow(make_batch(4))  # three distinct texts
+    opt = torch.optim.AdamW(policy.trainable_parameters(), lr=1e-3)
+    losses = []
+    for _ in range(8):
+        loss, _ = policy(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    del policy.language.forward
+    assert [len(c) for c in calls] == [3]  # encoded once over eight updates
+    assert losses[-1] < losses[0]  # the expert still learns
+    assert all(torch.equal(p, frozen[n]) for n, p in policy.language.named_parameters())
+    # the frozen features are MiniLM's plain ones: the same as a LoRA policy before training
+    # (LoRA's B starts at zero)
+    lora = new_policy()
+    with torch.no_grad():
+        a, ma = policy._language(["store the block"])
+        b, mb = lora.eval()._language(["store the block"])
+    assert torch.equal(ma, mb) and torch.allclose(a, b, atol=1e-5)
+    with pytest.raises(ValueError, match="lora_rank must be an int >= 0"):
+        CompactConfig(lora_rank=-1)

@@ -18,6 +18,7 @@ from pipeline.policy.processor import ChunkProcessor
 from tests.policy.compact_support import (  # noqa: F401 (single_thread is a fixture)
     TINY,
     make_batch,
+    new_policy,
     shared_policy,
     single_thread,
 )
@@ -75,6 +76,23 @@ def test_save_load_round_trip_gives_identical_outputs(saved):
         a = getattr(policy, fn)(batch, *args, generator=torch.Generator().manual_seed(4))
         b = getattr(loaded, fn)(batch, *args, generator=torch.Generator().manual_seed(4))
         assert torch.equal(a, b), fn
+
+
+def test_a_frozen_language_policy_saves_no_language_weights_and_loads_back(tmp_path):
+    policy = new_policy(lora_rank=0)
+    with torch.no_grad():
+        for p in policy.trainable_parameters():
+            p.add_(0.01)
+    policy.save_pretrained(tmp_path)
+    _processor().save(tmp_path)
+    tensors = load_file(tmp_path / WEIGHTS_FILE)
+    assert tensors and not any(n.startswith("language.") for n in tensors)
+    loaded, _ = registry.load_policy(tmp_path)
+    assert loaded.config.lora_rank == 0 and not loaded.language.trainable
+    batch = make_batch(2, target=False)
+    a = policy.eval().sample_chunk(batch, generator=torch.Generator().manual_seed(4))
+    b = loaded.eval().sample_chunk(batch, generator=torch.Generator().manual_seed(4))
+    assert torch.equal(a, b)
 
 
 def _rewrite_config(src, dst, **changes):

@@ -56,6 +56,7 @@ from pipeline.policy.processor import ChunkProcessor
 FLOW_NOISE = "flow.noise"  # optional (B, 10, 8) training noise
 FLOW_TIME = "flow.time"  # optional (B,) training flow times in (0, 1]
 _LANG_CACHE_SIZE = 256
+VELOCITY_DIMS = slice(3, 6)  # v^B in z_t = [theta_1..3, v^B, roll, pitch]
 
 
 def hold_padded(target: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
@@ -163,10 +164,11 @@ class CompactPolicy(ChunkPolicy):
 
     def _language(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, L, 384) token features + (B, L) mask; MiniLM runs once per distinct text, and in
-        inference (eval mode, no grad) each text's features are cached until MiniLM's
-        weights change (their tensor versions) or the mode is switched."""
+        inference (eval mode, no grad), or always when MiniLM is frozen (``lora_rank`` 0),
+        each text's features are cached until MiniLM's weights change (their tensor
+        versions) or the mode is switched."""
         uniq = list(dict.fromkeys(texts))
-        if self.training or torch.is_grad_enabled():
+        if self.language.trainable and (self.training or torch.is_grad_enabled()):
             feats, mask = self.language(uniq)
         else:
             # Any in-place change of MiniLM's weights (optimizer step, copy_) bumps a version.
@@ -176,7 +178,8 @@ class CompactPolicy(ChunkPolicy):
                 self._lang_cache_tag = tag
             todo = [t for t in uniq if t not in self._lang_cache]
             if todo:
-                f, m = self.language(todo)
+                with torch.no_grad():
+                    f, m = self.language(todo)
                 for i, t in enumerate(todo):
                     self._lang_cache[t] = f[i, m[i]].detach()
                     while len(self._lang_cache) > _LANG_CACHE_SIZE:
@@ -203,7 +206,24 @@ class CompactPolicy(ChunkPolicy):
             raise ValueError(f"task: {len(texts)} instructions for a batch of {b}")
         lang, mask = self._language(texts)
         vision = self._vision(batch, b)
-        return self.expert.context(vision, lang, mask, state.to(self.device, torch.float32))
+        state = self._drop_velocity(state.to(self.device, torch.float32))
+        return self.expert.context(vision, lang, mask, state)
+
+    def _drop_velocity(self, state: torch.Tensor) -> torch.Tensor:
+        """``state`` (B, 8, normalised) with v^B hidden (``velocity_dropout``): always at
+        1.0; otherwise in training only, per sample with that probability, drawn from
+        ``train_generator`` (no draw at all when the probability is 0)."""
+        p = self.config.velocity_dropout
+        if p == 0.0 or (p < 1.0 and not self.training):
+            return state
+        if p == 1.0:
+            hide = torch.ones(state.shape[0], dtype=torch.bool, device=state.device)
+        else:
+            draw = torch.rand(state.shape[0], generator=self.train_generator)
+            hide = (draw < p).to(state.device)
+        out = state.clone()
+        out[hide, VELOCITY_DIMS] = 0.0
+        return out
 
     # -- training ---------------------------------------------------------------------------
     def _flow_time(self, b: int) -> torch.Tensor:
