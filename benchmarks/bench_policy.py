@@ -4,9 +4,10 @@
 JSON object: parameter counts; batch-1 ``sample_chunk`` latency p50/p95 (wall and
 process CPU time, 10 flow steps, instruction features cached as in a running episode,
 and the RTC-guided variant); the training step (forward + backward + AdamW) at batch 8
-with images and with cached frozen features, whose ratio is the cache's speedup; the
-peak resident memory.  With one thread the CPU time approximates the uncontended wall
-time on a shared machine.
+with images and with cached frozen features, whose ratio is the cache's speedup, and
+with MiniLM frozen too (``lora_rank`` 0: its text features cached), against the same
+cached step; the peak resident memory.  With one thread the CPU time approximates the
+uncontended wall time on a shared machine.
 """
 
 from __future__ import annotations
@@ -94,6 +95,24 @@ def bench_size(size: int, threads: int, repeats: int, config: dict) -> dict:
     out["train_step_b8_cached"] = _timed(lambda: step(cached), n)
     out["cache_speedup"] = round(
         out["train_step_b8_images"]["wall_p50_ms"] / out["train_step_b8_cached"]["wall_p50_ms"], 2
+    )
+    # the same cached-feature step with MiniLM frozen (lora_rank 0, the default preset's):
+    # its text features are cached too, so no MiniLM pass at all after the first
+    frozen = CompactPolicy(CompactConfig(**{**config, "image_size": (size, size), "lora_rank": 0}))
+    frozen.train()
+    opt = torch.optim.AdamW(frozen.trainable_parameters(), lr=1e-4)
+
+    def frozen_step(b):
+        loss, _ = frozen(b)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    out["train_step_b8_cached_frozen_language"] = _timed(lambda: frozen_step(cached), n)
+    out["frozen_language_speedup"] = round(
+        out["train_step_b8_cached"]["wall_p50_ms"]
+        / out["train_step_b8_cached_frozen_language"]["wall_p50_ms"],
+        2,
     )
     return out
 
