@@ -1,10 +1,10 @@
 # @package _global_
 defaults:
   - override /policy: compact
-# The README's main job (`make repro`) on one 2-core CPU machine, about an hour cold.
+# The README's main job (`make repro`) on one 2-core CPU machine, about 1.5 hours cold.
 preset: default
-scene:  # 30 expert episodes per skill, 180 in all
-  n_per_skill: 30
+scene:  # 60 expert episodes per skill, 360 in all (about 51 per skill for training)
+  n_per_skill: 60
 render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
   width: 128
   height: 128

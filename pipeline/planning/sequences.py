@@ -82,7 +82,7 @@ def grasp_steps(ctx: SkillContext, free: UAMParams, held: UAMParams, opt: PlanOp
 
 
 def water_steps(ctx: SkillContext, free: UAMParams, held: UAMParams, opt: PlanOptions):
-    """Approach the pour pose (the wrist rolls to pi/2 on the way), pour, retreat, settle."""
+    """Approach the pour pose (the wrist rolls past pi/2 on the way), pour, retreat, settle."""
     g, rec = ctx.goal, ctx.layout.asset(ctx.goal.receptacle_id)
     tcp = pour_tcp(g, G.centre(rec)[:2], opt.pour_offset)
     fwd = np.array([math.cos(g.base_yaw), math.sin(g.base_yaw), 0.0])

@@ -8,7 +8,7 @@ grasp and close, lift, and the task's continuation"):
   onto the grip axis): approach -> pre-grasp (``standoff`` back along the
   approach), reach straight in, close (dwell), lift, retreat;
 * water: approach -> pour pose (TCP ``pour_offset`` from the pot centre,
-  theta_3 rolling to pi/2 on the way), pour (dwell > 3 s), retreat with the
+  theta_3 rolling to the pour roll on the way), pour (dwell > 3 s), retreat with the
   wrist rolling back;
 * store / discard: approach -> pre-release above the receptacle, lower,
   release (dwell, gripper open), lift clear, retreat.

@@ -157,8 +157,8 @@ class Perturbation:
     ``band`` Hz and random phases, scaled so its peak is at most ``amplitude``;
     times a smoothstep gate that rises over the first ``ramp`` s of the
     approach and falls to zero over its last ``ramp`` s (zero everywhere else,
-    so contact and release run on the clean plan).  ``offsets(t)`` gives the
-    offset and its first two time derivatives (finite differences on the grid).
+    so contact and release run on the clean plan).  ``offset(t)`` gives the
+    offset (m, per axis) at the times ``t``.
     """
 
     amplitude: float

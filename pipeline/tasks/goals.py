@@ -12,7 +12,8 @@ forearm horizontally at the object (wrist x up at theta_3 = 0), a *top*
 approach points it straight down (wrist x along the base heading).  The
 closing axis is then ``cos(theta_3) * left - sin(theta_3) * wrist_x``, so
 theta_3 = pi/2 in the side pose turns a vertically held bottle horizontal
-with its mouth towards the base's left: the pour of the watering skill.
+with its mouth towards the base's left; the watering skill rolls on to
+``POUR_THETA3``, past horizontal, so the mouth tips down into the pot.
 """
 
 from __future__ import annotations
@@ -33,6 +34,10 @@ TOP_CLEARANCE = 0.028  # m, TCP above the support for a top grasp (pad half heig
 POUR_CLEARANCE = 0.08  # m, horizontal bottle's axis above the pot rim, beyond its radius
 MAX_POUR_OFFSET = 0.15  # m, TCP to pot centre; stays well inside the 0.22 m predicate radius
 RELEASE_CLEARANCE = 0.05  # m, held object's lowest point above the receptacle rim
+# rad, the pour's wrist roll: 0.08 past horizontal, so a learned policy's joint error
+# (about 0.09 rad) still clears the predicate's pi/2 - 0.03 (0.11 rad of margin, was 0.03);
+# 0.08 below the joint's upper limit (1.75 rad)
+POUR_THETA3 = math.pi / 2 + 0.08
 _UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -142,8 +147,8 @@ def _pour_goal(spec: SkillSpec, layout: SceneLayout) -> InteractionGoal:
     ext = G.extent(bottle)
     mouth = min(max(ext.top - ext.grasp_z, 0.0), MAX_POUR_OFFSET)  # TCP to the bottle's top
     z = G.top_z(pot) + G.radius(bottle) + POUR_CLEARANCE
-    tcp = np.array([c[0], c[1], z]) - mouth * left  # mouth (to the left) over the centre
-    theta3 = math.pi / 2
+    theta3 = POUR_THETA3  # bottle axis: sin(theta3) * left + cos(theta3) * up (tipped down)
+    tcp = np.array([c[0], c[1], z]) - mouth * math.sin(theta3) * left  # mouth over the centre
     return _goal(spec, layout, "side", tcp, yaw, theta3, tcp - STANDOFF * forward, True)
 
 
@@ -164,7 +169,7 @@ def interaction_goal(layout: SceneLayout, skill: str | None = None) -> Interacti
     * grasp: TCP at the object's centre at a graspable height; side approach
       for the bottle (forearm horizontal, pointing at it), top-down for
       blocks with the fingers closing across the block's local y (its grip axis);
-    * water: pour pose with theta_3 = pi/2, TCP above the pot rim and within
+    * water: pour pose with theta_3 = ``POUR_THETA3`` (past pi/2), TCP above the pot rim and within
       ``MAX_POUR_OFFSET`` of the pot centre so the mouth is over the pot;
     * store / discard: release pose above the box / bin centre.
     """

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -25,7 +24,7 @@ from pipeline.scenegraph.regions import (
     interaction_candidates,
     slacks,
 )
-from pipeline.tasks.goals import interaction_goal
+from pipeline.tasks.goals import POUR_THETA3, interaction_goal
 from pipeline.tasks.skills import skill_spec
 from tests.scenegraph.conftest import SCENES
 
@@ -150,7 +149,7 @@ def test_nominal_is_the_expert_rest_pose(sets):
     _, _, water = sets[("water_plant", 0)]
     assert water.nominal.pose.theta[2] == 0.0 and water.nominal.interaction.theta[
         2
-    ] == pytest.approx(math.pi / 2)
+    ] == pytest.approx(POUR_THETA3)
 
 
 def test_nominal_only_is_the_minus_h_ablation(sets):

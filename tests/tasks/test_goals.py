@@ -7,11 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from pipeline.constants import WATER_MIN_THETA3
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.layout import Pose, StaticPrim
 from pipeline.tasks import geometry as G
 from pipeline.tasks.goals import (
     LIFT,
+    POUR_THETA3,
     STANDOFF,
     InteractionGoal,
     closing_axis,
@@ -71,14 +73,18 @@ def test_pour_goal_satisfies_the_watering_predicate():
     pot = asset("p0", "plant_pot", "brown", (1.0, 0.4), dims={"radius": 0.1, "height": 0.14})
     lay = layout("water_plant", [bottle, pot], target="b0", receptacle="p0", held="b0")
     g = interaction_goal(lay)
-    assert g.theta3 == pytest.approx(math.pi / 2) and g.approach == "side"
+    assert g.theta3 == pytest.approx(POUR_THETA3) and g.approach == "side"
+    # tipped past horizontal, with margin over the predicate and below the joint limit
+    assert WATER_MIN_THETA3 + 0.1 <= g.theta3 <= JL.upper[2] - 0.05
     dist = np.linalg.norm(g.tcp_pos[:2] - [1.0, 0.4])
     assert 0.0 < dist <= 0.15
     assert g.tcp_pos[2] > G.top_z(pot) + 0.035
     left = np.array([-math.sin(g.base_yaw), math.cos(g.base_yaw), 0.0])
+    axis = math.sin(g.theta3) * left + math.cos(g.theta3) * np.array([0.0, 0.0, 1.0])
     ext = G.extent(bottle)
-    mouth = g.tcp_pos + (ext.top - ext.grasp_z) * left  # the bottle's top, past the TCP
+    mouth = g.tcp_pos + (ext.top - ext.grasp_z) * axis  # the bottle's top, past the TCP
     assert np.linalg.norm(mouth[:2] - [1.0, 0.4]) < 0.02
+    assert g.tcp_pos[2] - 0.02 < mouth[2] < g.tcp_pos[2]  # tipped down, still above the rim
     pred = build_predicate(lay)
     assert isinstance(pred, WateringPredicate)
     theta = (0.3, 0.4, g.theta3)
@@ -212,7 +218,9 @@ def test_scene_dims_use_the_scene_asset_geometry():
 @pytest.mark.parametrize(
     ("approach", "arm"), [("top", (0.3, -0.3)), ("side", (1.0, math.pi / 2 - 1.0))]
 )
-@pytest.mark.parametrize(("yaw", "theta3"), [(0.0, 0.0), (0.7, 0.4), (-2.0, math.pi / 2)])
+@pytest.mark.parametrize(
+    ("yaw", "theta3"), [(0.0, 0.0), (0.7, 0.4), (-2.0, math.pi / 2), (1.1, POUR_THETA3)]
+)
 def test_closing_axis_matches_the_mujoco_wrist(approach, arm, yaw, theta3):
     """The finger axis (wrist y) of the MJCF agrees with closing_axis() (top: forearm down)."""
     from pipeline.mj import mujoco
@@ -228,5 +236,9 @@ def test_closing_axis_matches_the_mujoco_wrist(approach, arm, yaw, theta3):
     pointing = -wrist[:, 2]
     expect = [0, 0, -1] if approach == "top" else [math.cos(yaw), math.sin(yaw), 0]
     np.testing.assert_allclose(pointing, expect, atol=1e-9)
-    if approach == "side" and theta3 == math.pi / 2:  # the pour: bottle axis (wrist x) to the left
-        np.testing.assert_allclose(wrist[:, 0], [-math.sin(yaw), math.cos(yaw), 0], atol=1e-9)
+    if approach == "side":  # the held bottle's axis (wrist x): up at theta_3 = 0, left at pi/2
+        left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        axis = math.sin(theta3) * left + math.cos(theta3) * np.array([0.0, 0.0, 1.0])
+        np.testing.assert_allclose(wrist[:, 0], axis, atol=1e-9)
+        if theta3 == POUR_THETA3:  # the pour tips the mouth below horizontal
+            assert wrist[2, 0] < 0.0
