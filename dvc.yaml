@@ -122,6 +122,7 @@ stages:
       - policy.dtype
       - policy.gradient_checkpointing
       - policy.velocity_dropout
+      - policy.vision_grid
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -255,6 +256,7 @@ stages:
       - policy.dtype
       - policy.gradient_checkpointing
       - policy.velocity_dropout
+      - policy.vision_grid
       - train.steps
       - train.batch_size
       - train.lr_peak

@@ -45,6 +45,7 @@ policy:
   dtype: float32
   gradient_checkpointing: false
   velocity_dropout: 1.0
+  vision_grid: 4
 train:
   steps: 16000
   batch_size: 16

@@ -71,6 +71,7 @@ def test_skills_get_disjoint_seeds_that_do_not_depend_on_the_skill_subset():
         ("train.device=true", r"train.device: True is not one of"),
         ("policy.velocity_dropout=1.5", r"policy.velocity_dropout must be in \[0, 1\], got 1.5"),
         ("policy.lora_rank_language=-1", r"policy.lora_rank_language must be >= 0 for compact"),
+        ("policy.vision_grid=0", r"policy.vision_grid must be > 0, got 0"),
     ],
 )
 def test_a_bad_override_is_an_error_naming_the_key_with_a_suggestion(override, message):
@@ -82,6 +83,17 @@ def test_language_rank_zero_freezes_compacts_minilm_but_pi05_needs_its_lora():
     assert load_config(["policy.lora_rank_language=0"]).policy.lora_rank_language == 0
     with pytest.raises(ConfigError, match=r"policy.lora_rank_language must be >= 1 for pi05"):
         load_config(["policy=pi05", "policy.lora_rank_language=0"])
+
+
+def test_the_default_policy_sees_the_whole_vision_map_and_the_group_default_pools_it():
+    from pipeline.policy.compact.configuration_compact import CompactConfig
+    from pipeline.policy.settings import policy_kwargs
+
+    name, kwargs = policy_kwargs(load_config().policy)
+    assert name == "compact" and kwargs["vision_grid"] == 4
+    cfg = CompactConfig(**kwargs)
+    assert cfg.vision_tokens_per_camera == 16  # 128 px / EfficientNet's stride 32, unpooled
+    assert policy_kwargs(load_config(["preset=smoke"]).policy)[1]["vision_grid"] == 2
 
 
 def test_a_params_file_with_an_unknown_or_missing_key_is_refused_naming_it(tmp_path):

@@ -11,3 +11,4 @@ pretrained: lerobot/pi05_base  # a local folder or a hub id (null: tiny random, 
 dtype: bfloat16
 gradient_checkpointing: true
 velocity_dropout: 0.0  # compact only
+vision_grid: 2  # compact only

@@ -176,6 +176,7 @@ class PolicyConfig:
     dtype: Literal["float32", "bfloat16"]
     gradient_checkpointing: bool
     velocity_dropout: float  # compact: share of training samples with v^B hidden (1: always)
+    vision_grid: int  # compact: EfficientNet's last map pooled to grid x grid tokens per camera
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.velocity_dropout <= 1.0:
@@ -190,7 +191,7 @@ class PolicyConfig:
         _positive(
             "policy", lora_rank_action_expert=self.lora_rank_action_expert,
             flow_steps=self.flow_steps, d_model=self.d_model, expert_layers=self.expert_layers,
-            expert_heads=self.expert_heads,
+            expert_heads=self.expert_heads, vision_grid=self.vision_grid,
         )  # fmt: skip
         if self.d_model % self.expert_heads:
             raise ConfigError(

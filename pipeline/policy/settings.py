@@ -20,6 +20,7 @@ def policy_kwargs(policy_cfg) -> tuple[str, dict]:
             "expert_heads": p.expert_heads,
             "flow_steps": p.flow_steps,
             "velocity_dropout": p.velocity_dropout,
+            "vision_grid": p.vision_grid,
         }
     if p.name == "pi05":
         kwargs = {

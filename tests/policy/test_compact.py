@@ -270,6 +270,26 @@ def test_lora_rank16_on_minilm_attention():
 
 
 # -- feature cache -----------------------------------------------------------------------------
+def test_vision_grid_pools_the_last_map_and_the_full_grid_keeps_every_cell():
+    """At 128 px EfficientNet's last map is 4 x 4: grid 4 keeps its 16 cells per camera, and
+    grid 2's tokens are the means of its 2 x 2 blocks (row-major); both policies train."""
+    batch = make_batch(2, size=(128, 128))
+    fine = new_policy(image_size=(128, 128), vision_grid=4).eval()
+    coarse = new_policy(image_size=(128, 128), vision_grid=2).eval()
+    assert fine.vision_fingerprint != coarse.vision_fingerprint  # no cache shared by mistake
+    with torch.no_grad():
+        f, c = fine.vision_features(batch), coarse.vision_features(batch)
+    assert f.shape == (2, 2, 16, 1280) and c.shape == (2, 2, 4, 1280)
+    blocks = f.reshape(2, 2, 2, 2, 2, 2, 1280).mean(dim=(3, 5))  # (rows, 2, cols, 2) -> 2 x 2
+    assert torch.allclose(blocks.reshape(2, 2, 4, 1280), c, atol=1e-5)
+    assert not torch.allclose(f[:, :, 0], f[:, :, 15])  # the cells differ: where things are
+    fine.train()
+    loss, _ = fine(_fixed_flow(batch))
+    loss.backward()
+    grad = fine.expert.vision_embed.grad
+    assert grad is not None and grad.shape[-2] == 16 and torch.isfinite(grad).all()
+
+
 def test_feature_cache_gives_the_same_loss_and_computes_once(tmp_path):
     policy = shared_policy()
     batch = _fixed_flow(make_batch(3))
