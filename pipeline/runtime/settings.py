@@ -16,6 +16,7 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
+from pipeline.config.schema import LimitsConfig
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
 from pipeline.planning.obstacles import static_scene
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
@@ -107,9 +108,7 @@ class RuntimeSettings:
 REQUIRED = ("realization", "t_target", "t_lead", "rtc_exec_horizon", "obs_period", "projection",
             "bridge", "realize", "limits", "latency", "oracle")  # fmt: skip
 
-LIMIT_KEYS = ("v_max", "a_max", "tilt_max", "body_rate_max", "yaw_rate_max",
-              "joint_rate_fraction", "opt_tighten", "clearance", "whole_body",
-              "whole_body_check")  # fmt: skip
+LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(LimitsConfig))  # the schema's, in order
 
 
 def runtime_settings(node) -> RuntimeSettings:

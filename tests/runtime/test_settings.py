@@ -55,3 +55,11 @@ def test_the_check_fraction_is_validated():
     LimitsConfig(**good, whole_body_check=0.5)
     with pytest.raises(ConfigError, match="whole_body_check"):
         LimitsConfig(**good, whole_body_check=1.5)
+
+
+def test_runtime_parameters_missing_a_limit_or_group_are_refused_naming_them(runtime):
+    old = {k: v for k, v in runtime.items() if k != "oracle"}
+    old["limits"] = {k: v for k, v in runtime["limits"].items() if k != "whole_body_check"}
+    with pytest.raises(ValueError, match=r"lack \['oracle', 'limits.whole_body_check'\]"):
+        runtime_settings(old)
+    assert runtime_settings(runtime).realization == runtime["realization"]
