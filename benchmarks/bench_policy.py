@@ -6,7 +6,8 @@ process CPU time, 10 flow steps, instruction features cached as in a running epi
 and the RTC-guided variant); the training step (forward + backward + AdamW) at batch 8
 with images and with cached frozen features, whose ratio is the cache's speedup, and
 with MiniLM frozen too (``lora_rank`` 0: its text features cached), against the same
-cached step; the peak resident memory.  With one thread the CPU time approximates the
+cached step, and that step with the 4 x 4 vision grid (``grid4_cost``, the ratio); the peak
+resident memory.  With one thread the CPU time approximates the
 uncontended wall time on a shared machine.
 """
 
@@ -111,6 +112,27 @@ def bench_size(size: int, threads: int, repeats: int, config: dict) -> dict:
     out["train_step_b8_cached_frozen_language"] = _timed(lambda: frozen_step(cached), n)
     out["frozen_language_speedup"] = round(
         out["train_step_b8_cached"]["wall_p50_ms"]
+        / out["train_step_b8_cached_frozen_language"]["wall_p50_ms"],
+        2,
+    )
+    # the default preset's step: MiniLM frozen and the 4 x 4 vision grid (16 tokens per camera)
+    fine = CompactPolicy(
+        CompactConfig(**{**config, "image_size": (size, size), "lora_rank": 0, "vision_grid": 4})
+    )
+    with torch.no_grad():
+        fine_cached = {**cached, FEATURES_VISION: fine.vision_features(batch)}
+    fine.train()
+    fine_opt = torch.optim.AdamW(fine.trainable_parameters(), lr=1e-4)
+
+    def fine_step(b):
+        loss, _ = fine(b)
+        fine_opt.zero_grad()
+        loss.backward()
+        fine_opt.step()
+
+    out["train_step_b8_cached_frozen_language_grid4"] = _timed(lambda: fine_step(fine_cached), n)
+    out["grid4_cost"] = round(
+        out["train_step_b8_cached_frozen_language_grid4"]["wall_p50_ms"]
         / out["train_step_b8_cached_frozen_language"]["wall_p50_ms"],
         2,
     )
