@@ -68,7 +68,7 @@ runtime:
   t_target: 0.3
   t_lead: 0.1
   rtc_exec_horizon: 4
-  obs_period: 0.25
+  obs_period: 1.0
   projection:
     back: 0.5
     ahead: 0.5

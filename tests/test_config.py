@@ -32,6 +32,9 @@ def test_the_default_preset_is_the_readme_job_on_a_cpu():
     assert cfg.train.device == "cpu" and cfg.executor.kind == "process"
     assert cfg.task.skills == C.SKILLS
     assert cfg.paths.metrics_file("scenes") == "metrics/scenes.json"
+    # a chunk runs about 1 s (4 of its 10 entries) before the next one takes over
+    assert cfg.runtime.obs_period == 1.0 and cfg.runtime.obs_period >= 4 * cfg.runtime.chunk_dt
+    assert load_config(["preset=smoke"]).runtime.obs_period == 0.25  # the group's default
 
 
 def test_the_paper_preset_states_the_papers_scale_and_recipe():

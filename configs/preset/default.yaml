@@ -20,6 +20,11 @@ train:  # the compact policy from its pretrained backbones, ~15 min on 2 cores
   warmup_steps: 50
   log_every: 20
   device: cpu
+runtime:
+  # the policy asked at most once a second, so ~1 s of each 2.5 s chunk runs (4 entries):
+  # asked every 0.25 s, only entries 0-1 ran, and gripper events and the lift after a
+  # grasp, which the policy kept predicting 3-7 entries ahead, never came
+  obs_period: 1.0
 mission:
   seeds_per_family: 2
 whole_task:  # 3 complete missions per family for the monolithic baseline
