@@ -64,6 +64,24 @@ def _timed(fn, repeats: int, warmup: int = 2) -> dict[str, float]:
     }
 
 
+def _train_step(policy):
+    """One training update (forward, backward, AdamW) of ``policy`` on a batch, as a function."""
+    policy.train()
+    opt = torch.optim.AdamW(policy.trainable_parameters(), lr=1e-4)
+
+    def step(batch):
+        loss, _ = policy(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    return step
+
+
+def _ratio(out: dict, slow: str, fast: str) -> float:
+    return round(out[slow]["wall_p50_ms"] / out[fast]["wall_p50_ms"], 2)
+
+
 def bench_size(size: int, threads: int, repeats: int, config: dict) -> dict:
     torch.set_num_threads(threads)
     policy = CompactPolicy(CompactConfig(**{**config, "image_size": (size, size)}))
@@ -77,43 +95,23 @@ def bench_size(size: int, threads: int, repeats: int, config: dict) -> dict:
         ),
         "vision_features": _timed(lambda: policy.vision_features(one), repeats),
     }
-    policy.train()
-    opt = torch.optim.AdamW(policy.trainable_parameters(), lr=1e-4)
     batch = synthetic_batch(8, (size, size))
-
-    def step(b):
-        loss, _ = policy(b)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
     with torch.no_grad():
         feats = policy.vision_features(batch)
     cached = {k: v for k, v in batch.items() if "images" not in k}
     cached[FEATURES_VISION] = feats
     n = max(3, repeats // 4)
+    step = _train_step(policy)
     out["train_step_b8_images"] = _timed(lambda: step(batch), n)
     out["train_step_b8_cached"] = _timed(lambda: step(cached), n)
-    out["cache_speedup"] = round(
-        out["train_step_b8_images"]["wall_p50_ms"] / out["train_step_b8_cached"]["wall_p50_ms"], 2
-    )
+    out["cache_speedup"] = _ratio(out, "train_step_b8_images", "train_step_b8_cached")
     # the same cached-feature step with MiniLM frozen (lora_rank 0, the default preset's):
     # its text features are cached too, so no MiniLM pass at all after the first
     frozen = CompactPolicy(CompactConfig(**{**config, "image_size": (size, size), "lora_rank": 0}))
-    frozen.train()
-    opt = torch.optim.AdamW(frozen.trainable_parameters(), lr=1e-4)
-
-    def frozen_step(b):
-        loss, _ = frozen(b)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
+    frozen_step = _train_step(frozen)
     out["train_step_b8_cached_frozen_language"] = _timed(lambda: frozen_step(cached), n)
-    out["frozen_language_speedup"] = round(
-        out["train_step_b8_cached"]["wall_p50_ms"]
-        / out["train_step_b8_cached_frozen_language"]["wall_p50_ms"],
-        2,
+    out["frozen_language_speedup"] = _ratio(
+        out, "train_step_b8_cached", "train_step_b8_cached_frozen_language"
     )
     # the default preset's step: MiniLM frozen and the 4 x 4 vision grid (16 tokens per camera)
     fine = CompactPolicy(
@@ -121,20 +119,10 @@ def bench_size(size: int, threads: int, repeats: int, config: dict) -> dict:
     )
     with torch.no_grad():
         fine_cached = {**cached, FEATURES_VISION: fine.vision_features(batch)}
-    fine.train()
-    fine_opt = torch.optim.AdamW(fine.trainable_parameters(), lr=1e-4)
-
-    def fine_step(b):
-        loss, _ = fine(b)
-        fine_opt.zero_grad()
-        loss.backward()
-        fine_opt.step()
-
+    fine_step = _train_step(fine)
     out["train_step_b8_cached_frozen_language_grid4"] = _timed(lambda: fine_step(fine_cached), n)
-    out["grid4_cost"] = round(
-        out["train_step_b8_cached_frozen_language_grid4"]["wall_p50_ms"]
-        / out["train_step_b8_cached_frozen_language"]["wall_p50_ms"],
-        2,
+    out["grid4_cost"] = _ratio(
+        out, "train_step_b8_cached_frozen_language_grid4", "train_step_b8_cached_frozen_language"
     )
     return out
 
