@@ -1,7 +1,7 @@
 # @package _global_
 defaults:
   - override /policy: compact
-# The README's main job (`make repro`) on one 2-core CPU machine, about 1.5 hours cold.
+# The README's main job (`make repro`) on one 2-core CPU machine, about 70 minutes cold.
 preset: default
 scene:  # 60 expert episodes per skill, 360 in all (about 51 per skill for training)
   n_per_skill: 60
