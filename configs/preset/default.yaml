@@ -12,7 +12,7 @@ policy:  # CPU-sized recipe (configs/policy/compact.yaml keeps the paper's rank-
   lora_rank_language: 0  # MiniLM frozen, its features cached: an update is ~7x cheaper
   velocity_dropout: 1.0  # the policy never sees v^B (no "keep moving" shortcut)
   vision_grid: 4  # the whole 4 x 4 map at 128 px (16 tokens per camera): where the object is
-train:  # the compact policy from its pretrained backbones, ~15 min on 2 cores
+train:  # the compact policy from its pretrained backbones, ~20 min on 2 cores
   steps: 16000
   batch_size: 16
   lr_peak: 1.0e-3
