@@ -1,7 +1,7 @@
 robot:
   name: uam
 scene:
-  n_per_skill: 60
+  n_per_skill: 140
   first_seed: 0
   seed_stride: 100000
   max_retries: 100

@@ -3,8 +3,8 @@ defaults:
   - override /policy: compact
 # The README's main job (`make repro`) on one 2-core CPU machine, about 70 minutes cold.
 preset: default
-scene:  # 60 expert episodes per skill, 360 in all (about 51 per skill for training)
-  n_per_skill: 60
+scene:  # 140 expert episodes per skill, 840 in all: about the paper's 39,200 windows
+  n_per_skill: 140
 render:  # smaller than the paper's 224x224 so the compact policy trains on this CPU
   width: 128
   height: 128
@@ -12,7 +12,7 @@ policy:  # CPU-sized recipe (configs/policy/compact.yaml keeps the paper's rank-
   lora_rank_language: 0  # MiniLM frozen, its features cached: an update is ~7x cheaper
   velocity_dropout: 1.0  # the policy never sees v^B (no "keep moving" shortcut)
   vision_grid: 4  # the whole 4 x 4 map at 128 px (16 tokens per camera): where the object is
-train:  # the compact policy from its pretrained backbones, ~20 min on 2 cores
+train:  # the compact policy from its pretrained backbones, ~30 min on 2 cores
   steps: 16000
   batch_size: 16
   lr_peak: 1.0e-3
