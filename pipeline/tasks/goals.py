@@ -32,11 +32,14 @@ LIFT = 0.10  # m, TCP rise after a grasp or release
 SIDE_CLEARANCE = 0.04  # m, TCP above the support for a side grasp (palm half height + margin)
 TOP_CLEARANCE = 0.028  # m, TCP above the support for a top grasp (pad half height + margin)
 POUR_CLEARANCE = 0.08  # m, horizontal bottle's axis above the pot rim, beyond its radius
-MAX_POUR_OFFSET = 0.15  # m, TCP to pot centre; stays well inside the 0.22 m predicate radius
+MAX_POUR_OFFSET = 0.15  # m, TCP to the bottle mouth at most (the pour keeps it over the pot)
+# the mouth lands this fraction of the pot's radius beyond its centre (still well inside
+# the rim), which brings the TCP that much closer to the centre the predicate measures
+POUR_MOUTH_PAST = 0.5
 RELEASE_CLEARANCE = 0.05  # m, held object's lowest point above the receptacle rim
 # rad, the pour's wrist roll: 0.08 past horizontal, so a learned policy's joint error
 # (about 0.09 rad) still clears the predicate's pi/2 - 0.03 (0.11 rad of margin, was 0.03);
-# 0.08 below the joint's upper limit (1.75 rad)
+# 0.099 rad below the joint's upper limit (1.75 rad)
 POUR_THETA3 = math.pi / 2 + 0.08
 _UP = np.array([0.0, 0.0, 1.0])
 
@@ -148,7 +151,9 @@ def _pour_goal(spec: SkillSpec, layout: SceneLayout) -> InteractionGoal:
     mouth = min(max(ext.top - ext.grasp_z, 0.0), MAX_POUR_OFFSET)  # TCP to the bottle's top
     z = G.top_z(pot) + G.radius(bottle) + POUR_CLEARANCE
     theta3 = POUR_THETA3  # bottle axis: sin(theta3) * left + cos(theta3) * up (tipped down)
-    tcp = np.array([c[0], c[1], z]) - mouth * math.sin(theta3) * left  # mouth over the centre
+    past = POUR_MOUTH_PAST * G.radius(pot)  # the mouth past the centre, away from the TCP
+    offset = max(mouth * math.sin(theta3) - past, 0.0)
+    tcp = np.array([c[0], c[1], z]) - offset * left
     return _goal(spec, layout, "side", tcp, yaw, theta3, tcp - STANDOFF * forward, True)
 
 
@@ -169,8 +174,9 @@ def interaction_goal(layout: SceneLayout, skill: str | None = None) -> Interacti
     * grasp: TCP at the object's centre at a graspable height; side approach
       for the bottle (forearm horizontal, pointing at it), top-down for
       blocks with the fingers closing across the block's local y (its grip axis);
-    * water: pour pose with theta_3 = ``POUR_THETA3`` (past pi/2), TCP above the pot rim and within
-      ``MAX_POUR_OFFSET`` of the pot centre so the mouth is over the pot;
+    * water: pour pose with theta_3 = ``POUR_THETA3`` (past pi/2), TCP above the pot rim, the
+      mouth over the pot ``POUR_MOUTH_PAST`` of its radius beyond the centre (so the TCP is
+      that much nearer the centre the predicate measures);
     * store / discard: release pose above the box / bin centre.
     """
     spec = skill_spec(skill or layout.task)

@@ -13,6 +13,7 @@ from pipeline.scene.layout import Pose, StaticPrim
 from pipeline.tasks import geometry as G
 from pipeline.tasks.goals import (
     LIFT,
+    POUR_MOUTH_PAST,
     POUR_THETA3,
     STANDOFF,
     InteractionGoal,
@@ -77,13 +78,16 @@ def test_pour_goal_satisfies_the_watering_predicate():
     # tipped past horizontal, with margin over the predicate and below the joint limit
     assert WATER_MIN_THETA3 + 0.1 <= g.theta3 <= JL.upper[2] - 0.05
     dist = np.linalg.norm(g.tcp_pos[:2] - [1.0, 0.4])
-    assert 0.0 < dist <= 0.15
+    assert 0.0 < dist <= 0.15 - POUR_MOUTH_PAST * 0.1 + 1e-9  # closer than a mouth over the centre
     assert g.tcp_pos[2] > G.top_z(pot) + 0.035
     left = np.array([-math.sin(g.base_yaw), math.cos(g.base_yaw), 0.0])
     axis = math.sin(g.theta3) * left + math.cos(g.theta3) * np.array([0.0, 0.0, 1.0])
     ext = G.extent(bottle)
     mouth = g.tcp_pos + (ext.top - ext.grasp_z) * axis  # the bottle's top, past the TCP
-    assert np.linalg.norm(mouth[:2] - [1.0, 0.4]) < 0.02
+    # over the pot: POUR_MOUTH_PAST of its radius beyond the centre, on the far side from the TCP
+    beyond = mouth[:2] - [1.0, 0.4]
+    assert np.linalg.norm(beyond) == pytest.approx(POUR_MOUTH_PAST * 0.1, abs=0.02)
+    assert np.linalg.norm(beyond) < 0.1 - 0.03 and beyond @ left[:2] > 0
     assert g.tcp_pos[2] - 0.02 < mouth[2] < g.tcp_pos[2]  # tipped down, still above the rim
     pred = build_predicate(lay)
     assert isinstance(pred, WateringPredicate)
