@@ -8,8 +8,9 @@
   with the number of skills (7 with the six skills) holds out every skill alike.
 * :class:`FrameCache`: every frame decoded once (one pass per episode and camera through
   LeRobot's ``decode_video_frames``) into uint8 tensors in memory; batches come from it.
-  Memory is ``frames x 2 x H x W x 3`` bytes: 2,500 x 2 x 128 x 128 x 3 = 246 MB (235 MiB)
-  for the default preset, 39,200 x 2 x 224 x 224 x 3 = 11.8 GB for the paper's.
+  Memory is ``frames x 2 x H x W x 3`` bytes: about 39,000 x 2 x 128 x 128 x 3 = 3.8 GB
+  for the default preset, 39,200 x 2 x 224 x 224 x 3 = 11.8 GB for the paper's (plus
+  the frozen features when cached: 6.4 GB more for the default's 4 x 4 grids).
   Images are served as float32 ``uint8 / 255``, bit for bit what ``LeRobotDataset``
   returns.
 * Frozen-feature hook (:func:`feature_hook`): a policy with
