@@ -347,6 +347,28 @@ def test_language_is_encoded_once_per_text_and_cached_in_inference():
     assert torch.equal(a, b)
 
 
+def test_language_cache_eviction_never_drops_a_text_the_batch_needs(monkeypatch):
+    # more distinct texts than the cache holds: a batch's cached texts must survive the
+    # insertion of its new ones (they were evicted first-in-first-out, a KeyError)
+    import pipeline.policy.compact.modeling_compact as mc
+
+    policy = shared_policy()
+    policy.eval()
+    monkeypatch.setattr(mc, "_LANG_CACHE_SIZE", 2)
+    policy._lang_cache.clear()
+    with torch.no_grad():
+        policy._language(["pick the red block", "pick the blue block"])
+        feats, mask = policy._language(["pick the red block", "water the plant", "store it"])
+        ref, ref_mask = policy.language(["pick the red block", "water the plant", "store it"])
+    assert len(policy._lang_cache) == 2 and "store it" in policy._lang_cache
+    assert torch.equal(mask, ref_mask) and torch.allclose(feats[mask], ref[ref_mask], atol=1e-6)
+    # recency, not insertion order, decides: a text used again is kept
+    with torch.no_grad():
+        policy._language(["store it"])
+        policy._language(["pick the green block"])
+    assert list(policy._lang_cache) == ["store it", "pick the green block"]
+
+
 def test_language_cache_follows_weight_changes():
     policy = shared_policy()
     batch = make_batch(2, target=False)

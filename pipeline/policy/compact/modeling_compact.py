@@ -55,7 +55,7 @@ from pipeline.policy.processor import ChunkProcessor
 
 FLOW_NOISE = "flow.noise"  # optional (B, 10, 8) training noise
 FLOW_TIME = "flow.time"  # optional (B,) training flow times in (0, 1]
-_LANG_CACHE_SIZE = 256
+_LANG_CACHE_SIZE = 4096  # instructions kept (the default preset has 438 distinct ones)
 VELOCITY_DIMS = slice(3, 6)  # v^B in z_t = [theta_1..3, v^B, roll, pitch]
 
 
@@ -176,15 +176,20 @@ class CompactPolicy(ChunkPolicy):
             if tag != self._lang_cache_tag:
                 self._lang_cache.clear()
                 self._lang_cache_tag = tag
-            todo = [t for t in uniq if t not in self._lang_cache]
+            cache, got = self._lang_cache, {}
+            for t in uniq:
+                if t in cache:
+                    cache.move_to_end(t)  # least recently used goes first
+                    got[t] = cache[t]
+            todo = [t for t in uniq if t not in got]
             if todo:
                 with torch.no_grad():
                     f, m = self.language(todo)
                 for i, t in enumerate(todo):
-                    self._lang_cache[t] = f[i, m[i]].detach()
-                    while len(self._lang_cache) > _LANG_CACHE_SIZE:
-                        self._lang_cache.popitem(last=False)
-            rows = [self._lang_cache[t] for t in uniq]
+                    got[t] = cache[t] = f[i, m[i]].detach()
+            while len(cache) > _LANG_CACHE_SIZE:  # evicted after this batch has its rows
+                cache.popitem(last=False)
+            rows = [got[t] for t in uniq]
             length = max(r.shape[0] for r in rows)
             feats = rows[0].new_zeros(len(rows), length, rows[0].shape[1])
             mask = torch.zeros(len(rows), length, dtype=torch.bool, device=feats.device)
