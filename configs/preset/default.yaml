@@ -1,7 +1,7 @@
 # @package _global_
 defaults:
   - override /policy: compact
-# The README's main job (`make repro`) on one 2-core CPU machine, about 70 minutes cold.
+# The README's main job (`make repro`) on one 2-core CPU machine, about 100 minutes cold.
 preset: default
 scene:  # 140 expert episodes per skill, 840 in all: about the paper's 39,200 windows
   n_per_skill: 140
