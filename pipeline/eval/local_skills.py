@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import write_json
+from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
 from pipeline.shards import ShardJob, code_fingerprint, read_marker, run_shards, shard_hash
 
 TRIAL_FILE = "trial.json"
@@ -122,6 +123,7 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     from pipeline.scene.randomiser import layout_for_seed
     from pipeline.sim.render import MultiViewRenderer
     from pipeline.sim.synthesis import build_scene
+    from pipeline.tasks.goals import interaction_goal
     from pipeline.tasks.skills import instruction
 
     task, seed = inputs["task"], int(inputs["seed"])
@@ -131,7 +133,6 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     method, cond = inputs["method"], inputs["condition"]
     if inputs["source"] == "oracle":
         from pipeline.planning.wholebody import plan_skill
-        from pipeline.tasks.goals import interaction_goal
 
         scene = build_scene(layout, folder)
         plan = plan_skill(layout, interaction_goal(layout))
@@ -147,7 +148,8 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
                               renderer=renderer)  # fmt: skip
     record = result_dict(out)
     record.update(task=task, seed=seed, instruction=text,
-                  failure=None if out.success else classify_failure(out))  # fmt: skip
+                  failure=None if out.success else classify_failure(out),
+                  approach=approach(interaction_goal(layout).tcp_pos, out.trajectory))  # fmt: skip
     record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}
     write_json(folder / TRIAL_FILE, record)
     return summary(record)
@@ -155,8 +157,31 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
 
 def summary(record: Mapping) -> dict:
     """The index entry of a trial (no per-chunk records)."""
-    keys = ("task", "seed", "condition", "method", "success", "reason", "failure", "collision")
+    keys = ("task", "seed", "condition", "method", "success", "reason", "failure", "collision",
+            "approach")  # fmt: skip
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
+
+
+def approach(goal_tcp, trajectory: Mapping) -> dict:
+    """How near the TCP came to the interaction goal's TCP position, and the gripper's close.
+
+    ``closest``/``final``: TCP distances [m] at the nearest recorded state and the last one;
+    ``t_closest``: when; ``t_close``: the first recorded time the grip was commanded closed
+    (None: never); ``close_dist``: the TCP's distance then.  From the episode trajectory's
+    ``tcp`` and ``grip`` records (module doc of :mod:`pipeline.runtime.episode`).
+    """
+    t = np.asarray(trajectory["t"], dtype=float)
+    tcp = np.asarray(trajectory["tcp"], dtype=float).reshape(-1, 3)
+    if not len(t) or len(tcp) != len(t):
+        raise ValueError(f"approach: {len(t)} times but {len(tcp)} TCP positions")
+    dist = np.linalg.norm(tcp - np.asarray(goal_tcp, dtype=float).reshape(3), axis=1)
+    k = int(np.argmin(dist))
+    closed = np.flatnonzero(np.asarray(trajectory["grip"], dtype=float) > GRIPPER_CLOSE_THRESHOLD)
+    c = int(closed[0]) if closed.size else None
+    return {"closest": round(float(dist[k]), 4), "t_closest": round(float(t[k]), 3),
+            "final": round(float(dist[-1]), 4),
+            "t_close": None if c is None else round(float(t[c]), 3),
+            "close_dist": None if c is None else round(float(dist[c]), 4)}  # fmt: skip
 
 
 def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",

@@ -4,9 +4,12 @@
 success by task and by condition, per method, as counts with Wilson
 intervals), Table III (the C2/C3 mechanism figures of nominal-time and
 MPAR with reductions and paired bootstrap differences), the collision and
-failure analysis, and two plots (``success.png``: success rate by
-condition and method; ``phase_error.png``: the per-episode P50 phase-error
-distributions).  The paper's own figures are quoted from its tables.
+failure analysis (failure classes; where the failures ended: the TCP's
+closest approach to the interaction goal, per trial in a folded table), and
+plots (``success.png``: success rate by condition and method;
+``phase_error.png``: the per-episode P50 phase-error distributions;
+``approach.png``: every trial's closest approach, successes and failures).
+The paper's own figures are quoted from its tables.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import write_text
-from pipeline.eval.tables import MECHANISM
+from pipeline.eval.tables import MECHANISM, approach_table
 
 NAMES = {"rtc_direct": "RTC-Direct", "nominal_time": "Nominal-time", "mpar": "MPAR"}
 TASK_NAMES = {"grasp_rect_block": "Grasp Rect", "water_plant": "Watering", "store_block": "Storage"}
@@ -81,6 +84,75 @@ def mechanism_markdown(mech: Mapping) -> list[str]:
     return lines
 
 
+def _cm(x) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:.1f}"
+
+
+def approach_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> list[str]:
+    """Where the failures ended: the TCP's closest approach to the interaction goal."""
+    tasks = list(dict.fromkeys(e["task"] for e in entries))
+    table = approach_table(entries, methods, tasks)
+    lines = ["Closest approach of the TCP to the interaction goal's TCP position (the grasp "
+             "pose at the block, the pour pose over the pot, the release pose over the box): "
+             "failed trials, those that never came within 5 cm, those whose gripper was never "
+             "commanded closed, and the median closest approach [cm] of the failures and of "
+             "the successes.", "",
+             "| Task | Method | failed | > 5 cm short | never closed | closest P50, failed "
+             "| closest P50, succeeded |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for task in tasks:
+        for m in methods:
+            r = table[task][m]
+            lines.append(f"| {TASK_NAMES.get(task, task)} | {NAMES.get(m, m)} | {r['failed']} | "
+                         f"{r['short']} | {r['never_closed']} | {_cm(r['closest_p50'])} | "
+                         f"{_cm(r['closest_p50_success'])} |")  # fmt: skip
+    failed = [e for e in entries if not e["success"] and e.get("approach")]
+    if failed:
+        lines += ["", f"<details><summary>The {len(failed)} failed trials</summary>", "",
+                  "| Trial | class | closest [cm] at t [s] | final [cm] | grip closed at t [s] "
+                  "(TCP [cm]) | reason |", "|---|---|---|---|---|---|"]  # fmt: skip
+        for e in failed:
+            a = e["approach"]
+            close = "never" if a["t_close"] is None else (
+                f"{a['t_close']:.2f} ({_cm(a['close_dist'])})")  # fmt: skip
+            lines.append(f"| {e['task']}/{e['seed']}/{e['condition']}/{e['method']} | "
+                         f"{e.get('failure')} | {_cm(a['closest'])} at {a['t_closest']:.2f} | "
+                         f"{_cm(a['final'])} | {close} | {e['reason'][:90]} |")  # fmt: skip
+        lines += ["", "</details>"]
+    return lines
+
+
+def approach_plot(entries: Sequence[Mapping], methods, out: Path) -> Path:
+    """``approach.png``: every trial's closest approach by task and method, o success, x not."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(e["task"] for e in entries))
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    rng = np.random.default_rng(0)  # horizontal jitter only
+    for i, task in enumerate(tasks):
+        for j, m in enumerate(methods):
+            x0 = i * (len(methods) + 1) + j
+            for e in entries:
+                if e["task"] == task and e["method"] == m and e.get("approach"):
+                    x = x0 + rng.uniform(-0.25, 0.25)
+                    ok = bool(e["success"])
+                    style = {"marker": "o", "facecolors": "none"} if ok else {"marker": "x"}
+                    ax.scatter(x, 100 * e["approach"]["closest"], color=f"C{j}", s=22, **style)
+    ticks = [i * (len(methods) + 1) + j for i in range(len(tasks)) for j in range(len(methods))]
+    ax.set_xticks(ticks, [f"{TASK_NAMES.get(t, t)}\n{NAMES.get(m, m)}" for t in tasks
+                          for m in methods], fontsize=6)  # fmt: skip
+    ax.axhline(5.0, color="0.6", lw=0.8, ls="--")
+    ax.set_ylabel("closest TCP approach to the goal [cm]")
+    ax.set_title("o succeeded, x failed", fontsize=8)
+    fig.tight_layout()
+    path = out / "approach.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Path]:
     import matplotlib
 
@@ -128,6 +200,8 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
     out.mkdir(parents=True, exist_ok=True)
     methods, conditions = info["methods"], info["conditions"]
     pngs = plots(entries, methods, conditions, out)
+    if any(e.get("approach") for e in entries):
+        pngs.append(approach_plot(entries, methods, out))
     lines = ["# Evaluation report", "",
              f"Preset `{info.get('preset')}`, chunk source `{info['source']}`, "
              f"{info['trials_per_cell']} paired trial(s) per task, method and condition "
@@ -148,5 +222,7 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
         lines.append(
             f"| {NAMES.get(m, m)} | " + ", ".join(f"{k} {v}" for k, v in counts.items()) + " |"
         )
+    if any(e.get("approach") for e in entries):
+        lines += ["", *approach_markdown(entries, methods)]
     lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), "", *extra]
     return write_text(out / "report.md", "\n".join(lines))

@@ -106,3 +106,30 @@ def failure_counts(entries: Sequence[Mapping]) -> dict[str, dict[str, int]]:
         if not e["success"]:
             out.setdefault(e["method"], Counter())[e.get("failure") or "unknown"] += 1
     return {m: dict(c.most_common()) for m, c in out.items()}
+
+
+def approach_table(entries: Sequence[Mapping], methods, tasks, near: float = 0.05) -> dict:
+    """Per task and method, how near the failed trials' TCP came to the interaction goal.
+
+    {task: {method: {"failed", "short" (closest > ``near`` m), "never_closed" (grip never
+    commanded closed), "closest_p50" [m] of the failures, "closest_p50_success"}}} from the
+    entries' ``approach`` records (:func:`pipeline.eval.local_skills.approach`); entries
+    without one (crashed trials) count as failed but not in the distances.
+    """
+    out: dict = {}
+    for task in tasks:
+        out[task] = {}
+        for m in methods:
+            cell = _cell(entries, task=task, method=m)
+            failed = [e for e in cell if not e["success"]]
+            near_f = [e["approach"]["closest"] for e in failed if e.get("approach")]
+            near_s = [e["approach"]["closest"] for e in cell if e["success"] and e.get("approach")]
+            out[task][m] = {
+                "failed": len(failed),
+                "short": sum(d > near for d in near_f),
+                "never_closed": sum(e["approach"]["t_close"] is None
+                                    for e in failed if e.get("approach")),
+                "closest_p50": float(np.median(near_f)) if near_f else float("nan"),
+                "closest_p50_success": float(np.median(near_s)) if near_s else float("nan"),
+            }  # fmt: skip
+    return out

@@ -92,7 +92,9 @@ class AsyncEpisodeResult:
     metrics: EpisodeMetrics
     hold: tuple[float, float] | None
     warning: str | None = None
-    trajectory: dict = field(default_factory=dict)  # base positions over time (plots)
+    # every record_every steps: t, base "pos", "tcp" (world) and commanded "grip" (plots,
+    # the failure analysis' closest approach)
+    trajectory: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -214,7 +216,7 @@ class AsyncEpisode:
         self._observe(r.t)
         warning = None
         n = round(st.timeout / r.clock.dt)
-        base_t, base_p = [], []
+        base_t, base_p, tcp_p, grip = [], [], [], []
         try:
             for i in range(n):
                 ref = self._reference(r.t)
@@ -223,6 +225,8 @@ class AsyncEpisode:
                 if i % st.record_every == 0:
                     base_t.append(r.t)
                     base_p.append(r.state().pos.copy())
+                    tcp_p.append(r.uam.tcp_pos(r.data))
+                    grip.append(float(ref.grip_close))
                 if r.collision_monitor is not None and r.collision_monitor.collided:
                     break
                 pred = r.predicate
@@ -238,7 +242,8 @@ class AsyncEpisode:
         return AsyncEpisodeResult(
             self.takeover.name, self.latency.condition, result, self.handoffs, self.chunks,
             self.arcs, metrics, self.latency.hold, warning,
-            {"t": np.asarray(base_t), "pos": np.asarray(base_p)},
+            {"t": np.asarray(base_t), "pos": np.asarray(base_p), "tcp": np.asarray(tcp_p),
+             "grip": np.asarray(grip)},
         )  # fmt: skip
 
 

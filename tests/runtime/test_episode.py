@@ -46,6 +46,19 @@ def test_every_method_runs_the_grasp_under_c2_with_its_metrics(runs):
         assert out.trajectory["pos"].shape[1] == 3
 
 
+def test_the_trajectory_records_the_tcp_and_the_grip_command(runs):
+    """The oracle grasp's recorded TCP reaches the goal and the grip closes there."""
+    tr = runs["mpar"].trajectory
+    n = len(tr["t"])
+    assert tr["tcp"].shape == (n, 3) and tr["grip"].shape == (n,)
+    goal = interaction_goal(layout_for_seed("grasp_rect_block", 0)).tcp_pos
+    dist = np.linalg.norm(tr["tcp"] - goal, axis=1)
+    assert dist.min() < 0.03 and dist[0] > 0.2  # starts away, reaches the block
+    closed = np.flatnonzero(tr["grip"] > 0.5)
+    assert closed.size and tr["grip"][0] < 0.5
+    assert dist[closed[0]] < 0.03  # the close is commanded at the block
+
+
 def test_mpar_aligns_progress_better_than_nominal_time(runs):
     mpar, nominal = runs["mpar"].metrics, runs["nominal_time"].metrics
     assert mpar.phase_p50 < 0.6 * nominal.phase_p50

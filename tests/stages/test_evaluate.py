@@ -26,6 +26,8 @@ def test_every_paired_trial_ran_and_none_crashed(smoke_run):
         record = json.loads((root / t["key"] / TRIAL_FILE).read_text())
         assert record["metrics"]["chunks"] >= 1 and record["chunks"]
         assert record["success"] == t["success"] and record["trajectory"]["pos"]
+        assert len(record["trajectory"]["tcp"]) == len(record["trajectory"]["grip"])
+        assert t["approach"] == record["approach"] and 0 <= t["approach"]["closest"] < 5
     missions = [t for t in index if t["key"].startswith("missions/")]
     assert [(t["mission"], t["variant"]) for t in missions] == [("water_plant", "full")]
     for t in missions:
@@ -54,6 +56,7 @@ def test_metrics_and_report(smoke_run):
     assert metrics["n_missions"] == 1 and 0.0 <= metrics["mission_success_full"] <= 1.0
     assert (report / "mission_water_plant.png").stat().st_size > 1000
     assert (report / "success.png").stat().st_size > 1000
+    assert "Closest approach of the TCP" in text and (report / "approach.png").is_file()
 
 
 def test_the_stage_is_a_child_run_with_the_report(smoke_run):

@@ -1,0 +1,38 @@
+"""The local-skill trial's closest-approach record (the failure analysis' distances)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.eval.local_skills import approach, summary
+
+
+def _trajectory(tcp, grip):
+    return {"t": 0.5 * np.arange(len(tcp)), "tcp": np.asarray(tcp, float), "grip": grip}
+
+
+def test_closest_final_and_the_first_close():
+    goal = np.array([1.0, 0.0, 0.5])
+    tcp = [[0.0, 0.0, 0.5], [0.7, 0.0, 0.5], [0.96, 0.0, 0.5], [0.9, 0.0, 0.5], [0.9, 0.0, 0.8]]
+    a = approach(goal, _trajectory(tcp, [0.0, 0.0, 0.0, 1.0, 1.0]))
+    assert a["closest"] == pytest.approx(0.04) and a["t_closest"] == pytest.approx(1.0)
+    assert a["final"] == pytest.approx(np.hypot(0.1, 0.3), abs=1e-4)
+    assert a["t_close"] == pytest.approx(1.5) and a["close_dist"] == pytest.approx(0.1)
+
+
+def test_a_gripper_never_closed_has_no_close_time():
+    a = approach([0.0, 0.0, 0.0], _trajectory([[0.3, 0.0, 0.0], [0.2, 0.0, 0.0]], [0.2, 0.4]))
+    assert a["t_close"] is None and a["close_dist"] is None and a["closest"] == pytest.approx(0.2)
+
+
+def test_mismatched_records_are_refused():
+    with pytest.raises(ValueError, match="2 times but 1 TCP"):
+        approach([0, 0, 0], {"t": [0.0, 0.5], "tcp": [[0.0, 0.0, 0.0]], "grip": [0.0, 0.0]})
+
+
+def test_the_index_entry_carries_the_approach():
+    record = {"task": "grasp_rect_block", "seed": 1, "success": False, "metrics": {},
+              "approach": {"closest": 0.2}, "chunks": [1, 2]}  # fmt: skip
+    entry = summary(record)
+    assert entry["approach"] == {"closest": 0.2} and "chunks" not in entry

@@ -1,0 +1,58 @@
+"""The local-skill report's failure analysis: closest approach by task and method, per trial."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from pipeline.eval.report import write_report
+from pipeline.eval.tables import approach_table, collision_runs, failure_counts, success_table
+
+METHODS = ("nominal_time", "mpar")
+
+
+def _entry(task, seed, method, success, closest, t_close):
+    return {"task": task, "seed": seed, "condition": "C0", "method": method, "success": success,
+            "reason": "success" if success else "gripper not commanded closed (g=0.00)",
+            "failure": None if success else "gripper_not_closed", "collision": False,
+            "metrics": {}, "approach": {"closest": closest, "t_closest": 3.0,
+                                        "final": closest, "t_close": t_close,
+                                        "close_dist": t_close and closest}}  # fmt: skip
+
+
+@pytest.fixture
+def entries():
+    return [_entry("grasp_rect_block", 0, "mpar", False, 0.22, None),
+            _entry("grasp_rect_block", 1, "mpar", False, 0.03, 4.0),
+            _entry("grasp_rect_block", 2, "mpar", True, 0.01, 3.5),
+            _entry("grasp_rect_block", 0, "nominal_time", False, 0.30, None),
+            _entry("store_block", 0, "mpar", True, 0.02, 2.0),
+            {**_entry("store_block", 0, "nominal_time", False, 0.0, None), "approach": None,
+             "failure": "crash", "reason": "crashed: timeout"}]  # fmt: skip
+
+
+def test_approach_table_counts_the_short_and_never_closed_failures(entries):
+    t = approach_table(entries, METHODS, ("grasp_rect_block", "store_block"))
+    g = t["grasp_rect_block"]["mpar"]
+    assert (g["failed"], g["short"], g["never_closed"]) == (2, 1, 1)
+    assert g["closest_p50"] == pytest.approx(0.125) and g["closest_p50_success"] == 0.01
+    crash = t["store_block"]["nominal_time"]  # failed, but no distances to count
+    assert (crash["failed"], crash["short"]) == (1, 0) and math.isnan(crash["closest_p50"])
+    assert t["store_block"]["mpar"]["failed"] == 0
+
+
+def test_the_report_has_the_approach_table_and_plot(entries, tmp_path):
+    info = {"methods": list(METHODS), "conditions": ["C0"], "source": "policy",
+            "trials_per_cell": 1, "preset": "test"}  # fmt: skip
+    tasks = ("grasp_rect_block", "store_block")
+    success = success_table(entries, METHODS, tasks, ["C0"])
+    path = write_report(tmp_path, entries, success, None, failure_counts(entries),
+                        collision_runs(entries, METHODS), info)  # fmt: skip
+    text = path.read_text()
+    assert "| Grasp Rect | MPAR | 2 | 1 | 1 | 12.5 | 1.0 |" in text
+    assert "The 3 failed trials" in text  # the crash has no approach record
+    row = "| grasp_rect_block/{}/C0/mpar | gripper_not_closed | {} |"
+    assert row.format(0, "22.0 at 3.00 | 22.0 | never") in text
+    assert row.format(1, "3.0 at 3.00 | 3.0 | 4.00 (3.0)") in text
+    assert (tmp_path / "approach.png").stat().st_size > 1000 and "![approach](approach.png)" in text
