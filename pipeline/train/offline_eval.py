@@ -13,7 +13,13 @@ the chunk entries that are not padding:
 * ``joint_err_rad``: mean Euclidean norm of the three joint-target differences;
 * ``gripper_acc``: share of entries whose close command (g > 0.5) agrees;
 * ``chunk_l2``: mean norm of the whole 8-D world-target difference (yaw wrapped; mixes
-  metres and radians, the single "mean L2 of the decoded chunk against the expert's").
+  metres and radians, the single "mean L2 of the decoded chunk against the expert's");
+* gripper events (:func:`gripper_events`), which ``gripper_acc`` hides because nearly every
+  entry holds the previous command: ``grip_event_windows`` (windows whose expert chunk
+  closes or releases between two kept entries), ``grip_event_recall`` (share of those whose
+  prediction has the same event within one entry of it), ``grip_event_k_err`` (mean entry
+  offset of the nearest predicted event of that kind, where there is one) and
+  ``grip_event_false`` (share of the windows without an expert event whose prediction has one).
 """
 
 from __future__ import annotations
@@ -90,6 +96,40 @@ def chunk_errors(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray) -> dict:
         "chunk_l2": float(np.linalg.norm(diff, axis=-1)[keep].mean()),
         "n_windows": int(pred.shape[0]),
         "n_entries": int(keep.sum()),
+        **gripper_events(pred, expert, pad),
+    }
+
+
+def gripper_events(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray, tol: int = 1) -> dict:
+    """The module doc's gripper-event figures of decoded targets (N, K, 8); None if undefined.
+
+    An event at entry k >= 1 is a change of the close command (g > 0.5) from entry k - 1 to
+    k, both kept; one between the observation and entry 0 is not seen.  A window's expert
+    event is its first one; the prediction matches it with an event of the same direction
+    (close or release) at most ``tol`` entries away.
+    """
+    both = ~np.asarray(pad, dtype=bool)
+    both = both[:, 1:] & both[:, :-1]
+    close_p = pred[..., 3] > C.GRIPPER_CLOSE_THRESHOLD
+    close_e = expert[..., 3] > C.GRIPPER_CLOSE_THRESHOLD
+    ev_p = (close_p[:, 1:] != close_p[:, :-1]) & both
+    ev_e = (close_e[:, 1:] != close_e[:, :-1]) & both
+    windows = np.flatnonzero(ev_e.any(axis=1))
+    hits, offsets = 0, []
+    for n in windows:
+        k = int(np.argmax(ev_e[n]))
+        same = np.flatnonzero(ev_p[n] & (close_p[n, 1:] == close_e[n, k + 1]))
+        if same.size:
+            offsets.append(int(np.abs(same - k).min()))
+            hits += offsets[-1] <= tol
+    quiet = both.any(axis=1) & ~ev_e.any(axis=1)
+    return {
+        "grip_event_windows": int(windows.size),
+        "grip_event_recall": hits / windows.size if windows.size else None,
+        "grip_event_k_err": float(np.mean(offsets)) if offsets else None,
+        "grip_event_false": float((ev_p.any(axis=1) & quiet).sum() / quiet.sum())
+        if quiet.any()
+        else None,
     }
 
 

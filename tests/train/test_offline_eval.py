@@ -8,7 +8,7 @@ import torch
 
 from pipeline import constants as C
 from pipeline.train.data import TrainData
-from pipeline.train.offline_eval import chunk_errors, offline_eval
+from pipeline.train.offline_eval import chunk_errors, gripper_events, offline_eval
 from tests.train.toy import OraclePolicy, ToyFeaturePolicy, ToyPolicy
 
 METRICS = ("pos_l2_m", "yaw_err_rad", "joint_err_rad", "chunk_l2")
@@ -22,6 +22,7 @@ def test_an_oracle_scores_zero(train_data, processor):
     assert (
         out["gripper_acc"] == 1.0 and max(v for v in out["pos_l2_m_by_k"] if v is not None) < 1e-5
     )
+    assert out["grip_event_false"] in (0.0, None) and out["grip_event_recall"] in (1.0, None)
     assert out["episodes"] == [2] and out["n_windows"] == 8
     pad = train_data.cache.arrays[C.TARGET_CHUNK_PAD][train_data.held_out_rows]
     assert out["n_entries"] == int((~pad).sum())
@@ -55,6 +56,31 @@ def test_the_errors_by_hand():
     assert out["n_entries"] == 1 and out["pos_l2_m_by_k"][1] is None
     with pytest.raises(ValueError, match="every entry is padding"):
         chunk_errors(pred, expert, np.ones((1, 2), dtype=bool))
+
+
+def _grips(*rows):
+    out = np.zeros((len(rows), len(rows[0]), 8))
+    out[..., 3] = rows
+    return out
+
+
+def test_gripper_events_by_hand():
+    expert = _grips([0, 0, 1, 1, 1], [1, 1, 1, 0, 0], [0, 0, 0, 0, 0], [0, 0, 0, 0, 0])
+    pred = _grips([0, 0, 0, 1, 1], [1, 0, 0, 0, 0], [0, 1, 1, 1, 1], [0, 0, 0, 0, 0])
+    # window 0: close at 2, predicted at 3 (hit, offset 1); window 1: release at 3, predicted
+    # at 1 (offset 2: a miss); window 2 has a false close, window 3 none
+    out = gripper_events(pred, expert, np.zeros((4, 5), dtype=bool))
+    assert out["grip_event_windows"] == 2 and out["grip_event_recall"] == 0.5
+    assert out["grip_event_k_err"] == 1.5 and out["grip_event_false"] == 0.5
+    # a predicted event of the wrong direction does not match; padding hides an event
+    pred[0, :, 3] = [1, 1, 0, 0, 0]
+    pad = np.zeros((4, 5), dtype=bool)
+    pad[1, 3:] = True
+    out = gripper_events(pred, expert, pad)
+    assert out["grip_event_windows"] == 1 and out["grip_event_recall"] == 0.0
+    assert out["grip_event_k_err"] is None
+    quiet = gripper_events(expert[2:], expert[2:], np.zeros((2, 5), dtype=bool))
+    assert quiet["grip_event_recall"] is None and quiet["grip_event_false"] == 0.0
 
 
 def test_features_policies_and_the_no_held_out_case(train_data, processor):
