@@ -14,6 +14,9 @@ the chunk entries that are not padding:
 * ``gripper_acc``: share of entries whose close command (g > 0.5) agrees;
 * ``chunk_l2``: mean norm of the whole 8-D world-target difference (yaw wrapped; mixes
   metres and radians, the single "mean L2 of the decoded chunk against the expert's");
+* ``pos_gain``: median over windows whose expert base moves more than 5 cm from entry 0 to
+  the last kept entry of (d_pred . d_exp) / |d_exp|^2, those two displacements: 1 follows
+  the expert's pace, below 1 the predicted chunk falls short (``pos_gain_windows`` counted);
 * gripper events (:func:`gripper_events`), which ``gripper_acc`` hides because nearly every
   entry holds the previous command: ``grip_event_windows`` (windows whose expert chunk
   closes or releases between two kept entries), ``grip_event_recall`` (share of those whose
@@ -96,8 +99,23 @@ def chunk_errors(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray) -> dict:
         "chunk_l2": float(np.linalg.norm(diff, axis=-1)[keep].mean()),
         "n_windows": int(pred.shape[0]),
         "n_entries": int(keep.sum()),
+        **position_gain(pred, expert, keep),
         **gripper_events(pred, expert, pad),
     }
+
+
+def position_gain(pred: np.ndarray, expert: np.ndarray, keep: np.ndarray,
+                  min_move: float = 0.05) -> dict:  # fmt: skip
+    """The module doc's ``pos_gain`` (None where no window moves ``min_move`` m)."""
+    n = np.arange(len(pred))
+    last = keep.shape[1] - 1 - np.argmax(keep[:, ::-1], axis=1)  # last kept entry
+    d_e = expert[n, last, 4:7] - expert[:, 0, 4:7]
+    d_p = pred[n, last, 4:7] - pred[:, 0, 4:7]
+    norm2 = np.einsum("ij,ij->i", d_e, d_e)
+    moving = keep[:, 0] & (norm2 > min_move**2)
+    gain = np.einsum("ij,ij->i", d_p, d_e)[moving] / norm2[moving]
+    return {"pos_gain": float(np.median(gain)) if gain.size else None,
+            "pos_gain_windows": int(gain.size)}  # fmt: skip
 
 
 def gripper_events(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray, tol: int = 1) -> dict:

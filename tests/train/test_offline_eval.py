@@ -8,7 +8,12 @@ import torch
 
 from pipeline import constants as C
 from pipeline.train.data import TrainData
-from pipeline.train.offline_eval import chunk_errors, gripper_events, offline_eval
+from pipeline.train.offline_eval import (
+    chunk_errors,
+    gripper_events,
+    offline_eval,
+    position_gain,
+)
 from tests.train.toy import OraclePolicy, ToyFeaturePolicy, ToyPolicy
 
 METRICS = ("pos_l2_m", "yaw_err_rad", "joint_err_rad", "chunk_l2")
@@ -23,6 +28,7 @@ def test_an_oracle_scores_zero(train_data, processor):
         out["gripper_acc"] == 1.0 and max(v for v in out["pos_l2_m_by_k"] if v is not None) < 1e-5
     )
     assert out["grip_event_false"] in (0.0, None) and out["grip_event_recall"] in (1.0, None)
+    assert out["pos_gain"] is None or out["pos_gain"] == pytest.approx(1.0)
     assert out["episodes"] == [2] and out["n_windows"] == 8
     pad = train_data.cache.arrays[C.TARGET_CHUNK_PAD][train_data.held_out_rows]
     assert out["n_entries"] == int((~pad).sum())
@@ -56,6 +62,26 @@ def test_the_errors_by_hand():
     assert out["n_entries"] == 1 and out["pos_l2_m_by_k"][1] is None
     with pytest.raises(ValueError, match="every entry is padding"):
         chunk_errors(pred, expert, np.ones((1, 2), dtype=bool))
+
+
+def test_the_position_gain_by_hand():
+    expert = np.zeros((3, 4, 8))
+    expert[0, :, 4] = [0.0, 0.1, 0.2, 0.3]  # moves 0.3 m along x
+    expert[1, :, 5] = [0.0, 0.2, 0.4, 9.0]  # 0.4 m along y to its last kept entry
+    expert[2, :, 6] = [0.0, 0.01, 0.02, 0.03]  # 3 cm: too little to count
+    pred = expert.copy()
+    pred[0, :, 4] *= 0.5  # half the way
+    pred[0, :, 5] = 1.0  # a constant offset moves nothing
+    pred[1, :, 5] *= 0.8
+    pred[1, 2, 6] = 0.3  # across the motion: no gain
+    keep = np.ones((3, 4), dtype=bool)
+    keep[1, 3] = False
+    out = chunk_errors(pred, expert, ~keep)
+    assert out["pos_gain_windows"] == 2 and out["pos_gain"] == pytest.approx(0.65)
+    assert position_gain(pred, expert, keep, min_move=1.0) == {
+        "pos_gain": None,
+        "pos_gain_windows": 0,
+    }
 
 
 def _grips(*rows):
