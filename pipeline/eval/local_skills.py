@@ -149,7 +149,8 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     record = result_dict(out)
     record.update(task=task, seed=seed, instruction=text,
                   failure=None if out.success else classify_failure(out),
-                  approach=approach(interaction_goal(layout).tcp_pos, out.trajectory))  # fmt: skip
+                  approach=approach(interaction_goal(layout).tcp_pos, out.trajectory,
+                                    out.chunks))  # fmt: skip
     record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}
     write_json(folder / TRIAL_FILE, record)
     return summary(record)
@@ -162,13 +163,16 @@ def summary(record: Mapping) -> dict:
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
 
 
-def approach(goal_tcp, trajectory: Mapping) -> dict:
+def approach(goal_tcp, trajectory: Mapping, chunks: Sequence = ()) -> dict:
     """How near the TCP came to the interaction goal's TCP position, and the gripper's close.
 
     ``closest``/``final``: TCP distances [m] at the nearest recorded state and the last one;
     ``t_closest``: when; ``t_close``: the first recorded time the grip was commanded closed
     (None: never); ``close_dist``: the TCP's distance then.  From the episode trajectory's
-    ``tcp`` and ``grip`` records (module doc of :mod:`pipeline.runtime.episode`).
+    ``tcp`` and ``grip`` records (module doc of :mod:`pipeline.runtime.episode`).  Of the
+    chunks (:class:`~pipeline.runtime.metrics.ChunkRecord`): ``close_chunks``, how many
+    asked for a close in any entry, and ``last_reach`` [m], how far the last one asked the
+    base to go (None without chunks).
     """
     t = np.asarray(trajectory["t"], dtype=float)
     tcp = np.asarray(trajectory["tcp"], dtype=float).reshape(-1, 3)
@@ -181,7 +185,10 @@ def approach(goal_tcp, trajectory: Mapping) -> dict:
     return {"closest": round(float(dist[k]), 4), "t_closest": round(float(t[k]), 3),
             "final": round(float(dist[-1]), 4),
             "t_close": None if c is None else round(float(t[c]), 3),
-            "close_dist": None if c is None else round(float(dist[c]), 4)}  # fmt: skip
+            "close_dist": None if c is None else round(float(dist[c]), 4),
+            "close_chunks": sum(any(g > GRIPPER_CLOSE_THRESHOLD for g in ch.grip)
+                                for ch in chunks),
+            "last_reach": round(float(chunks[-1].reach), 4) if chunks else None}  # fmt: skip
 
 
 def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",

@@ -108,15 +108,21 @@ def approach_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> lis
     failed = [e for e in entries if not e["success"] and e.get("approach")]
     if failed:
         lines += ["", f"<details><summary>The {len(failed)} failed trials</summary>", "",
+                  "Per failed trial: closest approach and when, final distance, when the grip "
+                  "was first commanded closed (and the TCP's distance then), how many chunks "
+                  "asked for a close, how far the last chunk asked the base to go.", "",
                   "| Trial | class | closest [cm] at t [s] | final [cm] | grip closed at t [s] "
-                  "(TCP [cm]) | reason |", "|---|---|---|---|---|---|"]  # fmt: skip
+                  "(TCP [cm]) | chunks closing / all | last reach [cm] | reason |",
+                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for e in failed:
             a = e["approach"]
             close = "never" if a["t_close"] is None else (
                 f"{a['t_close']:.2f} ({_cm(a['close_dist'])})")  # fmt: skip
+            n = (e.get("metrics") or {}).get("chunks", "?")
             lines.append(f"| {e['task']}/{e['seed']}/{e['condition']}/{e['method']} | "
                          f"{e.get('failure')} | {_cm(a['closest'])} at {a['t_closest']:.2f} | "
-                         f"{_cm(a['final'])} | {close} | {e['reason'][:90]} |")  # fmt: skip
+                         f"{_cm(a['final'])} | {close} | {a.get('close_chunks', '?')}/{n} | "
+                         f"{_cm(a.get('last_reach'))} | {e['reason'][:90]} |")  # fmt: skip
         lines += ["", "</details>"]
     return lines
 

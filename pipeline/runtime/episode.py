@@ -168,8 +168,11 @@ class AsyncEpisode:
             return
         kw = {"obs_state": obs_state} if hasattr(self.takeover, "prefix") else {}
         res = self.takeover(reply.chunk, t_o, now, self._measured(), self.stream, **kw)
+        chunk = reply.chunk
+        reach = float(np.linalg.norm(np.asarray(chunk.pos)[-1] - obs_state.pos))
+        grip = tuple(round(float(g), 3) for g in np.asarray(chunk.grip))
         self.chunks.append(ChunkRecord(t_o, now, res.accepted, res.reason, res.realize_ms,
-                                       res.unsafe, res.iterations))  # fmt: skip
+                                       res.unsafe, res.iterations, grip, reach))  # fmt: skip
         if res.accepted:
             self.stream.add(res.trajectory)
             self.runner.clock.schedule(res.t_h, lambda t, r=res, t_r=now: self._handoff(t, r, t_r))

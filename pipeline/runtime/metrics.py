@@ -50,6 +50,10 @@ class ChunkRecord:
     realize_ms: float
     unsafe: bool = False
     iterations: int = 0
+    # what the chunk asked for (diagnostics only, never success): the gripper command per
+    # entry and the base distance from the observed position to its last position target
+    grip: tuple[float, ...] = ()
+    reach: float = math.nan
 
 
 def arc_split(path, s_star: float, s_tilde: float) -> tuple[float, float]:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.eval.local_skills import approach, summary
+from pipeline.runtime.metrics import ChunkRecord
 
 
 def _trajectory(tcp, grip):
@@ -19,6 +20,15 @@ def test_closest_final_and_the_first_close():
     assert a["closest"] == pytest.approx(0.04) and a["t_closest"] == pytest.approx(1.0)
     assert a["final"] == pytest.approx(np.hypot(0.1, 0.3), abs=1e-4)
     assert a["t_close"] == pytest.approx(1.5) and a["close_dist"] == pytest.approx(0.1)
+    assert a["close_chunks"] == 0 and a["last_reach"] is None  # no chunks given
+
+
+def test_the_chunks_close_count_and_last_reach():
+    chunks = [ChunkRecord(0.0, 0.5, True, "", 1.0, grip=(0.0,) * 10, reach=0.8),
+              ChunkRecord(1.0, 1.5, False, "", 1.0, grip=(0.0,) * 9 + (0.9,), reach=0.3),
+              ChunkRecord(2.0, 2.5, True, "", 1.0, grip=(1.0,) * 10, reach=0.0123)]  # fmt: skip
+    a = approach([0, 0, 0], _trajectory([[0.1, 0.0, 0.0]], [0.0]), chunks)
+    assert a["close_chunks"] == 2 and a["last_reach"] == pytest.approx(0.0123)
 
 
 def test_a_gripper_never_closed_has_no_close_time():

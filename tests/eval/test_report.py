@@ -18,7 +18,9 @@ def _entry(task, seed, method, success, closest, t_close):
             "failure": None if success else "gripper_not_closed", "collision": False,
             "metrics": {}, "approach": {"closest": closest, "t_closest": 3.0,
                                         "final": closest, "t_close": t_close,
-                                        "close_dist": t_close and closest}}  # fmt: skip
+                                        "close_dist": t_close and closest,
+                                        "close_chunks": 2 if t_close else 0,
+                                        "last_reach": 0.015}}  # fmt: skip
 
 
 @pytest.fixture
@@ -53,6 +55,6 @@ def test_the_report_has_the_approach_table_and_plot(entries, tmp_path):
     assert "| Grasp Rect | MPAR | 2 | 1 | 1 | 12.5 | 1.0 |" in text
     assert "The 3 failed trials" in text  # the crash has no approach record
     row = "| grasp_rect_block/{}/C0/mpar | gripper_not_closed | {} |"
-    assert row.format(0, "22.0 at 3.00 | 22.0 | never") in text
-    assert row.format(1, "3.0 at 3.00 | 3.0 | 4.00 (3.0)") in text
+    assert row.format(0, "22.0 at 3.00 | 22.0 | never | 0/? | 1.5") in text
+    assert row.format(1, "3.0 at 3.00 | 3.0 | 4.00 (3.0) | 2/? | 1.5") in text
     assert (tmp_path / "approach.png").stat().st_size > 1000 and "![approach](approach.png)" in text

@@ -57,6 +57,10 @@ def test_the_trajectory_records_the_tcp_and_the_grip_command(runs):
     closed = np.flatnonzero(tr["grip"] > 0.5)
     assert closed.size and tr["grip"][0] < 0.5
     assert dist[closed[0]] < 0.03  # the close is commanded at the block
+    chunks = runs["mpar"].chunks  # each chunk's gripper commands and reach are recorded
+    assert all(len(c.grip) == 10 and np.isfinite(c.reach) for c in chunks)
+    assert chunks[0].reach > 0.1 and not any(g > 0.5 for g in chunks[0].grip[:2])
+    assert any(g > 0.5 for c in chunks for g in c.grip)
 
 
 def test_mpar_aligns_progress_better_than_nominal_time(runs):
