@@ -280,8 +280,17 @@ class Takeover:
                         s_tilde=s_tilde, alignment=alignment, bridge=bridge, feasibility=report,
                         iterations=real.iterations)  # fmt: skip
         knots = np.concatenate([[0.0], np.cumsum(real.durations)])
-        traj = RealizedTrajectory(real.base, real.yaw, real.arm, t_h, knots, real.phases, path,
-                                  grip_before=cmd_h.grip)  # fmt: skip
+        traj = RealizedTrajectory(
+            real.base,
+            real.yaw,
+            real.arm,
+            t_h,
+            knots,
+            real.phases,
+            path,
+            grip_before=cmd_h.grip,
+            first_waypoint=RealizedTrajectory.waypoints_passed(path, float(real.phases[0])),
+        )
         return done(accepted=True, reason="committed", s_tilde=s_tilde, alignment=alignment,
                     bridge=bridge, trajectory=traj, feasibility=report, unsafe=not report.ok,
                     iterations=real.iterations)  # fmt: skip

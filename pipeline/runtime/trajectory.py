@@ -97,8 +97,19 @@ class RealizedTrajectory:
     knot_times: np.ndarray
     knot_phases: np.ndarray
     path: WholeBodyPath
-    grip_before: float  # command until the first waypoint's phase is reached
+    grip_before: float  # the command at the takeover, held until ``first_waypoint`` is reached
     first_waypoint: int = 0  # waypoints before it were passed before the takeover
+
+    @staticmethod
+    def waypoints_passed(path: WholeBodyPath, s_start: float) -> int:
+        """How many of ``path``'s waypoints lie at or before the takeover phase ``s_start``.
+
+        Their gripper events belong to the execution the takeover replaced (paper,
+        Sec. V-A: commands trigger with progress *after execution starts*), so they
+        do not fire again: a close that the previous trajectory already commanded is
+        not undone by a new chunk whose earlier waypoints still say open.
+        """
+        return int(np.searchsorted(path.s, s_start + 1e-9, side="right"))
 
     @property
     def duration(self) -> float:

@@ -142,6 +142,36 @@ def test_gripper_triggers_on_retimed_progress():
     assert not np.any(grips[phases < path.s[6] - 1e-9] > 0.5)
 
 
+def _closed_takeover(grip: np.ndarray):
+    """MPAR takes over at phase ~0.7 from a committed trajectory whose gripper is closed."""
+    path = make_path()
+    closed = dataclasses.replace(hold_at(path, 0.7), grip=1.0)
+    pos, yaw, theta, _ = chunk_arrays()
+    chunk = WorldChunk(joints=theta, grip=grip, pos=pos, yaw=yaw)
+    res = _takeover()(chunk, 0.0, 0.6, _measured(closed.command(0.6)), closed)
+    traj = res.trajectory
+    times = np.arange(res.t_h, traj.t_end, 0.002)
+    return path, traj, times, np.array([traj.grip_at(t) for t in times])
+
+
+def test_a_takeover_landing_during_a_close_keeps_the_gripper_closed():
+    # the new chunk still says open at the waypoints the robot has passed (s = 0.25, 0.5)
+    # and closes from s = 0.75: the committed close must not be undone in between
+    grip = (np.arange(10) >= 2).astype(float)
+    path, traj, times, grips = _closed_takeover(grip)
+    assert path.s[1] < traj.phase_at(times[0]) < path.s[2]  # the takeover lands between them
+    assert traj.first_waypoint == 2
+    assert np.all(grips == 1.0)
+
+
+def test_after_a_takeover_a_later_waypoints_release_still_fires_at_its_phase():
+    grip = (np.arange(10) < 5).astype(float)  # closed, then open from s_5 = 1.5
+    path, traj, times, grips = _closed_takeover(grip)
+    phases = np.array([traj.phase_at(t) for t in times])
+    assert np.all(grips[phases < path.s[5] - 1e-9] == 1.0)
+    assert np.all(grips[phases >= path.s[5]] == 0.0) and np.any(phases >= path.s[5])
+
+
 def test_rejection_keeps_the_committed_trajectory():
     path = make_path()
     active = hold_at(path, 0.25)
