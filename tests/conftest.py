@@ -1,10 +1,13 @@
-"""Fixtures shared by the workflow tests (tracking, stages, compare): none is autouse."""
+"""Fixtures shared by the workflow tests (tracking, stages, DVC, compare): none is autouse."""
 
 from __future__ import annotations
 
 import uuid
+from types import SimpleNamespace
 
 import pytest
+
+from tests import smoke_dag
 
 
 @pytest.fixture(scope="session")
@@ -23,3 +26,15 @@ def tracked(monkeypatch, mlflow_db) -> str:
     monkeypatch.delenv("DVC_EXP_NAME", raising=False)
     monkeypatch.delenv("DVC_ROOT", raising=False)
     return run_id
+
+
+@pytest.fixture(scope="session")
+def smoke_repo(tmp_path_factory) -> SimpleNamespace:
+    """The smoke DAG reproduced once through ``dvc repro`` (:mod:`tests.smoke_dag`).
+
+    ``root`` (the repository), ``uri`` (its MLflow backend), ``run_key`` (the
+    pipeline run of that ``dvc repro``), ``commit`` (the commit it ran at).  A test
+    that edits the repository restores it before it ends; one that needs to keep
+    its changes copies the repository first.
+    """
+    return smoke_dag.build(tmp_path_factory.mktemp("smoke_repo"))

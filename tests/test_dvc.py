@@ -1,8 +1,8 @@
 """dvc.yaml against the config and the stage modules, and the whole DAG on smoke via DVC.
 
-The DVC runs happen in a temporary git repository holding a copy of this
-working tree (what a fresh clone would have, uncommitted changes included),
-with ``params.yaml`` regenerated for the smoke preset.
+The DVC runs happen in the session's smoke repository (``smoke_repo``,
+:mod:`tests.smoke_dag`): a temporary git repository holding a copy of this
+working tree, reproduced once on the smoke preset.  Tests that edit it restore it.
 """
 
 from __future__ import annotations
@@ -10,10 +10,7 @@ from __future__ import annotations
 import ast
 import importlib
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -22,9 +19,9 @@ import yaml
 from pipeline.config import flatten, load_params, select
 from tests.imports import pipeline_imports
 from tests.mlflow_query import runs_of
+from tests.smoke_dag import dvc
 
 REPO = Path(__file__).resolve().parent.parent
-DVC = Path(sys.executable).with_name("dvc")
 DVC_YAML = yaml.safe_load((REPO / "dvc.yaml").read_text())
 STAGES = DVC_YAML["stages"]
 
@@ -100,99 +97,29 @@ def test_no_code_hard_codes_a_path_that_dvc_yaml_names():
             assert not any(text.startswith(p) for p in named), f"{src} hard-codes {text!r}"
 
 
-# --- the DAG through DVC, in a temporary repository ---------------------------------------
-
-
-def _env() -> dict[str, str]:
-    env = {
-        k: v for k, v in os.environ.items() if not k.startswith(("DVC_", "MLFLOW_", "PIPELINE_"))
-    }
-    env.update(DVC_NO_ANALYTICS="1", MLFLOW_DISABLE_TELEMETRY="true", CI="1")
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    return env
-
-
-def sh(repo: Path, *cmd: str) -> str:
-    """Run a command in ``repo``; its stdout (the test fails with stderr on a non-zero exit)."""
-    p = subprocess.run(cmd, cwd=repo, env=_env(), capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, f"{' '.join(cmd)} failed:\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}"
-    return p.stdout
-
-
-def dvc(repo: Path, *args: str) -> str:
-    return sh(repo, str(DVC), *args)
-
-
-def git_commit(repo: Path, message: str) -> None:
-    sh(repo, "git", "add", "-A")
-    sh(
-        repo,
-        "git",
-        "-c",
-        "user.name=test",
-        "-c",
-        "user.email=test@example.com",
-        "commit",
-        "-qm",
-        message,
-    )
-
-
-@pytest.fixture(scope="module")
-def smoke_repo(tmp_path_factory) -> Path:
-    """A copy of the working tree as a git repository, reproduced once on smoke."""
-    repo = tmp_path_factory.mktemp("repo")
-    listed = (
-        subprocess.run(
-            ["git", "ls-files", "-co", "--exclude-standard", "-z"],
-            cwd=REPO,
-            capture_output=True,
-            check=True,
-        )
-        .stdout.decode()
-        .split("\0")
-    )
-    for rel in filter(None, listed):
-        if (REPO / rel).is_file():
-            (repo / rel).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(REPO / rel, repo / rel)
-    sh(repo, "git", "init", "-q")
-    sh(repo, sys.executable, "-m", "pipeline.config", "--write-params", "preset=smoke")
-    git_commit(repo, "smoke copy")
-    dvc(repo, "repro")
-    git_commit(repo, "reproduced")
-    return repo
+# --- the DAG through DVC, in the session's smoke repository (tests/smoke_dag.py) ------------
 
 
 def test_the_whole_dag_runs_on_smoke_and_a_second_repro_does_nothing(smoke_repo):
-    lock = yaml.safe_load((smoke_repo / "dvc.lock").read_text())
+    lock = yaml.safe_load((smoke_repo.root / "dvc.lock").read_text())
     assert set(lock["stages"]) == set(STAGES)
     for out in ("scenes", "rollouts", "frames"):
-        assert (smoke_repo / "data" / out / "index.json").is_file()
-    assert (smoke_repo / "data/dataset/meta/info.json").is_file()
-    shown = json.loads(dvc(smoke_repo, "metrics", "show", "--json"))
+        assert (smoke_repo.root / "data" / out / "index.json").is_file()
+    assert (smoke_repo.root / "data/dataset/meta/info.json").is_file()
+    shown = json.loads(dvc(smoke_repo.root, "metrics", "show", "--json"))
     metrics = shown[""]["data"]["metrics/scenes.json"]["data"]
     assert metrics["n_scenes"] == 6
-    again = dvc(smoke_repo, "repro")
+    again = dvc(smoke_repo.root, "repro")
     assert "Data and pipelines are up to date." in again
     assert "Running stage" not in again
 
 
 def test_every_stage_is_a_child_run_of_one_pipeline_run(smoke_repo):
-    uri = f"sqlite:///{smoke_repo / 'mlruns.db'}"
-    from mlflow import MlflowClient
-
-    client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name("uam-pipeline")
-    parents = client.search_runs([exp.experiment_id], "tags.`pipeline.role` = 'pipeline'")
-    assert len(parents) == 1 and parents[0].data.tags["pipeline.run_key"].startswith("dvc:")
-    runs = runs_of(uri, parents[0].data.tags["pipeline.run_key"])
+    assert smoke_repo.run_key.startswith("dvc:")  # found from the dvc process that ran them
+    runs = runs_of(smoke_repo.uri, smoke_repo.run_key)
     assert set(runs) == {"parent", *STAGES}
-    commit = subprocess.run(
-        ["git", "rev-parse", "HEAD~1"], cwd=smoke_repo, capture_output=True, text=True
-    ).stdout.strip()
     for name in STAGES:
-        assert runs[name].data.tags["git.commit"] == commit
+        assert runs[name].data.tags["git.commit"] == smoke_repo.commit
         assert runs[name].data.tags["mlflow.parentRunId"] == runs["parent"].info.run_id
     assert runs["parent"].data.metrics["plan.n_kept"] >= 5
     assert (
@@ -215,72 +142,103 @@ def _changed_after(repo: Path, path: str, old: str, new: str) -> set[str]:
 
 def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     data = {"scenes", "plan", "render", "export"}
-    assert _changed_after(smoke_repo, "params.yaml", "n_per_skill: 1", "n_per_skill: 2") == {
+    assert _changed_after(smoke_repo.root, "params.yaml", "n_per_skill: 1", "n_per_skill: 2") == {
         "scenes"
     }
-    assert _changed_after(smoke_repo, "params.yaml", "settle: 0.5", "settle: 0.6") == {"plan"}
-    assert _changed_after(smoke_repo, "params.yaml", "width: 64", "width: 96") == {
+    assert _changed_after(smoke_repo.root, "params.yaml", "settle: 0.5", "settle: 0.6") == {"plan"}
+    assert _changed_after(smoke_repo.root, "params.yaml", "width: 64", "width: 96") == {
         "render",
         "whole_task",  # the baseline's frames are rendered the same way
     }
-    assert _changed_after(smoke_repo, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
+    assert _changed_after(smoke_repo.root, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
         "export",
         "whole_task",  # the baseline's dataset is exported the same way
     }
     assert _changed_after(
-        smoke_repo, "params.yaml", "train:\n  steps: 4", "train:\n  steps: 5"
+        smoke_repo.root, "params.yaml", "train:\n  steps: 4", "train:\n  steps: 5"
     ) == {"train", "whole_task_train"}  # the same recipe for both policies
     trials = "trials_per_cell: 1"  # evaluation only: the trials, not the data or the policy
-    assert _changed_after(smoke_repo, "params.yaml", trials, "trials_per_cell: 2") == {"evaluate"}
+    assert _changed_after(smoke_repo.root, "params.yaml", trials, "trials_per_cell: 2") == {
+        "evaluate"
+    }
     doc = '"""Seeded scene randomiser'
     edited = '"""Seeded  scene randomiser'  # evaluation scenes are drawn with it too
-    assert _changed_after(smoke_repo, "pipeline/scene/randomiser.py", doc, edited) == (
+    assert _changed_after(smoke_repo.root, "pipeline/scene/randomiser.py", doc, edited) == (
         data - {"export"}
     ) | {"missions", "whole_task", "evaluate"}
     seeds = "seeds_per_family: 1"  # mission scenes: their graphs go into the bundle
-    assert _changed_after(smoke_repo, "params.yaml", seeds, "seeds_per_family: 2") == {"missions"}
+    assert _changed_after(smoke_repo.root, "params.yaml", seeds, "seeds_per_family: 2") == {
+        "missions"
+    }
     render = '"""Synchronized offscreen'  # rendering code: never a re-plan (evaluate renders)
-    assert _changed_after(smoke_repo, "pipeline/sim/render.py", render, '"""Edited. ') == {
+    assert _changed_after(smoke_repo.root, "pipeline/sim/render.py", render, '"""Edited. ') == {
         "render",
         "whole_task",
         "evaluate",
     }
-    assert json.loads(dvc(smoke_repo, "status", "--json")) == {}
+    assert json.loads(dvc(smoke_repo.root, "status", "--json")) == {}
+
+
+def _downstream(repo: Path, stages: set[str]) -> set[str]:
+    """``stages`` and every stage after them in ``dvc dag``: what ``dvc repro`` would run."""
+    edges = [
+        tuple(part.strip().strip('"') for part in line.rstrip(";").split("->"))
+        for line in dvc(repo, "dag", "--dot").splitlines()
+        if "->" in line
+    ]
+    out, grew = set(stages), True
+    while grew:
+        new = {b for a, b in edges if a in out} - out
+        out, grew = out | new, bool(new)
+    return out
+
+
+RENDER_AND_AFTER = {"render", "export", "train", "bundle", "whole_task", "whole_task_train",
+                    "evaluate"}  # fmt: skip
 
 
 def test_a_render_change_reruns_render_and_what_follows_and_reuses_scenes_and_plan(smoke_repo):
-    file = smoke_repo / "params.yaml"
-    text = file.read_text()
-    file.write_text(text.replace("width: 64", "width: 48", 1))
-    try:
-        out = dvc(smoke_repo, "repro")
-        ran = {s for s in STAGES if f"Running stage '{s}'" in out}
-        assert ran == {"render", "export", "train", "bundle", "whole_task", "whole_task_train",
-                       "evaluate"}  # fmt: skip
-        info = json.loads((smoke_repo / "data/dataset/meta/info.json").read_text())
-        assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
-    finally:
-        file.write_text(text)
-        dvc(smoke_repo, "repro")  # back to the committed state (cached outputs are restored)
+    # what DVC finds changed, closed over the DAG's edges (which the dvc.yaml tests above
+    # tie to each stage's inputs); the stage tests check a width reaches the dataset
+    changed = _changed_after(smoke_repo.root, "params.yaml", "width: 64", "width: 48")
+    assert _downstream(smoke_repo.root, changed) == RENDER_AND_AFTER
+
+
+@pytest.mark.slow
+def test_a_render_change_reruns_in_dvc_repro_and_the_dataset_takes_the_width(smoke_repo, tmp_path):
+    """The cheap check above, end to end: ``dvc repro`` itself on a copy (about 2 minutes)."""
+    repo = tmp_path / "repo"
+    shutil.copytree(smoke_repo.root, repo, symlinks=True)
+    file = repo / "params.yaml"
+    file.write_text(file.read_text().replace("width: 64", "width: 48", 1))
+    out = dvc(repo, "repro")
+    assert {s for s in STAGES if f"Running stage '{s}'" in out} == RENDER_AND_AFTER
+    info = json.loads((repo / "data/dataset/meta/info.json").read_text())
+    assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
 
 
 def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(smoke_repo):
-    out = dvc(
-        smoke_repo, "exp", "run", "-S", "preset=smoke", "-S", "scene.n_per_skill=2", "-n", "two"
-    )
-    assert "Running stage 'scenes'" in out and "Running stage 'export'" in out
-    assert load_params(smoke_repo / "params.yaml").scene.n_per_skill == 2
-    shown = json.loads(dvc(smoke_repo, "exp", "show", "--json"))
+    # --temp: the experiment runs in a copy DVC makes, so the workspace stays as committed;
+    # an evaluation-only override keeps it to the one stage it changes
+    before = json.loads((smoke_repo.root / "metrics/evaluate.json").read_text())
+    out = dvc(smoke_repo.root, "exp", "run", "--temp", "-S", "preset=smoke",
+              "-S", "eval.trials_per_cell=2", "-n", "two")  # fmt: skip
+    assert {s for s in STAGES if f"Running stage '{s}'" in out} == {"evaluate"}
+    assert load_params(smoke_repo.root / "params.yaml").eval.trials_per_cell == 1
+    shown = json.loads(dvc(smoke_repo.root, "exp", "show", "--json"))
     exps = [e for rev in shown for e in (rev.get("experiments") or [])]
     [exp] = [e for e in exps if e.get("name") == "two"]
     data = exp["revs"][0]["data"]
-    assert data["metrics"]["metrics/scenes.json"]["data"]["n_scenes"] == 12
-    uri = f"sqlite:///{smoke_repo / 'mlruns.db'}"
+    assert data["params"]["params.yaml"]["data"]["eval"]["trials_per_cell"] == 2
+    after = data["metrics"]["metrics/evaluate.json"]["data"]
+    assert after["n_trials"] > before["n_trials"]
     from mlflow import MlflowClient
 
-    client = MlflowClient(tracking_uri=uri)
+    client = MlflowClient(tracking_uri=smoke_repo.uri)
     exp_id = client.get_experiment_by_name("uam-pipeline").experiment_id
     [run] = client.search_runs(
-        [exp_id], "tags.`dvc.exp_name` = 'two' and tags.`dvc.stage` = 'scenes'"
+        [exp_id], "tags.`dvc.exp_name` = 'two' and tags.`dvc.stage` = 'evaluate'"
     )
-    assert run.data.params["scene.n_per_skill"] == "2" and run.data.metrics["n_cached"] == 6.0
+    assert run.data.params["eval.trials_per_cell"] == "2"
+    shards = before["n_built"] + before["n_cached"]  # every committed trial and mission reused
+    assert run.data.metrics["n_cached"] == shards and run.data.metrics["n_built"] > 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -63,11 +64,34 @@ def test_the_trajectory_records_the_tcp_and_the_grip_command(runs):
     assert any(g > 0.5 for c in chunks for g in c.grip)
 
 
-def test_mpar_aligns_progress_better_than_nominal_time(runs):
-    mpar, nominal = runs["mpar"].metrics, runs["nominal_time"].metrics
-    assert mpar.phase_p50 < 0.6 * nominal.phase_p50
-    assert mpar.skipped_arc + mpar.repeated_arc < nominal.skipped_arc + nominal.repeated_arc
-    assert mpar.unsafe_publications == nominal.unsafe_publications == 0
+@pytest.fixture(scope="module")
+def pooled(tmp_path_factory):
+    """MPAR and nominal-time on two grasp scenes x two latency seeds under C2: per method,
+    every handoff's phase error and the summed skipped + repeated arc."""
+    settings = runtime_settings(load_config(["preset=smoke"]).runtime)
+    errors, arcs = {"mpar": [], "nominal_time": []}, {"mpar": 0.0, "nominal_time": 0.0}
+    for scene_seed in (0, 1):
+        layout = layout_for_seed("grasp_rect_block", scene_seed)
+        scene = build_scene(layout, tmp_path_factory.mktemp(f"pooled{scene_seed}"))
+        plan = plan_skill(layout, interaction_goal(layout))
+        for seed, method in itertools.product((0, 1), errors):
+            out = oracle_episode(scene, plan, method, "C2", settings, seed=seed)
+            errors[method] += [h.error for h in out.handoffs]
+            arcs[method] += out.metrics.skipped_arc + out.metrics.repeated_arc
+    return {m: np.array(e) for m, e in errors.items()}, arcs
+
+
+def test_mpar_aligns_progress_better_than_nominal_time(runs, pooled):
+    # over 4 episodes per method (about 50 handoffs), not one: a single episode's median
+    # phase error moves with the BLAS summation order, and nominal-time's can be near zero
+    # on one seed (measured here: pooled mean 0.050 s against 0.119 s, arcs 0.11 against 0.56 m)
+    errors, arcs = pooled
+    mpar, nominal = errors["mpar"], errors["nominal_time"]
+    assert mpar.size >= 40 and nominal.size >= 40
+    assert mpar.mean() < 0.6 * nominal.mean() and np.median(mpar) <= np.median(nominal)
+    assert arcs["mpar"] < 0.5 * arcs["nominal_time"]
+    assert runs["mpar"].metrics.unsafe_publications == 0
+    assert runs["nominal_time"].metrics.unsafe_publications == 0
     assert runs["mpar"].metrics.projected > 0 and runs["nominal_time"].metrics.projected == 0
 
 

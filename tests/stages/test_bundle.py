@@ -54,7 +54,7 @@ def test_the_metrics_describe_the_bundle(smoke_run):
 
 
 def test_the_stage_is_a_child_run_with_the_manifest_as_an_artifact(smoke_run):
-    run = runs_of(smoke_run.uri, f"run:{smoke_run.run_id}")["bundle"]
+    run = runs_of(smoke_run.uri, smoke_run.run_key)["bundle"]
     assert run.info.status == "FINISHED"
     assert run.data.params["robot.name"] == "uam"
     assert run.data.params["runtime.realization"] == SMOKE.runtime.realization

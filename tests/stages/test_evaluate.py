@@ -60,7 +60,7 @@ def test_metrics_and_report(smoke_run):
 
 
 def test_the_stage_is_a_child_run_with_the_report(smoke_run):
-    run = runs_of(smoke_run.uri, f"run:{smoke_run.run_id}")["evaluate"]
+    run = runs_of(smoke_run.uri, smoke_run.run_key)["evaluate"]
     assert run.info.status == "FINISHED" and run.data.params["eval.source"] == "policy"
     client = MlflowClient(tracking_uri=smoke_run.uri)
     names = {a.path for a in client.list_artifacts(run.info.run_id, "report")}

@@ -62,6 +62,6 @@ def test_stats_are_exact_over_the_trained_representation(smoke_run):
     assert got["count"] == [len(valid)] and np.array_equal(got["max"], valid.max(axis=0))
     metrics = json.loads((smoke_run.root / "metrics" / "export.json").read_text())
     assert metrics["n_windows"] == sum(len(s) for s in shards)
-    run = runs_of(smoke_run.uri, f"run:{smoke_run.run_id}")["export"]
+    run = runs_of(smoke_run.uri, smoke_run.run_key)["export"]
     assert run.data.params["dataset.repo_id"] == SMOKE.dataset.repo_id
     assert run.data.metrics["mb_per_1000_windows"] == pytest.approx(metrics["mb_per_1000_windows"])

@@ -33,6 +33,6 @@ def test_the_stage_writes_each_mission_scene_and_its_scene_graph(smoke_run):
 def test_the_metrics_and_the_tracked_run(smoke_run):
     metrics = json.loads((smoke_run.root / "metrics" / "missions.json").read_text())
     assert metrics["n_missions"] == 1 and metrics["n_families"] == 1 and metrics["mean_cells"] > 3
-    run = runs_of(smoke_run.uri, f"run:{smoke_run.run_id}")["missions"]
+    run = runs_of(smoke_run.uri, smoke_run.run_key)["missions"]
     assert run.data.params["mission.seeds_per_family"] == "1"
     assert run.data.metrics == pytest.approx({k: float(v) for k, v in metrics.items()})

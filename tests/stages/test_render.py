@@ -13,8 +13,10 @@ from PIL import Image
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
+from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.data.frames import load_frame_index, read_frames_shard
+from pipeline.data.lerobot_export import export_dataset
 from pipeline.executor import SerialExecutor
 from pipeline.scene.compiler import compile_stage
 from pipeline.sim import replay
@@ -45,7 +47,7 @@ def test_every_kept_rollout_is_rendered_at_every_window(smoke_run):
     assert sheet.size == (4 * 2 * 64, len({e["task"] for e in index}) * 64)
     metrics = json.loads((smoke_run.root / "metrics" / "render.json").read_text())
     assert metrics["n_windows"] == sum(e["n_windows"] for e in index)
-    run = runs_of(smoke_run.uri, f"run:{smoke_run.run_id}")["render"]
+    run = runs_of(smoke_run.uri, smoke_run.run_key)["render"]
     assert run.data.params["render.width"] == "64"
     assert run.data.metrics["n_windows"] == float(metrics["n_windows"])
 
@@ -126,7 +128,7 @@ def test_a_render_setting_rebuilds_and_an_unchanged_one_reuses(smoke_run, tmp_pa
         marker.write_text(json.dumps(data))
     same = replay.build_frame_set(rollouts, frames, SMOKE.render, SerialExecutor())
     assert same.built == 0 and same.cached == len(same.index)
-    small = replace(SMOKE.render, width=32, height=32)
+    small = replace(SMOKE.render, width=48, height=32)  # not square: (h, w) stay in order
     keys = [e["key"] for e in same.index]
     one = [e for e in json.loads((rollouts / "index.json").read_text())["episodes"] if e["kept"]][
         :1
@@ -134,7 +136,13 @@ def test_a_render_setting_rebuilds_and_an_unchanged_one_reuses(smoke_run, tmp_pa
     (rollouts / "index.json").write_text(json.dumps({"episodes": one}))
     report = replay.build_frame_set(rollouts, frames, small, SerialExecutor())
     assert (report.built, report.cached, report.pruned) == (1, 0, len(keys) - 1)
-    assert read_frames_shard(frames / report.index[0]["key"]).size == (32, 32)
+    shard = frames / report.index[0]["key"]
+    assert read_frames_shard(shard).size == (32, 48)
+    # the export takes the rendered size: the dataset's videos are 32 x 48
+    export_dataset([shard], work / "dataset", repo_id=SMOKE.dataset.repo_id, progress=False)
+    info = json.loads((work / "dataset/meta/info.json").read_text())
+    for key in (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST):
+        assert info["features"][key]["shape"][:2] == [32, 48]
 
 
 def test_a_missing_rollout_index_names_the_stage_to_run(tmp_path):

@@ -53,7 +53,7 @@ def test_the_final_policy_infers_a_chunk_from_a_raw_observation(smoke_run):
 
 
 def test_losses_are_curves_on_the_child_run_and_the_plot_an_artifact(smoke_run):
-    run = runs_of(smoke_run.uri, f"run:{smoke_run.run_id}")["train"]
+    run = runs_of(smoke_run.uri, smoke_run.run_key)["train"]
     client = MlflowClient(tracking_uri=smoke_run.uri)
     history = client.get_metric_history(run.info.run_id, "train_loss")
     assert [m.step for m in history] == list(range(SMOKE.train.steps))  # log_every: 1

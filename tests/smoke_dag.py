@@ -1,0 +1,107 @@
+"""The smoke DAG, reproduced once per test session through DVC in a temporary repository.
+
+The repository holds a copy of this working tree (what a fresh clone would have,
+uncommitted changes included) with ``params.yaml`` regenerated for the smoke
+preset; ``dvc repro`` runs every stage there as a user's ``make repro`` would.
+The stage tests read its outputs and MLflow runs, and the DVC tests edit and
+re-run it (restoring what they change): one build serves both.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+REPO = Path(__file__).resolve().parent.parent
+DVC = Path(sys.executable).with_name("dvc")
+
+
+def env() -> dict[str, str]:
+    """The environment of a user's shell: none of the test process's DVC, MLflow or run ids."""
+    out = {
+        k: v for k, v in os.environ.items() if not k.startswith(("DVC_", "MLFLOW_", "PIPELINE_"))
+    }
+    out.update(DVC_NO_ANALYTICS="1", MLFLOW_DISABLE_TELEMETRY="true", CI="1", HF_HUB_OFFLINE="1")
+    out["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{out.get('PATH', '')}"
+    return out
+
+
+def sh(repo: Path, *cmd: str) -> str:
+    """Run a command in ``repo``; its stdout (fails with stderr on a non-zero exit)."""
+    p = subprocess.run(cmd, cwd=repo, env=env(), capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, f"{' '.join(cmd)} failed:\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}"
+    return p.stdout
+
+
+def dvc(repo: Path, *args: str) -> str:
+    return sh(repo, str(DVC), *args)
+
+
+def git_commit(repo: Path, message: str) -> None:
+    sh(repo, "git", "add", "-A")
+    sh(
+        repo,
+        "git",
+        "-c",
+        "user.name=test",
+        "-c",
+        "user.email=t@example.com",
+        "commit",
+        "-qm",
+        message,
+    )
+
+
+def copy_working_tree(dst: Path) -> None:
+    """The files git tracks or would track (untracked, not ignored), as they are now.
+
+    Numba's on-disk kernels compiled so far in this session come along: they are keyed
+    by the source's size and modification time, which the copy keeps, so the stages in
+    the copy load them instead of compiling again (about 25 s on smoke).  DVC does not
+    hash them (``.dvcignore`` leaves ``__pycache__`` out).
+    """
+    listed = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard", "-z"],
+        cwd=REPO,
+        capture_output=True,
+        check=True,
+    ).stdout.decode()
+    for rel in filter(None, listed.split("\0")):
+        if (REPO / rel).is_file():
+            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / rel, dst / rel)
+    for kernel in REPO.glob("pipeline/**/__pycache__/*.nb[ic]"):
+        (dst / kernel.relative_to(REPO)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(kernel, dst / kernel.relative_to(REPO))
+
+
+def pipeline_run_key(uri: str) -> str:
+    """The run key of the one pipeline (parent) run in the backend ``uri``."""
+    from mlflow import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name("uam-pipeline")
+    parents = client.search_runs([exp.experiment_id], "tags.`pipeline.role` = 'pipeline'")
+    assert len(parents) == 1, [p.data.tags for p in parents]
+    return parents[0].data.tags["pipeline.run_key"]
+
+
+def build(repo: Path) -> SimpleNamespace:
+    """Copy, commit, ``dvc repro`` on smoke, commit again; the repository and its MLflow run.
+
+    ``root`` is the repository, ``uri`` its MLflow backend, ``run_key`` the key of
+    the pipeline run that ``dvc repro`` made, ``commit`` the commit it ran at.
+    """
+    copy_working_tree(repo)
+    sh(repo, "git", "init", "-q")
+    sh(repo, sys.executable, "-m", "pipeline.config", "--write-params", "preset=smoke")
+    git_commit(repo, "smoke copy")
+    commit = sh(repo, "git", "rev-parse", "HEAD").strip()
+    dvc(repo, "repro")
+    git_commit(repo, "reproduced")
+    uri = f"sqlite:///{repo / 'mlruns.db'}"
+    return SimpleNamespace(root=repo, uri=uri, run_key=pipeline_run_key(uri), commit=commit)
