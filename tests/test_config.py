@@ -21,6 +21,7 @@ from pipeline.config import (
     to_dict,
 )
 from pipeline.config.__main__ import main as config_cli
+from pipeline.config.seeds import evaluation_seeds, training_seeds
 from pipeline.config.validate import build
 
 REPO = Path(__file__).resolve().parent.parent
@@ -130,6 +131,34 @@ def test_types_are_checked_without_silent_coercion():
 def test_cross_field_checks_name_both_fields():
     with pytest.raises(ConfigError, match=r"train.warmup_steps \(10\) must be < train.steps \(4\)"):
         load_config(["preset=smoke", "train.warmup_steps=10"])
+
+
+@pytest.mark.parametrize("preset", ["smoke", "default", "paper"])
+def test_evaluation_seeds_are_disjoint_from_every_training_seed(preset):
+    cfg = load_config([f"preset={preset}"])
+    trained = set().union(*map(set, training_seeds(cfg).values()))
+    evaluated = set().union(*map(set, evaluation_seeds(cfg).values()))
+    assert not trained & evaluated
+    assert set(cfg.scene.seeds("grasp_bottle")) <= trained  # what the plan stage draws
+    local = {cfg.eval.seed_base + i for i in range(cfg.eval.trials_per_cell)}
+    assert local <= evaluated and cfg.mission.seed_base in evaluated
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            ["eval.seed_base=100"],
+            r"scene.seeds\(grasp_bottle\) \(seeds 0..139\) and eval "
+            r"\(seeds 100..101\) share seeds 100..101",
+        ),
+        (["scene.n_per_skill=7001"], r"and eval \(seeds 7000..7001\) share seeds 7000..7000"),
+        (["mission.seed_base=150"], r"whole_task \(seeds 0..199\) and mission"),
+    ],
+)
+def test_a_config_whose_evaluation_scenes_were_trained_on_is_refused(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(overrides)
 
 
 def test_every_schema_field_has_a_value_in_every_preset():

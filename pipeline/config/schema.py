@@ -16,6 +16,7 @@ from typing import Literal
 
 from pipeline import constants as C
 from pipeline.config.errors import ConfigError, suggest
+from pipeline.config.seeds import check_disjoint
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -526,3 +527,6 @@ class Config:
     tracking: TrackingConfig
     executor: ExecutorConfig
     demo: DemoConfig
+
+    def __post_init__(self) -> None:
+        check_disjoint(self)  # training and evaluation scenes never share a seed

@@ -95,7 +95,9 @@ def mission_layout(mission: str, seed: int, *, unique: bool = False) -> SceneLay
     )
 
 
-def mission_seeds(mission: str, n: int, start: int = 0, *, limit: int = 200) -> tuple[int, ...]:
+def mission_seeds(
+    mission: str, n: int, start: int = 0, *, limit: int = C.MISSION_SEED_WINDOW
+) -> tuple[int, ...]:
     """The first ``n`` seeds from ``start`` whose mission layout joins (module doc)."""
     if n < 0:
         raise ValueError(f"mission_seeds: n must be >= 0, got {n}")
