@@ -126,7 +126,7 @@ mission:
   - discard_empty_bottle
   - store_rect_block
   - store_fan_block
-  seeds_per_family: 2
+  seeds_per_family: 4
   seed_base: 9000
 whole_task:
   families:
@@ -139,7 +139,7 @@ whole_task:
   seed_base: 0
   repo_id: local/uam-whole-task
 eval:
-  trials_per_cell: 2
+  trials_per_cell: 5
   conditions:
   - C0
   - C1

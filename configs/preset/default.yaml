@@ -25,12 +25,12 @@ runtime:
   # asked every 0.25 s, only entries 0-1 ran, and gripper events and the lift after a
   # grasp, which the policy kept predicting 3-7 entries ahead, never came
   obs_period: 1.0
-mission:
-  seeds_per_family: 2
+mission:  # at least 4 missions per family, so Table I can tell methods apart
+  seeds_per_family: 4
 whole_task:  # 3 complete missions per family for the monolithic baseline
   seeds_per_family: 3
 eval:
-  trials_per_cell: 2
+  trials_per_cell: 5  # 60 paired local trials per method (2 per cell could not tell them apart)
   timeout: 25.0  # simulated s per trial (the expert needs 8-14 s)
   missions:
     ablation_per_family: 2
