@@ -150,9 +150,9 @@ def test_evaluation_seeds_are_disjoint_from_every_training_seed(preset):
         (
             ["eval.seed_base=100"],
             r"scene.seeds\(grasp_bottle\) \(seeds 0..139\) and eval "
-            r"\(seeds 100..101\) share seeds 100..101",
+            r"\(seeds 100..104\) share seeds 100..104",
         ),
-        (["scene.n_per_skill=7001"], r"and eval \(seeds 7000..7001\) share seeds 7000..7000"),
+        (["scene.n_per_skill=7001"], r"and eval \(seeds 7000..7004\) share seeds 7000..7000"),
         (["mission.seed_base=150"], r"whole_task \(seeds 0..199\) and mission"),
     ],
 )
