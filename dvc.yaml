@@ -1,4 +1,4 @@
-# The pipeline DAG: scenes -> plan -> render -> export -> train -> bundle -> evaluate.
+# The pipeline DAG: scenes -> plan -> render -> export -> features -> train -> bundle -> evaluate.
 # Stages arrive with their issues.  Each stage is `stages/<name>.py`; its deps are that
 # file plus the library code it uses (the stage's CODE) and its inputs; its params are
 # the leaf keys of params.yaml it reads (the stage's PARAMS); every path here is the
@@ -100,6 +100,23 @@ stages:
       - data/dataset
       - metrics/export.json:
           cache: false
+  features:
+    cmd: python -m stages.features
+    deps:
+      - stages/features.py
+      - pipeline/constants.py
+      - pipeline/data
+      - pipeline/policy
+      - pipeline/train
+      - data/dataset
+    params:
+      - dataset.repo_id
+      - policy.name
+      - policy.vision_grid
+    outs:
+      - data/features
+      - metrics/features.json:
+          cache: false
   train:
     cmd: python -m stages.train
     deps:
@@ -109,6 +126,7 @@ stages:
       - pipeline/policy
       - pipeline/train
       - data/dataset
+      - data/features
     params:
       - dataset.repo_id
       - policy.name
@@ -385,6 +403,7 @@ metrics:
   - metrics/plan.json
   - metrics/render.json
   - metrics/export.json
+  - metrics/features.json
   - metrics/train.json
   - metrics/missions.json
   - metrics/whole_task.json

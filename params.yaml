@@ -189,6 +189,7 @@ paths:
   rollouts: data/rollouts
   frames: data/frames
   dataset: data/dataset
+  features: data/features
   policy: models/policy
   bundle: models/bundle
   missions: data/missions

@@ -27,6 +27,7 @@ paths:
   rollouts: data/rollouts  # expert rollouts, kept or rejected, + index.json (stage plan)
   frames: data/frames  # base/wrist images and windows per episode + index.json (stage render)
   dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
+  features: data/features  # the dataset's frozen vision features, one row per frame (stage features)
   policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
   bundle: models/bundle  # the deployable runtime bundle, and models/bundle.tar (stage bundle)
   missions: data/missions  # cross-site mission scenes (USD) and their scene graphs (stage missions)

@@ -1,6 +1,7 @@
 """DVC stage ``train``: the whole-body VLA fine-tuned on the exported dataset.
 
-Reads ``<paths.dataset>`` (LeRobot v3.0, through LeRobot's loader); writes
+Reads ``<paths.dataset>`` (LeRobot v3.0, through LeRobot's loader) and the
+frozen vision features of ``<paths.features>`` (the ``features`` stage); writes
 ``<paths.policy>/`` (``checkpoints/<step>/``: weights as safetensors, config,
 processor with the quantile stats, optimizer and trainer state; ``final/``: the
 checkpoint of the fixed ``train.final_step``; ``history.json``,
@@ -26,7 +27,7 @@ CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/t
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.dataset]
+    return [cfg.paths.dataset, cfg.paths.features]
 
 
 def outputs(cfg) -> list[str]:
@@ -36,7 +37,7 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Train, keep the fixed final checkpoint, and return the training metrics."""
-    return train_stage(cfg, Path(cfg.paths.policy), tracker)
+    return train_stage(cfg, Path(cfg.paths.policy), tracker, features=Path(cfg.paths.features))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -193,8 +193,9 @@ def _downstream(repo: Path, stages: set[str]) -> set[str]:
     return out
 
 
-RENDER_AND_AFTER = {"render", "export", "train", "bundle", "whole_task", "whole_task_train",
-                    "evaluate"}  # fmt: skip
+RENDER_AND_AFTER = {
+    "render", "export", "features", "train", "bundle", "whole_task", "whole_task_train", "evaluate"
+}  # fmt: skip
 
 
 def test_a_render_change_reruns_render_and_what_follows_and_reuses_scenes_and_plan(smoke_repo):

@@ -42,6 +42,7 @@ class PathsConfig:
     rollouts: str
     frames: str
     dataset: str
+    features: str  # the dataset's frozen vision features (the features stage)
     policy: str
     bundle: str  # the runtime bundle folder; its tar is ``<bundle>.tar``
     missions: str  # the missions stage's cross-site scenes and their scene graphs

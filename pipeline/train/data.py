@@ -7,7 +7,9 @@
   episode.  The export orders episodes round-robin over the skills, so a ``k`` coprime
   with the number of skills (7 with the six skills) holds out every skill alike.
 * :class:`FrameCache`: every frame decoded once (one pass per episode and camera through
-  LeRobot's ``decode_video_frames``) into uint8 tensors in memory; batches come from it.
+  LeRobot's ``decode_video_frames``, :func:`episode_frames`) into uint8 tensors in memory,
+  or, for a frozen-vision policy with a feature store (:mod:`pipeline.train.features`,
+  the ``features`` stage), no frame at all: batches come from it.
   Memory is ``frames x 2 x H x W x 3`` bytes: about 39,000 x 2 x 128 x 128 x 3 = 3.8 GB
   for the default preset, 39,200 x 2 x 224 x 224 x 3 = 11.8 GB for the paper's (plus
   the frozen features when cached: 6.4 GB more for the default's 4 x 4 grids).
@@ -77,53 +79,87 @@ def feature_hook(policy):
     return None
 
 
-class FrameCache:
-    """Every frame of a dataset in memory: uint8 images and the per-frame features."""
+def dataset_columns(ds) -> tuple[dict, torch.Tensor]:
+    """(every per-frame column as numpy, the (N,) episode index) of a ``LeRobotDataset``."""
+    cols = ds.hf_dataset.with_format("numpy")[:]
+    episode = torch.as_tensor(np.asarray(cols["episode_index"], dtype=np.int64))
+    if not torch.equal(episode, torch.sort(episode, stable=True).values):
+        raise ValueError(f"{ds.root}: frames are not grouped by episode")
+    return cols, episode
 
-    def __init__(self, images: dict, arrays: dict, tasks: list[str], episode: torch.Tensor):
+
+def episode_frames(ds, cols: dict, episode: torch.Tensor):
+    """Per episode in dataset order, its (base, wrist) frames: (n, 3, H, W) uint8 each.
+
+    One PyAV pass per episode and camera through LeRobot's ``decode_video_frames`` at
+    the frames' timestamps; nothing is kept between episodes.
+    """
+    from lerobot.datasets.video_utils import decode_video_frames
+
+    timestamps = np.asarray(cols["timestamp"])
+    for ep in torch.unique(episode).tolist():
+        rows = np.flatnonzero(episode.numpy() == ep)
+        out = []
+        for key in IMAGE_KEYS:
+            start = float(ds.meta.episodes[ep][f"videos/{key}/from_timestamp"])
+            ts = [start + float(t) for t in timestamps[rows]]
+            path = Path(ds.root) / ds.meta.get_video_file_path(ep, key)
+            frames = decode_video_frames(path, ts, ds.tolerance_s, "pyav", return_uint8=True)
+            out.append(frames.reshape(len(rows), *frames.shape[-3:]))
+        yield tuple(out)
+
+
+class FrameCache:
+    """A dataset's per-frame arrays, and its frames in memory or their features on disk.
+
+    ``images`` is empty when the frames were not decoded (``from_dataset(images=False)``):
+    then a :class:`~pipeline.train.features.FeatureStore` (``store``) must serve the
+    policy's frozen features, and ``image_size`` is the dataset's declared one.
+    """
+
+    def __init__(self, images: dict, arrays: dict, tasks: list[str], episode: torch.Tensor,
+                 image_size: tuple[int, int] | None = None):  # fmt: skip
         self.images = images  # key -> (N, 3, H, W) uint8
         self.arrays = arrays  # key -> (N, ...) tensor
         self.tasks = tasks  # per frame
         self.episode = episode  # (N,) int64
-        self.features: torch.Tensor | None = None
+        self.store = None  # a FeatureStore of this dataset's rows (TrainData.load sets it)
+        self.features = None  # a (N, ...) tensor, or the store, once attached
+        if image_size is None:
+            image_size = tuple(images[C.OBS_IMAGE_BASE].shape[-2:])
+        self._image_size = tuple(int(v) for v in image_size)
 
     @classmethod
-    def from_dataset(cls, ds) -> FrameCache:
-        """Decode a ``LeRobotDataset`` once: one PyAV pass per episode and camera."""
-        from lerobot.datasets.video_utils import decode_video_frames
+    def from_dataset(cls, ds, *, images: bool = True) -> FrameCache:
+        """Decode a ``LeRobotDataset`` once: one PyAV pass per episode and camera.
 
-        cols = ds.hf_dataset.with_format("numpy")[:]
-        episode = torch.as_tensor(np.asarray(cols["episode_index"], dtype=np.int64))
-        if not torch.equal(episode, torch.sort(episode, stable=True).values):
-            raise ValueError(f"{ds.root}: frames are not grouped by episode")
+        With ``images=False`` only the per-frame arrays are read (a policy that trains
+        on a :class:`~pipeline.train.features.FeatureStore` never needs a frame).
+        """
+        cols, episode = dataset_columns(ds)
         arrays = {k: torch.as_tensor(np.asarray(cols[k])) for k in _ARRAY_KEYS}
         names = {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
         tasks = [names[int(i)] for i in cols["task_index"]]
-        images = {}
-        for key in IMAGE_KEYS:
-            parts = []
-            for ep in torch.unique(episode).tolist():
-                rows = np.flatnonzero(episode.numpy() == ep)
-                start = float(ds.meta.episodes[ep][f"videos/{key}/from_timestamp"])
-                ts = [start + float(t) for t in np.asarray(cols["timestamp"])[rows]]
-                path = Path(ds.root) / ds.meta.get_video_file_path(ep, key)
-                frames = decode_video_frames(path, ts, ds.tolerance_s, "pyav", return_uint8=True)
-                parts.append(frames.reshape(len(rows), *frames.shape[-3:]))
-            images[key] = torch.cat(parts).contiguous()
-        return cls(images, arrays, tasks, episode)
+        decoded = {}
+        if images:
+            parts = list(episode_frames(ds, cols, episode))
+            for j, key in enumerate(IMAGE_KEYS):
+                decoded[key] = torch.cat([p[j] for p in parts]).contiguous()
+        size = tuple(ds.meta.features[C.OBS_IMAGE_BASE]["shape"][:2])  # (H, W, 3)
+        return cls(decoded, arrays, tasks, episode, image_size=size)
 
     def __len__(self) -> int:
         return len(self.tasks)
 
     @property
     def image_size(self) -> tuple[int, int]:
-        return tuple(self.images[C.OBS_IMAGE_BASE].shape[-2:])
+        return self._image_size
 
     @property
     def nbytes(self) -> int:
-        """Bytes held: images (uint8), arrays and any cached features."""
+        """Bytes held in memory: images (uint8), arrays and in-memory features (not a store)."""
         tensors = [*self.images.values(), *self.arrays.values()]
-        if self.features is not None:
+        if isinstance(self.features, torch.Tensor):
             tensors.append(self.features)
         return sum(t.element_size() * t.nelement() for t in tensors)
 
@@ -140,7 +176,20 @@ class FrameCache:
         fn = feature_hook(policy)
         self.features = None
         if fn is None:
+            if not self.images:
+                raise ValueError(
+                    f"{type(policy).__name__} has no frozen vision: it trains on the images, "
+                    "which this cache did not decode (load it with images)"
+                )
             return False
+        if self.store is not None:
+            from pipeline.train.features import check_fingerprint
+
+            check_fingerprint(self.store, policy)
+            self.features = self.store
+            return True
+        if not self.images:
+            raise ValueError("no feature store and no decoded images: nothing to compute from")
         device = next(iter(policy.parameters())).device
         out = []
         with torch.no_grad():
@@ -159,8 +208,10 @@ class FrameCache:
         """The raw batch (module doc) of the given frame rows."""
         idx = torch.as_tensor(np.asarray(rows, dtype=np.int64))
         out = {k: v.index_select(0, idx) for k, v in self.arrays.items()}  # (20x [idx] speed)
-        if self.features is not None:
+        if isinstance(self.features, torch.Tensor):
             out[FEATURES_KEY] = self.features.index_select(0, idx)
+        elif self.features is not None:  # the store on disk
+            out[FEATURES_KEY] = self.features.rows(idx.numpy())
         else:
             for k in IMAGE_KEYS:
                 out[k] = self.images[k].index_select(0, idx).float().div_(255.0)
@@ -231,12 +282,24 @@ class TrainData:
     root: Path | None = None
 
     @classmethod
-    def load(cls, root: str | Path, repo_id: str, *, holdout_every: int) -> TrainData:
-        """Open the dataset at ``root`` with LeRobot, decode it once, split its episodes."""
+    def load(cls, root: str | Path, repo_id: str, *, holdout_every: int,
+             features: str | Path | None = None) -> TrainData:  # fmt: skip
+        """Open the dataset at ``root`` with LeRobot and split its episodes.
+
+        With ``features`` (a :mod:`~pipeline.train.features` store of this dataset made
+        for a frozen-vision policy) no frame is decoded: batches carry the stored
+        features.  Otherwise (no store, or one that says the policy is not frozen) every
+        frame is decoded into memory once.
+        """
         from pipeline.data.lerobot_export import load_dataset
+        from pipeline.train.features import open_store
 
         ds = load_dataset(root, repo_id)
-        cache = FrameCache.from_dataset(ds)
+        store = open_store(features, root) if features is not None else None
+        cache = FrameCache.from_dataset(ds, images=store is None)
+        cache.store = store
+        if store is not None and len(store) != len(cache):
+            raise ValueError(f"{features}: {len(store)} feature rows, {root} has {len(cache)}")
         return cls(cache, split_episodes(int(ds.meta.total_episodes), holdout_every), Path(root))
 
     @property

@@ -10,7 +10,11 @@ checkpoint is also copied to ``<out>/final/``: what the bundle stage ships.
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import tempfile
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -20,7 +24,8 @@ from pipeline.policy.processor import ChunkProcessor
 from pipeline.policy.registry import load_policy, make_policy
 from pipeline.policy.settings import policy_kwargs
 from pipeline.train.checkpoint import final_checkpoint
-from pipeline.train.data import TrainData
+from pipeline.train.data import TrainData, feature_hook
+from pipeline.train.features import build_feature_store
 from pipeline.train.loop import train
 from pipeline.train.offline_eval import offline_eval
 from pipeline.train.settings import TrainSettings
@@ -28,19 +33,45 @@ from pipeline.train.settings import TrainSettings
 FINAL_DIR = "final"
 
 
-def train_stage(cfg, out: Path, tracker=None) -> dict:
-    """Train ``cfg.policy`` on ``cfg.paths.dataset`` into ``out``; the stage's metrics."""
+def train_stage(cfg, out: Path, tracker=None, *, features: Path | None = None) -> dict:
+    """Train ``cfg.policy`` on ``cfg.paths.dataset`` into ``out``; the stage's metrics.
+
+    ``features`` is the dataset's feature store (the ``features`` stage).  Without
+    one, a frozen-vision policy gets a store built for this run beside ``out`` and
+    removed after it, so no frame is ever held in memory either way.
+    """
     out = Path(out)
     if out.exists():
         shutil.rmtree(out)  # a fresh run (DVC removes it too); resume is train(resume_from=)
     settings = TrainSettings.from_config(cfg.train)
     torch.manual_seed(settings.seed)
     processor = ChunkProcessor.from_dataset(cfg.paths.dataset)
-    data = TrainData.load(
-        cfg.paths.dataset, cfg.dataset.repo_id, holdout_every=settings.holdout_every
-    )
     name, kwargs = policy_kwargs(cfg.policy)
     policy = make_policy(name, kwargs, processor)
+    with _store(cfg, policy, features, out) as store:
+        t0 = time.perf_counter()
+        data = TrainData.load(cfg.paths.dataset, cfg.dataset.repo_id,
+                              holdout_every=settings.holdout_every, features=store)  # fmt: skip
+        load_seconds = time.perf_counter() - t0
+        return _train_and_evaluate(policy, processor, data, settings, out, tracker) | {
+            "load_seconds": round(load_seconds, 3)
+        }
+
+
+@contextlib.contextmanager
+def _store(cfg, policy, features: Path | None, out: Path) -> Iterator[Path | None]:
+    """The feature store to train from: ``features``, a temporary one, or None (images)."""
+    if features is not None or feature_hook(policy) is None:
+        yield features
+        return
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.features-") as tmp:
+        store = Path(tmp) / "features"
+        build_feature_store(cfg.paths.dataset, cfg.dataset.repo_id, policy, store)
+        yield store
+
+
+def _train_and_evaluate(policy, processor, data, settings, out: Path, tracker) -> dict:
     report = train(policy, processor, data, settings, out_dir=out, tracker=tracker)
     final = final_checkpoint(out)
     tmp = out / f".{FINAL_DIR}.tmp"
