@@ -13,7 +13,7 @@ export DVC_NO_ANALYTICS := 1
 export MLFLOW_DISABLE_TELEMETRY := true
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: setup system-deps repro demo params test lint format bench clean
+.PHONY: setup system-deps repro demo params test test-all lint format bench clean
 
 setup: $(STAMP)
 
@@ -56,6 +56,13 @@ test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/pytest -q -m "not slow"
+
+# Everything, the slow tests too (tests/test_dvc.py: the render change through a real
+# dvc repro on a copy of the smoke DAG, about 2 minutes more).
+test-all: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/pytest -q
 
 lint: setup
 	$(BIN)/ruff check .
