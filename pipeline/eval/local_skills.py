@@ -138,15 +138,23 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
         plan = plan_skill(layout, interaction_goal(layout))
         out = oracle_episode(scene, plan, method, cond, settings, seed, instruction=text)
     else:
+        from pipeline.planning.wholebody import plan_skill
+        from pipeline.runtime.sources import OracleSource, ShadowedSource
+
         inference = _policy(inputs["bundle"], inputs["bundle_sha"])
         h, w = inference.metadata["image_size"]
         scene = build_scene(layout, folder, offscreen=(w, h))
-        source = PolicySource(InProcessClient(inference), seed=seed)
+        expert = OracleSource(plan_skill(layout, interaction_goal(layout)),
+                              scales=settings.takeover.scales)  # fmt: skip
+        source = ShadowedSource(PolicySource(InProcessClient(inference), seed=seed), expert)
         with MultiViewRenderer(scene.model, w, h, "fast") as renderer:
             out = run_episode(scene, source, method, cond, settings, seed, instruction=text,
                               episode=EpisodeSettings(timeout=inputs["timeout"]),
                               renderer=renderer)  # fmt: skip
     record = result_dict(out)
+    if inputs["source"] != "oracle":
+        goal = interaction_goal(layout).tcp_pos
+        record["shadow"] = shadow_bins(shadow_errors(source.records, out.trajectory, goal))
     record.update(task=task, seed=seed, instruction=text,
                   failure=None if out.success else classify_failure(out),
                   approach=approach(interaction_goal(layout).tcp_pos, out.trajectory,
@@ -159,7 +167,7 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
 def summary(record: Mapping) -> dict:
     """The index entry of a trial (no per-chunk records)."""
     keys = ("task", "seed", "condition", "method", "success", "reason", "failure", "collision",
-            "approach")  # fmt: skip
+            "approach", "shadow")  # fmt: skip
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
 
 
@@ -189,6 +197,67 @@ def approach(goal_tcp, trajectory: Mapping, chunks: Sequence = ()) -> dict:
             "close_chunks": sum(any(g > GRIPPER_CLOSE_THRESHOLD for g in ch.grip)
                                 for ch in chunks),
             "last_reach": round(float(chunks[-1].reach), 4) if chunks else None}  # fmt: skip
+
+
+# TCP distance to the interaction goal [m] binning the closed-loop diagnostic (upper edges)
+SHADOW_EDGES = (0.05, 0.10, 0.20, 0.40, float("inf"))
+
+
+def _first_close(chunk: np.ndarray) -> int | None:
+    closed = np.flatnonzero(chunk[:, 3] > GRIPPER_CLOSE_THRESHOLD)
+    return int(closed[0]) if closed.size else None
+
+
+def shadow_errors(records: Sequence, trajectory: Mapping, goal_tcp) -> list[dict]:
+    """Per observation of a trial, the source's chunk against the expert's from that state.
+
+    ``dist``: the TCP's distance to the interaction goal at the observation (the recorded
+    TCP nearest in time); ``pos``: the mean base-position error over the entries [m];
+    ``joint``: the mean absolute joint error [rad]; ``grip``: the share of entries whose
+    close / open command agrees; ``close``/``expert_close``: the first entry asking for a
+    close (None: none) in the source's and the expert's chunk.
+    """
+    t = np.asarray(trajectory["t"], dtype=float)
+    tcp = np.asarray(trajectory["tcp"], dtype=float).reshape(-1, 3)
+    goal = np.asarray(goal_tcp, dtype=float).reshape(3)
+    out = []
+    for r in records:
+        k = int(np.clip(np.searchsorted(t, r.t_obs), 0, len(t) - 1))
+        a, e = np.asarray(r.chunk, float), np.asarray(r.expert, float)
+        closed_a, closed_e = a[:, 3] > GRIPPER_CLOSE_THRESHOLD, e[:, 3] > GRIPPER_CLOSE_THRESHOLD
+        out.append({
+            "t_obs": round(float(r.t_obs), 3),
+            "dist": float(np.linalg.norm(tcp[k] - goal)),
+            "pos": float(np.linalg.norm(a[:, 4:7] - e[:, 4:7], axis=1).mean()),
+            "joint": float(np.abs(a[:, :3] - e[:, :3]).mean()),
+            "grip": float(np.mean(closed_a == closed_e)),
+            "close": _first_close(a), "expert_close": _first_close(e),
+        })  # fmt: skip
+    return out
+
+
+def shadow_bins(errors: Sequence[Mapping]) -> list[dict]:
+    """The diagnostic per distance bin (:data:`SHADOW_EDGES`): count and sums to pool.
+
+    Sums, not means, so that bins pool over trials exactly (``pos_sum / n``).
+    ``expert_closes``: observations whose expert chunk asks for a close; ``both_close``:
+    those where the source's chunk asks for one too.
+    """
+    bins = []
+    lo = 0.0
+    for hi in SHADOW_EDGES:
+        sel = [e for e in errors if lo <= e["dist"] < hi]
+        bins.append({
+            "lo": lo, "hi": None if hi == float("inf") else hi, "n": len(sel),
+            "pos_sum": round(sum(e["pos"] for e in sel), 6),
+            "joint_sum": round(sum(e["joint"] for e in sel), 6),
+            "grip_sum": round(sum(e["grip"] for e in sel), 6),
+            "expert_closes": sum(e["expert_close"] is not None for e in sel),
+            "both_close": sum(e["expert_close"] is not None and e["close"] is not None
+                              for e in sel),
+        })  # fmt: skip
+        lo = hi
+    return bins
 
 
 def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",

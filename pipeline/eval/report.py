@@ -8,7 +8,9 @@ failure analysis (failure classes; where the failures ended: the TCP's
 closest approach to the interaction goal, per trial in a folded table), and
 plots (``success.png``: success rate by condition and method;
 ``phase_error.png``: the per-episode P50 phase-error distributions;
-``approach.png``: every trial's closest approach, successes and failures).
+``approach.png``: every trial's closest approach, successes and failures), and for
+policy-driven trials the closed-loop diagnostic (:mod:`pipeline.eval.diagnostic`: the
+policy's chunks against the expert's from the same states, ``diagnostic.png``).
 The paper's own figures are quoted from its tables.
 """
 
@@ -21,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import write_text
-from pipeline.eval.tables import MECHANISM, approach_table
+from pipeline.eval import diagnostic
+from pipeline.eval.tables import MECHANISM, NAMES, approach_table
 
-NAMES = {"rtc_direct": "RTC-Direct", "nominal_time": "Nominal-time", "mpar": "MPAR"}
 TASK_NAMES = {"grasp_rect_block": "Grasp Rect", "water_plant": "Watering", "store_block": "Storage"}
 # Table II and III of the paper (RTC-Direct, nominal-time, MPAR)
 PAPER_SUCCESS = {
@@ -208,6 +210,9 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
     pngs = plots(entries, methods, conditions, out)
     if any(e.get("approach") for e in entries):
         pngs.append(approach_plot(entries, methods, out))
+    shadowed = any(e.get("shadow") for e in entries)
+    if shadowed:
+        pngs.append(diagnostic.plot(entries, methods, out))
     lines = ["# Evaluation report", "",
              f"Preset `{info.get('preset')}`, chunk source `{info['source']}`, "
              f"{info['trials_per_cell']} paired trial(s) per task, method and condition "
@@ -230,5 +235,7 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
         )
     if any(e.get("approach") for e in entries):
         lines += ["", *approach_markdown(entries, methods)]
+    if shadowed:
+        lines += ["", *diagnostic.markdown(entries, methods)]
     lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), "", *extra]
     return write_text(out / "report.md", "\n".join(lines))

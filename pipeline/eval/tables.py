@@ -19,6 +19,8 @@ import numpy as np
 
 from pipeline.eval.stats import episode_first, paired_bootstrap, reduction, wilson
 
+NAMES = {"rtc_direct": "RTC-Direct", "nominal_time": "Nominal-time", "mpar": "MPAR"}  # methods
+
 MECHANISM = (("phase_p50", "Phase P50 [s]", 1.0), ("phase_p95", "Phase P95 [s]", 1.0),
              ("skipped_arc", "Skipped arc [cm]", 100.0),
              ("repeated_arc", "Repeated arc [cm]", 100.0))  # fmt: skip

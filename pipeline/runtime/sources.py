@@ -148,3 +148,34 @@ def inpaint(chunk: np.ndarray, prefix: np.ndarray, prefix_len: int, soft_len: in
 
     w = prefix_weights(int(prefix_len), int(soft_len), chunk.shape[0]).numpy().astype(float)
     return w[:, None] * prefix + (1.0 - w[:, None]) * chunk
+
+
+@dataclass(frozen=True)
+class ShadowRecord:
+    """One observation answered by a source and, beside it, by the expert (world targets)."""
+
+    t_obs: float
+    chunk: np.ndarray  # (K, 8) [theta*, g, p, psi] of the source's reply
+    expert: np.ndarray  # (K, 8) the expert's chunk from the same observed state
+
+
+class ShadowedSource:
+    """A source whose every observation is also answered by an expert source, for diagnosis.
+
+    Only ``source``'s reply reaches the runtime; the expert (an :class:`OracleSource`:
+    the expert plan's reference from the progress matching the observed state, the
+    cheap relabel of a visited state) is asked without the RTC prefix, so its chunk is
+    what the expert would do from there.  ``records`` keeps both chunks per observation.
+    """
+
+    def __init__(self, source: ChunkSource, expert: ChunkSource) -> None:
+        self.source, self.expert = source, expert
+        self.records: list[ShadowRecord] = []
+
+    def infer(self, request: ChunkRequest) -> ChunkReply:
+        reply = self.source.infer(request)
+        plain = ChunkRequest(request.t_obs, request.state, request.instruction)
+        expert = self.expert.infer(plain).chunk
+        self.records.append(ShadowRecord(float(request.t_obs), world_targets(reply.chunk),
+                                         world_targets(expert)))  # fmt: skip
+        return reply

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.eval.local_skills import approach, summary
+from pipeline.eval.local_skills import approach, shadow_bins, shadow_errors, summary
 from pipeline.runtime.metrics import ChunkRecord
+from pipeline.runtime.sources import ShadowRecord
 
 
 def _trajectory(tcp, grip):
@@ -46,3 +47,27 @@ def test_the_index_entry_carries_the_approach():
               "approach": {"closest": 0.2}, "chunks": [1, 2]}  # fmt: skip
     entry = summary(record)
     assert entry["approach"] == {"closest": 0.2} and "chunks" not in entry
+
+
+def _chunk(x: float, close_from: int | None) -> np.ndarray:
+    c = np.zeros((10, 8))
+    c[:, 4] = x  # base x of every entry
+    if close_from is not None:
+        c[close_from:, 3] = 1.0
+    return c
+
+
+def test_the_shadow_errors_compare_both_chunks_at_the_tcps_distance():
+    traj = {"t": [0.0, 1.0, 2.0], "tcp": [[0.5, 0, 1], [0.15, 0, 1], [0.02, 0, 1]]}
+    records = [ShadowRecord(0.0, _chunk(0.0, None), _chunk(0.1, None)),
+               ShadowRecord(2.0, _chunk(0.0, None), _chunk(0.0, 4))]  # fmt: skip
+    first, second = shadow_errors(records, traj, goal_tcp=[0, 0, 1])
+    assert first["dist"] == pytest.approx(0.5) and first["pos"] == pytest.approx(0.1)
+    assert first["grip"] == 1.0 and first["close"] is None and first["expert_close"] is None
+    assert second["dist"] == pytest.approx(0.02) and second["pos"] == 0.0
+    assert second["grip"] == pytest.approx(0.4) and second["expert_close"] == 4
+    bins = shadow_bins([first, second])
+    assert [b["n"] for b in bins] == [1, 0, 0, 0, 1] and bins[-1]["hi"] is None
+    assert bins[0]["expert_closes"] == 1 and bins[0]["both_close"] == 0
+    assert bins[-1]["pos_sum"] == pytest.approx(0.1)
+    assert sum(b["n"] for b in shadow_bins([])) == 0

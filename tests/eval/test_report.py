@@ -58,3 +58,29 @@ def test_the_report_has_the_approach_table_and_plot(entries, tmp_path):
     assert row.format(0, "22.0 at 3.00 | 22.0 | never | 0/? | 1.5") in text
     assert row.format(1, "3.0 at 3.00 | 3.0 | 4.00 (3.0) | 2/? | 1.5") in text
     assert (tmp_path / "approach.png").stat().st_size > 1000 and "![approach](approach.png)" in text
+
+
+def test_the_diagnostic_pools_the_bins_of_every_trial_of_a_method(entries, tmp_path):
+    from pipeline.eval import diagnostic
+    from pipeline.eval.local_skills import shadow_bins
+
+    def errs(*rows):  # (dist, pos, grip, expert closes, policy closes)
+        return [{"dist": d, "pos": p, "joint": 0.1, "grip": g,
+                 "expert_close": 3 if ec else None, "close": 5 if pc else None}
+                for d, p, g, ec, pc in rows]  # fmt: skip
+
+    shadowed = [{**entries[0], "shadow": shadow_bins(errs((0.3, 0.02, 1.0, 0, 0)))},
+                {**entries[1], "shadow": shadow_bins(errs((0.03, 0.10, 0.5, 1, 0),
+                                                          (0.04, 0.06, 0.7, 1, 1)))},
+                {**entries[3], "shadow": shadow_bins(errs((0.5, 0.2, 1.0, 0, 0)))}]  # fmt: skip
+    pooled = diagnostic.pool(shadowed, "mpar")
+    assert [b["n"] for b in pooled] == [2, 0, 0, 1, 0]
+    assert pooled[0]["pos_sum"] == pytest.approx(0.16) and pooled[0]["both_close"] == 1
+    text = "\n".join(diagnostic.markdown(shadowed, METHODS))
+    assert "| MPAR | 0-5 cm | 2 | 8.0 | 0.100 | 0.60 | 1/2 |" in text
+    assert "| MPAR | 20-40 cm | 1 | 2.0 | 0.100 | 1.00 | - |" in text
+    assert "| Nominal-time | 40+ cm | 1 | 20.0 |" in text
+    assert diagnostic.plot(shadowed, METHODS, tmp_path).stat().st_size > 1000
+    (tmp_path / "none").mkdir()
+    empty = diagnostic.plot(entries, METHODS, tmp_path / "none")  # no trial has a diagnostic
+    assert empty.stat().st_size > 1000  # "no data" on the figure, not empty axes

@@ -9,7 +9,15 @@ from pipeline import constants as C
 from pipeline.data.encoding import encode_chunk64
 from pipeline.planning.wholebody import plan_skill
 from pipeline.robot.state import WholeBodyState, rot_to_quat, rot_z
-from pipeline.runtime.sources import ChunkRequest, OracleNoise, OracleSource, inpaint, world_targets
+from pipeline.runtime.sources import (
+    ChunkReply,
+    ChunkRequest,
+    OracleNoise,
+    OracleSource,
+    ShadowedSource,
+    inpaint,
+    world_targets,
+)
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.tasks.goals import interaction_goal
 
@@ -75,3 +83,26 @@ def test_rtc_inpainting_freezes_the_prefix_and_ramps_after(plan):
     anchor = np.concatenate([state.pos, [state.yaw]])
     a = encode_chunk64(prefix, anchor, state.theta)
     np.testing.assert_allclose(inpaint(a * 0, a, 10, 0), a)
+
+
+def test_a_shadowed_source_answers_with_its_source_and_records_the_experts_chunk(plan):
+    class Fixed:  # a "policy" that always asks for the same chunk
+        def __init__(self, chunk):
+            self.chunk, self.requests = chunk, []
+
+        def infer(self, request):
+            self.requests.append(request)
+            return ChunkReply(self.chunk, 0.01)
+
+    fixed = OracleSource(plan).infer(ChunkRequest(0.0, _state_at(plan, 0.0))).chunk
+    policy = Fixed(fixed)
+    src = ShadowedSource(policy, OracleSource(plan))
+    state = _state_at(plan, 2.0)
+    prefix = world_targets(fixed)
+    reply = src.infer(ChunkRequest(2.0, state, "grasp", prefix=prefix, prefix_len=3))
+    assert reply.chunk is fixed and policy.requests[0].prefix_len == 3  # untouched
+    [rec] = src.records
+    assert rec.t_obs == 2.0 and np.array_equal(rec.chunk, world_targets(fixed))
+    # the expert answered the same state without the prefix: the plan 2 s on
+    alone = OracleSource(plan).infer(ChunkRequest(2.0, state)).chunk
+    np.testing.assert_array_equal(rec.expert, world_targets(alone))

@@ -28,6 +28,8 @@ def test_every_paired_trial_ran_and_none_crashed(smoke_run):
         assert record["success"] == t["success"] and record["trajectory"]["pos"]
         assert len(record["trajectory"]["tcp"]) == len(record["trajectory"]["grip"])
         assert t["approach"] == record["approach"] and 0 <= t["approach"]["closest"] < 5
+        # the policy's every chunk was shadowed by the expert's from the same state
+        assert sum(b["n"] for b in t["shadow"]) == record["metrics"]["chunks"]
     missions = [t for t in index if t["key"].startswith("missions/")]
     assert [(t["mission"], t["variant"]) for t in missions] == [("water_plant", "full")]
     for t in missions:
@@ -57,6 +59,8 @@ def test_metrics_and_report(smoke_run):
     assert (report / "mission_water_plant.png").stat().st_size > 1000
     assert (report / "success.png").stat().st_size > 1000
     assert "Closest approach of the TCP" in text and (report / "approach.png").is_file()
+    assert "Closed-loop diagnostic" in text and "| base error [cm] |" in text
+    assert (report / "diagnostic.png").stat().st_size > 1000
 
 
 def test_the_stage_is_a_child_run_with_the_report(smoke_run):
