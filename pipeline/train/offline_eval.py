@@ -22,10 +22,14 @@ the chunk entries that are not padding:
   closes or releases between two kept entries), ``grip_event_recall`` (share of those whose
   prediction has the same event within one entry of it), ``grip_event_k_err`` (mean entry
   offset of the nearest predicted event of that kind, where there is one) and
-  ``grip_event_false`` (share of the windows without an expert event whose prediction has one).
+  ``grip_event_false`` (share of the windows without an expert event whose prediction has one);
+* near the interaction (the windows whose expert chunk has a gripper event), the errors with
+  each camera blanked (:func:`occlusion`): ``near_*``, ``blank_base_*``, ``blank_wrist_*``.
 """
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -33,7 +37,7 @@ import torch
 from pipeline import constants as C
 from pipeline.data.encoding import decode_chunk, wrap_angle
 from pipeline.policy.processor import ChunkProcessor
-from pipeline.train.data import TrainData
+from pipeline.train.data import FEATURES_KEY, IMAGE_KEYS, TrainData, feature_hook
 from pipeline.train.loop import prepare_batch
 
 
@@ -172,4 +176,75 @@ def offline_eval(
     )
     out = chunk_errors(pred, expert, pad)
     out["episodes"] = [int(e) for e in episodes]
+    near = rows[_event_windows(expert, pad)]
+    if near.size:
+        out.update(occlusion(policy, processor, data, near, batch_size=batch_size, seed=seed,
+                             num_steps=num_steps))  # fmt: skip
+    return out
+
+
+def _event_windows(expert: np.ndarray, pad: np.ndarray) -> np.ndarray:
+    """Indices of the windows whose expert chunk closes or releases the gripper."""
+    keep = ~np.asarray(pad, dtype=bool)
+    closed = expert[..., 3] > C.GRIPPER_CLOSE_THRESHOLD
+    change = (closed[:, 1:] != closed[:, :-1]) & keep[:, 1:] & keep[:, :-1]
+    return np.flatnonzero(change.any(axis=1))
+
+
+class _Blanked:
+    """A frame cache whose camera ``camera`` (0 base, 1 wrist) shows a black frame.
+
+    Images are zeroed; frozen features are recomputed by the policy's hook from the
+    blanked images when the cache holds them, or else (a feature store) that camera's
+    features are replaced by the black frame's (``blank``: the hook's (1, 2, ...) output
+    on two black frames, for features laid out per camera as the compact policy's are).
+    """
+
+    def __init__(self, cache, camera: int, hook, blank) -> None:
+        self.cache, self.camera, self.hook, self.blank = cache, camera, hook, blank
+
+    def batch(self, rows) -> dict:
+        out = self.cache.batch(rows)
+        if FEATURES_KEY not in out:
+            key = IMAGE_KEYS[self.camera]
+            out[key] = torch.zeros_like(out[key])
+            return out
+        if self.cache.images:
+            idx = torch.as_tensor(np.asarray(rows, dtype=np.int64))
+            imgs = [self.cache.images[k].index_select(0, idx).float() / 255.0 for k in IMAGE_KEYS]
+            imgs[self.camera] = torch.zeros_like(imgs[self.camera])
+            out[FEATURES_KEY] = self.hook(*imgs).detach().float().cpu()
+        elif self.blank is not None:
+            out[FEATURES_KEY] = out[FEATURES_KEY].clone()
+            out[FEATURES_KEY][:, self.camera] = self.blank[0, self.camera]
+        else:
+            raise ValueError("cannot blank one camera in features not laid out per camera")
+        return out
+
+
+def occlusion(policy, processor, data: TrainData, rows, **kwargs) -> dict:
+    """Near the interaction, which camera the policy relies on: errors with one blanked.
+
+    Over ``rows`` (the held-out windows whose expert chunk has a gripper event, where the
+    grasp or release is decided), the chunk errors as they are (``near_*``) and with the
+    base or the wrist camera showing a black frame (``blank_base_*``, ``blank_wrist_*``):
+    the base-position error, the joint error and the gripper-event recall.
+    """
+    hook, blank = feature_hook(policy), None
+    if hook is not None:
+        h, w = data.cache.image_size
+        black = torch.zeros(1, 3, h, w, device=_policy_device(policy))
+        with torch.no_grad():
+            feats = hook(black, black).detach().float().cpu()
+        blank = feats if feats.ndim >= 2 and feats.shape[1] == 2 else None
+    keys = ("pos_l2_m", "joint_err_rad", "grip_event_recall")
+    out = {}
+    views = (("near", data.cache), ("blank_base", _Blanked(data.cache, 0, hook, blank)),
+             ("blank_wrist", _Blanked(data.cache, 1, hook, blank)))  # fmt: skip
+    with torch.no_grad():
+        for name, cache in views:
+            view = SimpleNamespace(cache=cache)
+            errs = chunk_errors(*predict_world(policy, processor, view, rows, **kwargs))
+            out.update({f"{name}_{k}": errs[k] for k in keys})
+    out["near_windows"] = len(rows)
     return out

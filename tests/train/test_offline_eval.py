@@ -120,3 +120,20 @@ def test_features_policies_and_the_no_held_out_case(train_data, processor):
             processor,
             TrainData(train_data.cache, train_data.split.__class__((0, 1, 2), ())),
         )
+
+
+def test_blanking_a_camera_near_the_interaction(train_data, processor):
+    table = processor.normalize_chunk(train_data.cache.arrays[C.TARGET_CHUNK])
+    oracle = offline_eval(OraclePolicy(table), processor, train_data)  # blind: nothing changes
+    if not oracle.get("near_windows"):
+        pytest.skip("no held-out window with a gripper event in the test dataset")
+    for name in ("near", "blank_base", "blank_wrist"):
+        assert oracle[f"{name}_pos_l2_m"] < 1e-5
+    torch.manual_seed(0)
+    seeing = offline_eval(ToyPolicy(), processor, train_data, seed=3)
+    assert seeing["near_windows"] == oracle["near_windows"]
+    assert seeing["blank_base_pos_l2_m"] != seeing["near_pos_l2_m"]  # it looks at the images
+    torch.manual_seed(0)
+    frozen = offline_eval(ToyFeaturePolicy(), processor, train_data, seed=3)
+    assert frozen["blank_wrist_pos_l2_m"] != frozen["near_pos_l2_m"]  # recomputed features
+    train_data.cache.features = None
