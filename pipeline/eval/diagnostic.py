@@ -15,6 +15,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import numpy as np
+
 from pipeline.eval.tables import NAMES
 
 _SUMS = ("n", "pos_sum", "joint_sum", "grip_sum", "expert_closes", "both_close")
@@ -97,3 +99,29 @@ def plot(entries: Sequence[Mapping], methods: Sequence[str], out: Path) -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def realization_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> list[str]:
+    """Wall-clock realization time per arriving chunk, pooled per method (issue: p95 20 ms).
+
+    The first chunk of an episode is counted apart: it takes over from the hover, and
+    any one-off cost of an episode (kernels, caches) lands on it.
+    """
+    lines = ["Realization time per arriving chunk (wall clock, one core per trial): pooled "
+             "over the trials of each method, the first chunk of each episode apart.", "",
+             "| Method | chunks | P50 [ms] | P95 [ms] | max [ms] | first chunk P50 [ms] "
+             "| first chunk max [ms] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for m in methods:
+        times = [e["realize_ms"] for e in entries if e["method"] == m and e.get("realize_ms")]
+        rest = np.array([t for ts in times for t in ts[1:]], dtype=float)
+        first = np.array([ts[0] for ts in times], dtype=float)
+        if not first.size:
+            continue
+        if rest.size:
+            body = f"{rest.size} | {np.percentile(rest, 50):.1f} | {np.percentile(rest, 95):.1f} "
+            body += f"| {rest.max():.1f}"
+        else:
+            body = "0 | - | - | -"
+        lines.append(f"| {NAMES.get(m, m)} | {body} | {np.median(first):.1f} | "
+                     f"{first.max():.1f} |")  # fmt: skip
+    return lines

@@ -160,6 +160,7 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
                   approach=approach(interaction_goal(layout).tcp_pos, out.trajectory,
                                     out.chunks))  # fmt: skip
     record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}
+    record["realize_ms"] = [round(float(c.realize_ms), 3) for c in out.chunks]
     write_json(folder / TRIAL_FILE, record)
     return summary(record)
 
@@ -167,7 +168,7 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
 def summary(record: Mapping) -> dict:
     """The index entry of a trial (no per-chunk records)."""
     keys = ("task", "seed", "condition", "method", "success", "reason", "failure", "collision",
-            "approach", "shadow")  # fmt: skip
+            "approach", "shadow", "realize_ms")  # fmt: skip
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
 
 

@@ -237,5 +237,7 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
         lines += ["", *approach_markdown(entries, methods)]
     if shadowed:
         lines += ["", *diagnostic.markdown(entries, methods)]
+    if any(e.get("realize_ms") for e in entries):
+        lines += ["", *diagnostic.realization_markdown(entries, methods)]
     lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), "", *extra]
     return write_text(out / "report.md", "\n".join(lines))

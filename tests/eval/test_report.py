@@ -84,3 +84,14 @@ def test_the_diagnostic_pools_the_bins_of_every_trial_of_a_method(entries, tmp_p
     (tmp_path / "none").mkdir()
     empty = diagnostic.plot(entries, METHODS, tmp_path / "none")  # no trial has a diagnostic
     assert empty.stat().st_size > 1000  # "no data" on the figure, not empty axes
+
+
+def test_realization_times_are_pooled_with_each_episodes_first_chunk_apart(entries):
+    from pipeline.eval import diagnostic
+
+    timed = [{**entries[1], "realize_ms": [300.0, 10.0, 30.0]},
+             {**entries[2], "realize_ms": [250.0, 20.0]},
+             {**entries[3], "realize_ms": [5.0]}]  # fmt: skip
+    text = "\n".join(diagnostic.realization_markdown(timed, METHODS))
+    assert "| MPAR | 3 | 20.0 | 29.0 | 30.0 | 275.0 | 300.0 |" in text
+    assert "| Nominal-time | 0 | - | - | - | 5.0 | 5.0 |" in text

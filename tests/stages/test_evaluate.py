@@ -61,6 +61,7 @@ def test_metrics_and_report(smoke_run):
     assert "Closest approach of the TCP" in text and (report / "approach.png").is_file()
     assert "Closed-loop diagnostic" in text and "| base error [cm] |" in text
     assert (report / "diagnostic.png").stat().st_size > 1000
+    assert "Realization time per arriving chunk" in text
 
 
 def test_the_stage_is_a_child_run_with_the_report(smoke_run):
