@@ -28,8 +28,9 @@ def test_every_paired_trial_ran_and_none_crashed(smoke_run):
         assert record["success"] == t["success"] and record["trajectory"]["pos"]
         assert len(record["trajectory"]["tcp"]) == len(record["trajectory"]["grip"])
         assert t["approach"] == record["approach"] and 0 <= t["approach"]["closest"] < 5
-        # the policy's every chunk was shadowed by the expert's from the same state
-        assert sum(b["n"] for b in t["shadow"]) == record["metrics"]["chunks"]
+        # every observation the policy answered was answered by the expert too (the last
+        # chunks may still have been in flight when the episode ended)
+        assert sum(b["n"] for b in t["shadow"]) >= record["metrics"]["chunks"]
     missions = [t for t in index if t["key"].startswith("missions/")]
     assert [(t["mission"], t["variant"]) for t in missions] == [("water_plant", "full")]
     for t in missions:
