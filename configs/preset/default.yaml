@@ -1,7 +1,7 @@
 # @package _global_
 defaults:
   - override /policy: compact
-# The README's main job (`make repro`) on one 2-core CPU machine, about 100 minutes cold.
+# The README's main job (`make repro`) on one 2-core CPU machine, about an hour cold.
 preset: default
 scene:  # 140 expert episodes per skill, 840 in all: about the paper's 39,200 windows
   n_per_skill: 140
@@ -12,7 +12,7 @@ policy:  # CPU-sized recipe (configs/policy/compact.yaml keeps the paper's rank-
   lora_rank_language: 0  # MiniLM frozen, its features cached: an update is ~7x cheaper
   velocity_dropout: 1.0  # the policy never sees v^B (no "keep moving" shortcut)
   vision_grid: 4  # the whole 4 x 4 map at 128 px (16 tokens per camera): where the object is
-train:  # the compact policy from its pretrained backbones, ~30 min on 2 cores
+train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores (features cached)
   steps: 16000
   batch_size: 16
   lr_peak: 1.0e-3
