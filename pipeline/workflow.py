@@ -7,7 +7,8 @@
 
 ``stage_main`` reads the configuration (``params.yaml``, as DVC runs it, or a
 Hydra composition when overrides are given), opens the stage's MLflow child
-run, calls the body, adds the wall time, writes ``metrics/<stage>.json``
+run, calls the body, adds the wall time and the peak memory of the stage's
+process tree (``peak_memory_mb``, :mod:`pipeline.memwatch`), writes ``metrics/<stage>.json``
 atomically and logs the metrics and the metrics file.
 """
 
@@ -22,6 +23,7 @@ from pathlib import Path
 from pipeline import tracking
 from pipeline.atomic import write_json
 from pipeline.config import PARAMS_FILE, Config, load_config, load_params
+from pipeline.memwatch import PeakMemory
 
 
 def stage_config(argv: Sequence[str] | None, prog: str = "stage") -> Config:
@@ -55,8 +57,11 @@ def stage_main(
     cfg = stage_config(argv, prog=f"python -m stages.{stage}")
     with tracking.stage_run(stage, cfg, params) as run:
         t0 = time.perf_counter()
-        metrics = dict(body(cfg, run))
+        with PeakMemory() as memory:
+            metrics = dict(body(cfg, run))
         metrics["seconds"] = round(time.perf_counter() - t0, 3)
+        if memory.peak_mb is not None:  # the stage's process tree, sampled each second
+            metrics["peak_memory_mb"] = memory.peak_mb
         path = write_json(cfg.paths.metrics_file(stage), metrics)
         run.log_metrics(metrics)
         run.log_artifact(path)

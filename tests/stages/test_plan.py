@@ -40,7 +40,9 @@ def test_every_scene_is_planned_and_kept_rollouts_are_recorded_from_t0(smoke_run
     metrics = json.loads((smoke_run.root / "metrics" / "plan.json").read_text())
     assert metrics["n_attempted"] == len(C.SKILLS) and metrics["n_kept"] == len(kept)
     assert metrics["yield"] == pytest.approx(len(kept) / len(C.SKILLS), abs=1e-4)
+    assert 50 < metrics["peak_memory_mb"] < 20_000  # the stage and its planning workers
     run = runs_of(smoke_run.uri, smoke_run.run_key)["plan"]
+    assert run.data.metrics["peak_memory_mb"] == metrics["peak_memory_mb"]
     assert run.data.params["planner.record_every"] == "25"
     assert run.data.metrics["n_kept"] == float(len(kept))
 
