@@ -17,7 +17,7 @@ from tests.mlflow_query import runs_of
 SMOKE = load_config(["preset=smoke"])
 METRICS = {
     "n_files", "n_scene_graphs", "bytes", "tar_bytes", "verify_seconds", "policy_load_seconds",
-    "manifest_sha256", "seconds",
+    "manifest_sha256", "seconds", "peak_memory_mb",
 }  # fmt: skip
 
 
