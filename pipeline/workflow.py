@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from pipeline import tracking
 from pipeline.atomic import write_json
-from pipeline.config import PARAMS_FILE, Config, load_config, load_params
+from pipeline.config import PARAMS_FILE, Config, ConfigError, load_config, load_params
 from pipeline.memwatch import PeakMemory
 
 
@@ -54,7 +55,12 @@ def stage_main(
     """
     tracking.set_env_defaults()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    cfg = stage_config(argv, prog=f"python -m stages.{stage}")
+    prog = f"python -m stages.{stage}"
+    try:
+        cfg = stage_config(argv, prog=prog)
+    except (ConfigError, FileNotFoundError) as exc:  # one line, as pipeline.config prints
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
     with tracking.stage_run(stage, cfg, params) as run:
         t0 = time.perf_counter()
         with PeakMemory() as memory:

@@ -197,6 +197,12 @@ def test_the_cli_writes_and_checks_a_params_file(tmp_path, capsys):
     path = tmp_path / "p.yaml"
     assert config_cli(["--write-params", "--params", str(path), "preset=smoke"]) == 0
     assert load_params(path).preset == "smoke"
-    assert config_cli(["--check", "--params", str(path)]) == 1  # differs from the default
+    assert config_cli(["--check", "--params", str(path)]) == 0  # against the smoke it records
+    assert "is up to date" in capsys.readouterr().out
+    path.write_text(path.read_text().replace("n_per_skill: 1", "n_per_skill: 3"))
+    assert config_cli(["--check", "--params", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "stale against the smoke preset" in out and "--write-params preset=smoke" in out
+    assert config_cli(["--check", "--params", str(path), "preset=default"]) == 1  # explicit
     assert config_cli(["--show", "preset=smok"]) == 2
     assert "did you mean 'smoke'" in capsys.readouterr().err

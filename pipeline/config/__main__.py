@@ -2,6 +2,7 @@
 
 python -m pipeline.config --write-params              # params.yaml from the default preset
 python -m pipeline.config --check                     # exit 1 if params.yaml is stale
+                                                      # (against the preset it records)
 python -m pipeline.config --show preset=smoke         # print a composition
 python -m pipeline.config --write-params --params /tmp/p.yaml preset=smoke
 """
@@ -11,6 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+import yaml
 
 from pipeline.atomic import write_text
 from pipeline.config.compose import PARAMS_FILE, params_text
@@ -26,8 +29,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", type=Path, default=Path(PARAMS_FILE))
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. preset=smoke")
     args = parser.parse_args(argv)
+    overrides = list(args.overrides)
+    preset = None
+    if args.check and not any(o.startswith("preset=") for o in overrides):
+        preset = recorded_preset(args.params)  # check a smoke file against smoke
+        overrides = [f"preset={preset}", *overrides] if preset else overrides
     try:
-        text = params_text(args.overrides)
+        text = params_text(overrides)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -39,10 +47,22 @@ def main(argv: list[str] | None = None) -> int:
     else:
         current = args.params.read_text(encoding="utf-8") if args.params.is_file() else ""
         if current != text:
-            print(f"{args.params} is stale: run `python -m pipeline.config --write-params`")
+            against = f" against the {preset} preset" if preset else ""
+            again = " ".join(["python -m pipeline.config --write-params", *overrides])
+            print(f"{args.params} is stale{against}: run `{again}`")
             return 1
         print(f"{args.params} is up to date")
     return 0
+
+
+def recorded_preset(path: Path) -> str | None:
+    """The ``preset`` a params file records (None: no file, not YAML, or no preset)."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError):
+        return None
+    preset = data.get("preset") if isinstance(data, dict) else None
+    return preset if isinstance(preset, str) else None
 
 
 if __name__ == "__main__":
