@@ -107,7 +107,8 @@ stages:
       - pipeline/constants.py
       - pipeline/data
       - pipeline/policy
-      - pipeline/train
+      - pipeline/train/data.py
+      - pipeline/train/features.py
       - data/dataset
     params:
       - dataset.repo_id

@@ -41,6 +41,7 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
+from pipeline.train.features import check_fingerprint, open_store
 
 FEATURES_KEY = "features.vision"
 IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
@@ -183,8 +184,6 @@ class FrameCache:
                 )
             return False
         if self.store is not None:
-            from pipeline.train.features import check_fingerprint
-
             check_fingerprint(self.store, policy)
             self.features = self.store
             return True
@@ -291,8 +290,7 @@ class TrainData:
         features.  Otherwise (no store, or one that says the policy is not frozen) every
         frame is decoded into memory once.
         """
-        from pipeline.data.lerobot_export import load_dataset
-        from pipeline.train.features import open_store
+        from pipeline.data.lerobot_export import load_dataset  # lerobot: heavy, on use
 
         ds = load_dataset(root, repo_id)
         store = open_store(features, root) if features is not None else None

@@ -188,8 +188,8 @@ def build_feature_store(
     Written into a temporary sibling and renamed into place, so ``out`` is always
     either the previous store or the whole new one.
     """
-    from pipeline.data.lerobot_export import load_dataset
-    from pipeline.train.data import dataset_columns, episode_frames, feature_hook
+    from pipeline.data.lerobot_export import load_dataset  # lerobot: heavy, on use
+    from pipeline.train.data import dataset_columns, episode_frames, feature_hook  # imports us
 
     t0 = time.perf_counter()
     out = Path(out)
