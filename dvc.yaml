@@ -1,4 +1,5 @@
-# The pipeline DAG: scenes -> plan -> render -> export -> features -> train -> bundle -> evaluate.
+# The pipeline DAG: scenes -> plan -> render -> export -> features -> train -> aggregate ->
+# bundle -> evaluate.
 # Stages arrive with their issues.  Each stage is `stages/<name>.py`; its deps are that
 # file plus the library code it uses (the stage's CODE) and its inputs; its params are
 # the leaf keys of params.yaml it reads (the stage's PARAMS); every path here is the
@@ -114,6 +115,7 @@ stages:
       - dataset.repo_id
       - policy.name
       - policy.vision_grid
+      - policy.vision_layer
     outs:
       - data/features
       - metrics/features.json:
@@ -142,6 +144,7 @@ stages:
       - policy.gradient_checkpointing
       - policy.velocity_dropout
       - policy.vision_grid
+      - policy.vision_layer
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -203,10 +206,11 @@ stages:
       - pipeline/sim/replay.py
       - pipeline/data
     params:
-      - whole_task.families
-      - whole_task.seeds_per_family
-      - whole_task.seed_base
-      - whole_task.repo_id
+      - render.preset
+      - render.width
+      - render.height
+      - dataset.fps
+      - dataset.vcodec
       - runtime.realization
       - runtime.chunk_len
       - runtime.chunk_dt
@@ -244,11 +248,10 @@ stages:
       - runtime.oracle.noise_pos
       - runtime.oracle.noise_yaw
       - runtime.oracle.noise_joint
-      - render.preset
-      - render.width
-      - render.height
-      - dataset.fps
-      - dataset.vcodec
+      - whole_task.families
+      - whole_task.seeds_per_family
+      - whole_task.seed_base
+      - whole_task.repo_id
     outs:
       - data/whole_task:
           persist: true
@@ -276,6 +279,7 @@ stages:
       - policy.gradient_checkpointing
       - policy.velocity_dropout
       - policy.vision_grid
+      - policy.vision_layer
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -295,6 +299,109 @@ stages:
       - models/whole_task_policy
       - metrics/whole_task_train.json:
           cache: false
+  aggregate:
+    cmd: python -m stages.aggregate
+    deps:
+      - stages/aggregate.py
+      - pipeline/constants.py
+      - pipeline/mj.py
+      - pipeline/aggregate
+      - pipeline/runtime
+      - pipeline/sim
+      - pipeline/planning
+      - pipeline/tasks
+      - pipeline/scene
+      - pipeline/robot
+      - pipeline/policy
+      - pipeline/data
+      - pipeline/train
+      - models/policy/final
+      - data/dataset
+      - data/features
+    params:
+      - task.skills
+      - render.preset
+      - render.width
+      - render.height
+      - dataset.repo_id
+      - dataset.vcodec
+      - policy.name
+      - policy.lora_rank_language
+      - policy.lora_rank_action_expert
+      - policy.flow_steps
+      - policy.d_model
+      - policy.expert_layers
+      - policy.expert_heads
+      - policy.pretrained
+      - policy.dtype
+      - policy.gradient_checkpointing
+      - policy.velocity_dropout
+      - policy.vision_grid
+      - policy.vision_layer
+      - train.steps
+      - train.batch_size
+      - train.lr_peak
+      - train.lr_final
+      - train.warmup_steps
+      - train.weight_decay
+      - train.grad_clip_norm
+      - train.final_step
+      - train.holdout_every
+      - train.mixed_precision
+      - train.log_every
+      - train.ckpt_every
+      - train.device
+      - train.seed
+      - aggregate.rounds
+      - aggregate.episodes_per_skill
+      - aggregate.seed_base
+      - aggregate.conditions
+      - aggregate.method
+      - aggregate.timeout
+      - aggregate.replan_check_every
+      - runtime.realization
+      - runtime.chunk_len
+      - runtime.chunk_dt
+      - runtime.t_target
+      - runtime.t_lead
+      - runtime.rtc_exec_horizon
+      - runtime.obs_period
+      - runtime.projection.back
+      - runtime.projection.ahead
+      - runtime.projection.min_improvement
+      - runtime.projection.max_disagreement
+      - runtime.bridge.durations
+      - runtime.bridge.rates
+      - runtime.bridge.min_suffix
+      - runtime.realize.intervals
+      - runtime.realize.max_iter
+      - runtime.realize.cross_track
+      - runtime.realize.along_track
+      - runtime.limits.v_max
+      - runtime.limits.a_max
+      - runtime.limits.tilt_max
+      - runtime.limits.body_rate_max
+      - runtime.limits.yaw_rate_max
+      - runtime.limits.joint_rate_fraction
+      - runtime.limits.opt_tighten
+      - runtime.limits.clearance
+      - runtime.limits.whole_body
+      - runtime.limits.whole_body_check
+      - runtime.latency.native
+      - runtime.latency.native_median
+      - runtime.latency.native_log_sd
+      - runtime.latency.native_min
+      - runtime.latency.hold
+      - runtime.latency.hold_window
+      - runtime.oracle.noise_pos
+      - runtime.oracle.noise_yaw
+      - runtime.oracle.noise_joint
+    outs:
+      - data/aggregate:
+          persist: true
+      - models/deployed_policy
+      - metrics/aggregate.json:
+          cache: false
   bundle:
     cmd: python -m stages.bundle
     deps:
@@ -308,8 +415,8 @@ stages:
       - pipeline/runtime/bundle.py
       - pipeline/runtime/bundle_manifest.py
       - pipeline/runtime/bundle_tar.py
-      - models/policy/final
-      - data/dataset/meta/stats.json
+      - models/deployed_policy/final
+      - models/deployed_policy/stats.json
       - data/missions
     params:
       - robot.name
@@ -375,6 +482,7 @@ stages:
       - models/bundle
       - data/missions
       - models/whole_task_policy/final
+      - data/aggregate/rounds.json
     params:
       - eval.trials_per_cell
       - eval.conditions
@@ -406,6 +514,7 @@ metrics:
   - metrics/export.json
   - metrics/features.json
   - metrics/train.json
+  - metrics/aggregate.json
   - metrics/missions.json
   - metrics/whole_task.json
   - metrics/whole_task_train.json

@@ -46,6 +46,7 @@ policy:
   gradient_checkpointing: false
   velocity_dropout: 1.0
   vision_grid: 4
+  vision_layer: head
 train:
   steps: 16000
   batch_size: 16
@@ -61,6 +62,18 @@ train:
   ckpt_every: null
   device: cpu
   seed: 0
+aggregate:
+  rounds: 1
+  episodes_per_skill: 40
+  seed_base: 20000
+  conditions:
+  - C0
+  - C1
+  - C2
+  - C3
+  method: mpar
+  timeout: 20.0
+  replan_check_every: 4
 runtime:
   realization: mpar
   chunk_len: 10
@@ -191,6 +204,8 @@ paths:
   dataset: data/dataset
   features: data/features
   policy: models/policy
+  aggregate: data/aggregate
+  deployed_policy: models/deployed_policy
   bundle: models/bundle
   missions: data/missions
   whole_task: data/whole_task

@@ -12,6 +12,7 @@ defaults:
   - dataset: lerobot
   - policy: pi05
   - train: lora
+  - aggregate: dagger
   - runtime: mpar
   - mission: cross_site
   - whole_task: complete_missions
@@ -29,6 +30,8 @@ paths:
   dataset: data/dataset  # the LeRobot v3.0 dataset (stage export)
   features: data/features  # the dataset's frozen vision features, one row per frame (stage features)
   policy: models/policy  # checkpoints, the fixed final one, loss curve (stage train)
+  aggregate: data/aggregate  # per round: rollouts, dataset, feature store, policy (stage aggregate)
+  deployed_policy: models/deployed_policy  # the last round's policy and stats (stage aggregate)
   bundle: models/bundle  # the deployable runtime bundle, and models/bundle.tar (stage bundle)
   missions: data/missions  # cross-site mission scenes (USD) and their scene graphs (stage missions)
   whole_task: data/whole_task  # complete-mission demonstrations: rollouts/, frames/, dataset/ (stage whole_task)

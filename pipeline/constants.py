@@ -19,6 +19,7 @@ ACTION = "action"  # per frame: the world-frame target at t + CHUNK_DT (WORLD_AC
 TARGET_CHUNK = "target.action_chunk"  # (CHUNK_LEN, ACTION_DIM) the paper's a_{t,0..9}, trained form
 TARGET_CHUNK_PAD = "target.action_chunk_is_pad"  # (CHUNK_LEN,) bool, True = held final state
 ANCHOR_POSE = "anchor.base_pose"  # (4,) measured [x, y, z, psi] at t: the chunk's one anchor
+SOURCE = "source"  # (1,) int64 per frame of an aggregated dataset: 0 expert, r aggregation round r
 ROBOT_TYPE = "uam_quadrotor_3dof_arm"  # LeRobot's robot_type of the datasets written here
 
 # --- 8-D proprioception z_t (paper, section IV) -----------------------------

@@ -166,6 +166,37 @@ def run_shards(
     return ShardRun([markers[j.key] for j in jobs], len(built), len(cached), len(removed))
 
 
+def collect_shards(jobs: Sequence[ShardJob], root: Path, executor, crashed, *, desc: str,
+                   key: str, index_file: str = "index.json"):  # fmt: skip
+    """Run (or reuse) every job's shard; a crashed or timed-out one becomes the entry
+    ``crashed(job, reason)``, never dropped.  The index goes to ``<root>/<index_file>``
+    under ``key``.  Returns (index entries in job order, built, cached); built and cached
+    are None when some job failed.
+    """
+    from pipeline.executor import TaskFailures
+
+    failures: dict[str, str] = {}
+    try:
+        run = run_shards(jobs, root, executor, desc, [index_file])
+        markers, built, cached = run.markers, run.built, run.cached
+    except TaskFailures as exc:
+        failures = {f.id: (f.error or "failed").splitlines()[0] for f in exc.failures}
+        markers, built, cached = None, None, None
+    index = []
+    for k, job in enumerate(jobs):
+        if markers is not None:
+            entry = dict(markers[k]["result"])
+        elif job.key in failures:
+            entry = crashed(job, failures[job.key])
+        else:
+            marker = read_marker(Path(root) / job.key)
+            ok = marker is not None and marker.get("hash") == job.hash
+            entry = dict(marker["result"]) if ok else crashed(job, "no finished shard")
+        index.append({"key": job.key, **entry})
+    write_json(Path(root) / index_file, {key: index})
+    return index, built, cached
+
+
 def read_index(root: Path, field: str, stage: str, name: str = "index.json") -> list[dict]:
     """``<root>/index.json[field]`` of a stage, with a clear error when ``stage`` has not run."""
     path = Path(root) / name

@@ -1,7 +1,8 @@
 """DVC stage ``bundle``: the deployable runtime bundle of the trained policy.
 
-Reads ``<paths.policy>/final/`` (the checkpoint the train stage keeps), the
-dataset's ``meta/stats.json`` and the mission scenes' Scene Graphs
+Reads ``<paths.deployed_policy>/final/`` (the checkpoint the aggregate stage deploys:
+the last aggregation round's, or the train stage's with no round), its dataset's
+``stats.json`` and the mission scenes' Scene Graphs
 (``<paths.missions>/index.json`` names them; the bundle carries them under
 ``scene_graphs/``); writes ``<paths.bundle>/`` (policy + processor,
 stats, the UAM's MJCF and parameters, the ``runtime`` group as JSON, a manifest
@@ -22,11 +23,10 @@ import time
 from pathlib import Path
 
 from pipeline.config import config_hash, to_dict
-from pipeline.data.stats import STATS_PATH
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.bundle import build_bundle, indexed_scene_graphs, load_bundle, write_tar
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
-from pipeline.train.stage import FINAL_DIR
+from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 from pipeline.workflow import stage_main
 
 STAGE = "bundle"
@@ -47,8 +47,8 @@ ROBOTS = {"uam": DEFAULT_PARAMS}  # robot.name -> its parameters
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [f"{cfg.paths.policy}/{FINAL_DIR}", f"{cfg.paths.dataset}/{STATS_PATH.as_posix()}",
-            cfg.paths.missions]  # fmt: skip
+    deployed = cfg.paths.deployed_policy  # the aggregate stage's: the last round's policy
+    return [f"{deployed}/{FINAL_DIR}", f"{deployed}/{DEPLOYED_STATS}", cfg.paths.missions]
 
 
 def outputs(cfg) -> list[str]:

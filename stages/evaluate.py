@@ -37,7 +37,8 @@ CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/scenegr
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.bundle, cfg.paths.missions, f"{cfg.paths.whole_task_policy}/{FINAL_DIR}"]
+    return [cfg.paths.bundle, cfg.paths.missions, f"{cfg.paths.whole_task_policy}/{FINAL_DIR}",
+            f"{cfg.paths.aggregate}/rounds.json"]  # fmt: skip
 
 
 def outputs(cfg) -> list[str]:
@@ -56,7 +57,8 @@ def run(cfg, tracker) -> dict:
         metrics, report = run_evaluation(cfg, Path(cfg.paths.evaluation),
                                          Path(cfg.paths.report), executor, bundle,
                                          Path(cfg.paths.missions),
-                                         Path(inputs(cfg)[2]))  # fmt: skip
+                                         Path(inputs(cfg)[2]),
+                                         Path(inputs(cfg)[3]))  # fmt: skip
     for path in sorted(report.parent.glob("*")):
         tracker.log_artifact(path, "report")
     return metrics

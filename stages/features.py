@@ -20,7 +20,12 @@ from pipeline.train.features import features_stage
 from pipeline.workflow import stage_main
 
 STAGE = "features"
-PARAMS = ("policy.name", "policy.vision_grid", "dataset.repo_id")  # what the features depend on
+PARAMS = (
+    "policy.name",
+    "policy.vision_grid",
+    "policy.vision_layer",
+    "dataset.repo_id",
+)  # what the features depend on
 # only the store and the decoder of pipeline/train: a change to the training loop or the
 # offline evaluation must not recompute the features (about 14 minutes on the default preset)
 CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train/data.py",

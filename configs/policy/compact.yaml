@@ -12,3 +12,4 @@ dtype: float32  # pi05 only
 gradient_checkpointing: false  # pi05 only
 velocity_dropout: 0.0  # share of training samples with v^B hidden (1.0: never seen)
 vision_grid: 2  # EfficientNet's last feature map average-pooled to 2 x 2 tokens per camera
+vision_layer: head  # the final 1280-channel map; mid: block 10's 112 channels at 1/16

@@ -12,3 +12,4 @@ dtype: bfloat16
 gradient_checkpointing: true
 velocity_dropout: 0.0  # compact only
 vision_grid: 2  # compact only
+vision_layer: head  # compact only

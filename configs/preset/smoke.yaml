@@ -32,3 +32,8 @@ eval:  # one short trial per method on one task, C2, with the (untrained) policy
     variants: [full]
     skill_timeout: 2.0
     baseline_timeout: 3.0
+aggregate:  # one round of one short rollout per skill, each checked against a replan
+  rounds: 1
+  episodes_per_skill: 1
+  timeout: 1.0
+  replan_check_every: 1

@@ -44,6 +44,8 @@ class PathsConfig:
     dataset: str
     features: str  # the dataset's frozen vision features (the features stage)
     policy: str
+    aggregate: str  # the aggregation rounds: rollouts, datasets, feature stores, policies
+    deployed_policy: str  # the policy the bundle ships: the last round's (stage aggregate)
     bundle: str  # the runtime bundle folder; its tar is ``<bundle>.tar``
     missions: str  # the missions stage's cross-site scenes and their scene graphs
     whole_task: str  # complete-mission demonstrations: rollouts, frames, dataset (baseline)
@@ -178,7 +180,8 @@ class PolicyConfig:
     dtype: Literal["float32", "bfloat16"]
     gradient_checkpointing: bool
     velocity_dropout: float  # compact: share of training samples with v^B hidden (1: always)
-    vision_grid: int  # compact: EfficientNet's last map pooled to grid x grid tokens per camera
+    vision_grid: int  # compact: EfficientNet's map pooled to grid x grid tokens per camera
+    vision_layer: Literal["head", "mid"]  # compact: the final map or block 10's (8 x 8 at 128 px)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.velocity_dropout <= 1.0:
@@ -472,6 +475,42 @@ class WholeTaskConfig:
 
 
 @dataclass(frozen=True)
+class AggregateConfig:
+    """Closed-loop data aggregation (DAgger-style; ``pipeline/aggregate``), ``rounds`` rounds.
+
+    Each round rolls the last policy out on ``episodes_per_skill`` fresh scenes of every
+    skill (seeds ``seed_base + (round - 1) * episodes_per_skill ..``, apart from the
+    evaluation's) through ``method`` under a condition drawn per rollout from
+    ``conditions``, for at most ``timeout`` simulated s; relabels every 0.25 s window
+    with the expert, appends the windows to the dataset and retrains the policy from
+    scratch with the ``train`` group.  ``replan_check_every``: every n-th rollout also
+    measures the relabel against a full replan (0: never).  0 rounds deploys the train
+    stage's policy.
+    """
+
+    rounds: int
+    episodes_per_skill: int
+    seed_base: int
+    conditions: tuple[str, ...]
+    method: Literal["rtc_direct", "nominal_time", "mpar"]
+    timeout: float
+    replan_check_every: int
+
+    def __post_init__(self) -> None:
+        _positive("aggregate", episodes_per_skill=self.episodes_per_skill, timeout=self.timeout)
+        _known("aggregate", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
+        if self.rounds < 0 or self.seed_base < 0 or self.replan_check_every < 0:
+            raise ConfigError("aggregate: rounds, seed_base and replan_check_every must be >= 0")
+        if not self.conditions:
+            raise ConfigError("aggregate: conditions must not be empty")
+
+    def seeds(self, round_index: int) -> range:
+        """The scene seeds of round ``round_index`` (1-based), the same for every skill."""
+        start = self.seed_base + (round_index - 1) * self.episodes_per_skill
+        return range(start, start + self.episodes_per_skill)
+
+
+@dataclass(frozen=True)
 class TrackingConfig:
     """MLflow: experiment name, sqlite database and artifact folder under the repository root."""
 
@@ -521,6 +560,7 @@ class Config:
     dataset: DatasetConfig
     policy: PolicyConfig
     train: TrainConfig
+    aggregate: AggregateConfig
     runtime: RuntimeConfig
     mission: MissionConfig
     whole_task: WholeTaskConfig

@@ -24,6 +24,8 @@ def training_seeds(cfg) -> dict[str, range]:
     for skill in cfg.task.skills:
         out[f"scene.seeds({skill})"] = _window(cfg.scene.seeds(skill)[0], cfg.scene.n_per_skill)
     out["whole_task"] = _window(cfg.whole_task.seed_base, C.MISSION_SEED_WINDOW)
+    agg = cfg.aggregate
+    out["aggregate"] = _window(agg.seed_base, agg.rounds * agg.episodes_per_skill)
     return out
 
 

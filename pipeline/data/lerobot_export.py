@@ -233,17 +233,20 @@ def _write_lerobot(shards, tmp: Path, *, repo_id, fps, vcodec, progress, streami
     try:
         with SuppressProgressBars():  # datasets' per-episode "Map" bars; ours counts windows
             for shard in shards:
-                _add_episode(ds, shard, bar)
+                add_episode(ds, shard, bar)
             ds.finalize()
     except BaseException:
-        _abandon(ds)
+        abandon(ds)
         raise
     finally:
         bar.close()
 
 
-def _add_episode(ds, shard: FramesShard, bar) -> None:
-    """One shard as one LeRobot episode: a frame per window, then ``save_episode``."""
+def add_episode(ds, shard: FramesShard, bar=None, extra: dict | None = None) -> None:
+    """One shard as one LeRobot episode: a frame per window, then ``save_episode``.
+
+    ``extra``: more features, the same value in every frame (the aggregation's source).
+    """
     w = shard.windows
     for i, (base, wrist) in enumerate(shard.iter_images()):
         ds.add_frame(
@@ -256,13 +259,15 @@ def _add_episode(ds, shard: FramesShard, bar) -> None:
                 C.TARGET_CHUNK_PAD: w.chunk_is_pad[i],
                 C.ANCHOR_POSE: w.base_pose[i],
                 "task": shard.instruction,
+                **(extra or {}),
             }
         )
-        bar.update(1)
+        if bar is not None:
+            bar.update(1)
     ds.save_episode()
 
 
-def _abandon(ds) -> None:
+def abandon(ds) -> None:
     """Stop a half-written dataset's encoders and writers, so nothing writes into it later."""
     with contextlib.suppress(Exception):
         ds.writer.cancel_pending_videos()

@@ -28,14 +28,16 @@ def _crashed_any(job, reason: str) -> dict:
 
 def run_evaluation(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path | None,
                    missions_root: Path | None,
-                   baseline_policy: Path | None = None) -> tuple[dict, Path]:  # fmt: skip
+                   baseline_policy: Path | None = None,
+                   aggregation: Path | None = None) -> tuple[dict, Path]:  # fmt: skip
     """Run (or reuse) every trial and write the report; returns (metrics, report path).
 
     ``bundle_dir``: the verified runtime bundle (its manifest hash keys the trials, its
     runtime parameters realize the chunks, its scene graphs guide the missions);
     ``missions_root``: the missions stage's scenes (None, or ``eval.missions.enabled``
     false: no mission trials); ``baseline_policy``: the monolithic whole-task policy's
-    checkpoint (with ``eval.missions.baseline``: Table I's first column on the same scenes).
+    checkpoint (with ``eval.missions.baseline``: Table I's first column on the same scenes);
+    ``aggregation``: the aggregate stage's ``rounds.json`` (the report's aggregation section).
     """
     from pipeline.eval.mission_report import mission_section
     from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
@@ -85,6 +87,10 @@ def run_evaluation(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path
                         "nav_collision"):  # fmt: skip
                 k, n = row[key]
                 metrics[f"mission_{key}_{v.strip('-')}"] = round(k / n, 4) if n else None
+    if aggregation is not None:
+        from pipeline.eval.aggregation_report import aggregation_section
+
+        extra = [*extra, *aggregation_section(aggregation, report_dir)]
     report = write_report(report_dir, local, t["success"], t["mech"], t["failures"],
                           t["collisions"], t["info"], extra)  # fmt: skip
     return metrics, report

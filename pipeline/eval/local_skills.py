@@ -22,7 +22,7 @@ import numpy as np
 
 from pipeline.atomic import write_json
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
-from pipeline.shards import ShardJob, code_fingerprint, read_marker, run_shards, shard_hash
+from pipeline.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
 
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
@@ -263,31 +263,9 @@ def shadow_bins(errors: Sequence[Mapping]) -> list[dict]:
 
 def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",
             crashed=None, key: str = "trials"):  # fmt: skip
-    """Run (or reuse) every trial; crashed or timed-out ones become failure entries
-    (``crashed(job, reason)``, default the local-skill entry); the index goes to
-    ``<root>/index.json`` under ``key``.  Returns (index entries in job order, built, cached).
-    """
-    crashed = crashed or _crashed
-    from pipeline.executor import TaskFailures
-
-    failures: dict[str, str] = {}
-    try:
-        run = run_shards(jobs, root, executor, desc, [INDEX_FILE])
-        markers, built, cached = run.markers, run.built, run.cached
-    except TaskFailures as exc:
-        failures = {f.id: (f.error or "failed").splitlines()[0] for f in exc.failures}
-        markers, built, cached = None, None, None
-    index = []
-    for k, job in enumerate(jobs):
-        if markers is not None:
-            entry = dict(markers[k]["result"])
-        elif job.key in failures:
-            entry = crashed(job, failures[job.key])
-        else:
-            entry = _read_finished(Path(root) / job.key, job, crashed)
-        index.append({"key": job.key, **entry})
-    write_json(Path(root) / INDEX_FILE, {key: index})
-    return index, built, cached
+    """:func:`pipeline.shards.collect_shards` with the local-skill failure entry by default."""
+    return collect_shards(jobs, root, executor, crashed or _crashed, desc=desc, key=key,
+                          index_file=INDEX_FILE)  # fmt: skip
 
 
 def _crashed(job: ShardJob, reason: str) -> dict:
@@ -295,13 +273,6 @@ def _crashed(job: ShardJob, reason: str) -> dict:
     return {"task": i["task"], "seed": i["seed"], "condition": i["condition"],
             "method": i["method"], "success": False, "reason": f"crashed: {reason}",
             "failure": "crash", "collision": False, "metrics": {}}  # fmt: skip
-
-
-def _read_finished(folder: Path, job: ShardJob, crashed) -> dict:
-    marker = read_marker(folder)
-    if marker is None or marker.get("hash") != job.hash:
-        return crashed(job, "no finished shard")
-    return dict(marker["result"])
 
 
 def bundle_runtime(cfg, bundle_dir: Path | None) -> tuple[dict, str | None]:

@@ -21,6 +21,7 @@ def policy_kwargs(policy_cfg) -> tuple[str, dict]:
             "flow_steps": p.flow_steps,
             "velocity_dropout": p.velocity_dropout,
             "vision_grid": p.vision_grid,
+            "vision_layer": p.vision_layer,
         }
     if p.name == "pi05":
         kwargs = {

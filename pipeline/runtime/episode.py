@@ -138,6 +138,8 @@ class AsyncEpisode:
         self._held_ref = None
         self._grip_closed = layout.held_id is not None  # scene_runner set its payload
         self._ended = False  # after run(), events still on a shared runner's clock are void
+        # set by an observer on the clock (the aggregation recorder) to end the episode
+        self.stop_reason: str | None = None
         if self._grip_closed:
             runner.controller.payload_mass = self.target_mass
 
@@ -231,6 +233,8 @@ class AsyncEpisode:
                     tcp_p.append(r.uam.tcp_pos(r.data))
                     grip.append(float(ref.grip_close))
                 if r.collision_monitor is not None and r.collision_monitor.collided:
+                    break
+                if self.stop_reason is not None:
                     break
                 pred = r.predicate
                 done = pred is not None and pred.success

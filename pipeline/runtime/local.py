@@ -19,7 +19,7 @@ from pipeline.runtime.latency import LatencyModel
 from pipeline.runtime.settings import RuntimeSettings
 from pipeline.runtime.sources import OracleSource
 
-_LATENCY_STREAM = 0x7A7E  # the latency draws' own stream, apart from the oracle noise
+LATENCY_STREAM = 0x7A7E  # the latency draws' own stream, apart from the oracle noise
 _NOISE_STREAM = 0x0AC1E
 
 
@@ -30,7 +30,7 @@ def run_episode(
 ) -> AsyncEpisodeResult:  # fmt: skip
     """One episode on a compiled ``scene`` (paired across methods: same seed, same draws)."""
     takeover = settings.method(method, condition, scene.layout, params)
-    rng = np.random.default_rng([seed, _LATENCY_STREAM])
+    rng = np.random.default_rng([seed, LATENCY_STREAM])
     latency = LatencyModel(condition, settings.latency, rng)
     episode = EpisodeSettings() if episode is None else episode
     episode = dataclasses.replace(episode, obs_period=settings.obs_period)

@@ -122,15 +122,23 @@ class OracleSource:
         self.tau, self._t_last = max(tau, self.tau - 0.25 * self.search), t_obs
         return self.tau
 
+    def targets(self, tau: float) -> np.ndarray:
+        """(K, 8) world targets [theta*, g, p, psi] of the plan at ``tau + s_k`` (clamped to
+        its end, where :meth:`padded` says so)."""
+        tab = self.plan.sample_times(tau + (np.arange(C.CHUNK_LEN) + 1.0) * C.CHUNK_DT)
+        return np.concatenate(
+            [tab["theta"], tab["grip"][:, None], tab["pos"], tab["yaw"][:, None]], axis=1
+        )
+
+    def padded(self, tau: float) -> np.ndarray:
+        """(K,) bool: entry k lies past the plan's end (its target is the final state)."""
+        s = tau + (np.arange(C.CHUNK_LEN) + 1.0) * C.CHUNK_DT
+        return s > self.plan.duration + 1e-9
+
     def infer(self, request: ChunkRequest) -> ChunkReply:
         start = time.perf_counter()
         state = request.state
-        tau = self.progress(request.t_obs, state)
-        s = tau + (np.arange(C.CHUNK_LEN) + 1.0) * C.CHUNK_DT
-        tab = self.plan.sample_times(s)
-        world = np.concatenate(
-            [tab["theta"], tab["grip"][:, None], tab["pos"], tab["yaw"][:, None]], axis=1
-        )
+        world = self.targets(self.progress(request.t_obs, state))
         anchor = anchor_of(state)
         chunk = encode_chunk64(world, anchor, state.theta)
         if self.rng is not None:

@@ -89,8 +89,9 @@ def dataset_columns(ds) -> tuple[dict, torch.Tensor]:
     return cols, episode
 
 
-def episode_frames(ds, cols: dict, episode: torch.Tensor):
-    """Per episode in dataset order, its (base, wrist) frames: (n, 3, H, W) uint8 each.
+def episode_frames(ds, cols: dict, episode: torch.Tensor, episodes=None):
+    """Per episode in dataset order (or of ``episodes``), its (base, wrist) frames: (n, 3,
+    H, W) uint8 each.
 
     One PyAV pass per episode and camera through LeRobot's ``decode_video_frames`` at
     the frames' timestamps; nothing is kept between episodes.
@@ -98,7 +99,7 @@ def episode_frames(ds, cols: dict, episode: torch.Tensor):
     from lerobot.datasets.video_utils import decode_video_frames
 
     timestamps = np.asarray(cols["timestamp"])
-    for ep in torch.unique(episode).tolist():
+    for ep in torch.unique(episode).tolist() if episodes is None else episodes:
         rows = np.flatnonzero(episode.numpy() == ep)
         out = []
         for key in IMAGE_KEYS:
@@ -282,12 +283,12 @@ class TrainData:
 
     @classmethod
     def load(cls, root: str | Path, repo_id: str, *, holdout_every: int,
-             features: str | Path | None = None) -> TrainData:  # fmt: skip
+             features: str | Path | list | None = None) -> TrainData:  # fmt: skip
         """Open the dataset at ``root`` with LeRobot and split its episodes.
 
         With ``features`` (a :mod:`~pipeline.train.features` store of this dataset made
-        for a frozen-vision policy) no frame is decoded: batches carry the stored
-        features.  Otherwise (no store, or one that says the policy is not frozen) every
+        for a frozen-vision policy, or a chain of them) no frame is decoded: batches carry
+        the stored features.  Otherwise (no store, or one that says the policy is not frozen) every
         frame is decoded into memory once.
         """
         from pipeline.data.lerobot_export import load_dataset  # lerobot: heavy, on use

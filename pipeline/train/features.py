@@ -124,16 +124,66 @@ def read_meta(folder: str | Path) -> dict:
     return meta
 
 
-def open_store(folder: str | Path, dataset_root: str | Path) -> FeatureStore | None:
-    """The store at ``folder`` for the dataset at ``dataset_root``; None if not frozen."""
-    meta = read_meta(folder)
+def store_id(meta: dict) -> str:
+    """A store's identity: sha256 of its ``features.json`` content (what a chain links by)."""
+    return hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()
+
+
+def open_store(folder, dataset_root: str | Path) -> FeatureStore | StoreChain | None:
+    """The store at ``folder`` for the dataset at ``dataset_root``; None if not frozen.
+
+    ``folder`` may be a list: a chain of stores (:class:`StoreChain`), the first of the
+    first rows, each later one of the rows appended after it (its ``extends`` names the
+    ones before); the last one must be of ``dataset_root``.
+    """
+    folders = [Path(f) for f in folder] if isinstance(folder, list | tuple) else [Path(folder)]
+    metas = [read_meta(f) for f in folders]
     ident = dataset_identity(dataset_root)
-    if meta["dataset"] != ident:
+    if metas[-1]["dataset"] != ident:
         raise ValueError(
-            f"{folder}: features of another dataset (identity {meta['dataset'][:12]}, "
-            f"{dataset_root} is {ident[:12]}): rerun the features stage"
+            f"{folders[-1]}: features of another dataset (identity "
+            f"{metas[-1]['dataset'][:12]}, {dataset_root} is {ident[:12]}): rerun the "
+            "features stage"
         )
-    return FeatureStore(folder, meta) if meta["frozen"] else None
+    for i, (f, meta) in enumerate(zip(folders, metas, strict=True)):
+        want = [store_id(m) for m in metas[:i]]
+        if meta.get("extends", []) != want:
+            raise ValueError(f"{f}: extends {meta.get('extends', [])}, the stores before it are "
+                             f"{want}: give the chain in order, from the first store")  # fmt: skip
+    if not metas[-1]["frozen"]:
+        return None
+    stores = [FeatureStore(f, m) for f, m in zip(folders, metas, strict=True)]
+    return stores[0] if len(stores) == 1 else StoreChain(stores)
+
+
+class StoreChain:
+    """Stores of consecutive row ranges read as one (:func:`open_store`)."""
+
+    def __init__(self, stores: list[FeatureStore]) -> None:
+        self.stores = stores
+        self.folder = stores[-1].folder
+        self.fingerprint = stores[0].fingerprint
+        for st in stores[1:]:
+            if st.fingerprint != self.fingerprint or st.shape[1:] != stores[0].shape[1:]:
+                raise ValueError(f"{st.folder}: features of {st.fingerprint!r} {st.shape[1:]}, "
+                                 f"{stores[0].folder} has {self.fingerprint!r} "
+                                 f"{stores[0].shape[1:]}")  # fmt: skip
+        self.offsets = np.cumsum([0] + [len(st) for st in stores])
+        self.shape = (int(self.offsets[-1]), *stores[0].shape[1:])
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def rows(self, idx) -> torch.Tensor:
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self)):
+            raise IndexError(f"{self.folder}: rows {idx.min()}..{idx.max()} of {len(self)}")
+        out = torch.empty((idx.size, *self.shape[1:]), dtype=torch.float32)
+        part = np.searchsorted(self.offsets, idx, side="right") - 1
+        for k in np.unique(part).tolist():
+            sel = np.flatnonzero(part == k)
+            out[torch.as_tensor(sel)] = self.stores[k].rows(idx[sel] - self.offsets[k])
+        return out
 
 
 def check_fingerprint(store: FeatureStore, policy) -> None:
@@ -182,9 +232,13 @@ def build_feature_store(
     *,
     batch_size: int = 64,
     progress: bool = True,
+    extends: list[str | Path] | tuple = (),
 ) -> dict:
     """Write the store of ``policy``'s frozen features at ``out`` (module doc); its figures.
 
+    ``extends``: a chain of stores of this dataset's first rows (an aggregated dataset
+    appends episodes to the one they were made for); the new store then holds only the
+    rows after them and names them in ``extends`` (:func:`open_store` reads the chain).
     Written into a temporary sibling and renamed into place, so ``out`` is always
     either the previous store or the whole new one.
     """
@@ -197,7 +251,11 @@ def build_feature_store(
     tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
     try:
+        before = [read_meta(f) for f in extends]
+        first_row = sum(int(m["n_frames"]) for m in before)
         meta = {"format": FORMAT, "dataset": dataset_identity(dataset_root)}
+        if before:  # a whole-dataset store keeps the format it had before chains existed
+            meta.update(extends=[store_id(m) for m in before], first_row=first_row)
         fn = feature_hook(policy)
         if fn is None:
             _write_meta(tmp, {**meta, "frozen": False})
@@ -206,7 +264,13 @@ def build_feature_store(
         fingerprint = policy_fingerprint(policy)
         ds = load_dataset(dataset_root, repo_id)
         cols, episode = dataset_columns(ds)
-        writer = _Writer(tmp / ARRAY_FILE, len(episode))
+        if first_row and (
+            first_row >= len(episode) or episode[first_row] == episode[first_row - 1]
+        ):
+            raise ValueError(f"{dataset_root}: row {first_row}, after the stores it extends, is "
+                             "not the first row of an appended episode")  # fmt: skip
+        episodes = torch.unique(episode[first_row:]).tolist()
+        writer = _Writer(tmp / ARRAY_FILE, len(episode) - first_row)
         device = next(iter(policy.parameters())).device
         pending: list[tuple[torch.Tensor, torch.Tensor]] = []
         n_pending = 0
@@ -223,8 +287,7 @@ def build_feature_store(
             pending = [(base[n:], wrist[n:])] if n < len(base) else []
             n_pending = len(base) - n
 
-        episodes = torch.unique(episode).tolist()
-        for images in tqdm(episode_frames(ds, cols, episode), total=len(episodes),
+        for images in tqdm(episode_frames(ds, cols, episode, episodes), total=len(episodes),
                            desc="features", unit="episode", disable=not progress):  # fmt: skip
             base, wrist = images
             pending.append((base, wrist))

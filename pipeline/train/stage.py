@@ -31,12 +31,14 @@ from pipeline.train.offline_eval import offline_eval
 from pipeline.train.settings import TrainSettings
 
 FINAL_DIR = "final"
+DEPLOYED_STATS = "stats.json"  # beside a deployed policy's final/: its dataset's stats
 
 
-def train_stage(cfg, out: Path, tracker=None, *, features: Path | None = None) -> dict:
+def train_stage(cfg, out: Path, tracker=None, *, features: Path | list[Path] | None = None) -> dict:
     """Train ``cfg.policy`` on ``cfg.paths.dataset`` into ``out``; the stage's metrics.
 
-    ``features`` is the dataset's feature store (the ``features`` stage).  Without
+    ``features`` is the dataset's feature store (the ``features`` stage), or a chain of
+    stores (an aggregated dataset: :func:`~pipeline.train.features.open_store`).  Without
     one, a frozen-vision policy gets a store built for this run beside ``out`` and
     removed after it, so no frame is ever held in memory either way.
     """
@@ -59,7 +61,7 @@ def train_stage(cfg, out: Path, tracker=None, *, features: Path | None = None) -
 
 
 @contextlib.contextmanager
-def _store(cfg, policy, features: Path | None, out: Path) -> Iterator[Path | None]:
+def _store(cfg, policy, features, out: Path) -> Iterator[Path | list[Path] | None]:
     """The feature store to train from: ``features``, a temporary one, or None (images)."""
     if features is not None or feature_hook(policy) is None:
         yield features

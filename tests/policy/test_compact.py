@@ -17,6 +17,7 @@ from pipeline.policy.compact import (
     FeatureCache,
     content_key,
 )
+from pipeline.policy.compact.backbones import VisionBackbone
 from pipeline.policy.compact.modeling_compact import hold_padded
 from tests.policy.compact_support import (  # noqa: F401 (single_thread is a fixture)
     make_batch,
@@ -288,6 +289,33 @@ def test_vision_grid_pools_the_last_map_and_the_full_grid_keeps_every_cell():
     loss.backward()
     grad = fine.expert.vision_embed.grad
     assert grad is not None and grad.shape[-2] == 16 and torch.isfinite(grad).all()
+
+
+def test_the_mid_layer_gives_8_by_8_tokens_of_block_10_and_trains():
+    """vision_layer 'mid': block 10's 112-channel map (1/16 of the image: 8 x 8 at 128 px),
+    the same as running the unfolded network's first 11 blocks, with its own fingerprint."""
+    batch = make_batch(2, size=(128, 128))
+    mid = new_policy(image_size=(128, 128), vision_grid=8, vision_layer="mid").eval()
+    head = new_policy(image_size=(128, 128), vision_grid=8).eval()
+    assert mid.vision_fingerprint != head.vision_fingerprint
+    assert "layer=" not in head.vision_fingerprint  # the head's identity is what it was
+    with torch.no_grad():
+        f = mid.vision_features(batch)
+    assert f.shape == (2, 2, 64, 112)
+    ref = VisionBackbone((128, 128), 8, frozen=False)  # batch norms not folded
+    with torch.no_grad():
+        net, x = ref.net, (batch[C.OBS_IMAGE_BASE] - ref.mean) / ref.std
+        x = net._swish(net._bn0(net._conv_stem(x)))
+        for block in net._blocks[:11]:
+            x = block(x, drop_connect_rate=None)
+    assert torch.allclose(f[:, 0], x.flatten(2).transpose(1, 2), atol=1e-4)
+    mid.train()
+    loss, _ = mid(_fixed_flow(batch))
+    loss.backward()
+    assert torch.isfinite(mid.expert.vision_proj.weight.grad).all()
+    assert mid.expert.vision_proj.in_features == 112
+    with pytest.raises(ValueError, match="vision_layer must be 'head' or 'mid'"):
+        new_policy(vision_layer="tail")
 
 
 def test_feature_cache_gives_the_same_loss_and_computes_once(tmp_path):

@@ -48,7 +48,8 @@ class CompactConfig:
 
     # -- inputs ----------------------------------------------------------------------
     image_size: tuple[int, int] = (224, 224)  # (H, W) of both cameras; the processor's
-    vision_grid: int = 2  # final EfficientNet map pooled to grid x grid tokens per camera
+    vision_grid: int = 2  # the EfficientNet map pooled to grid x grid tokens per camera
+    vision_layer: Literal["head", "mid"] = "head"  # the final map or block 10's (backbones)
     freeze_vision: bool = True  # frozen backbone: features can be cached (FeatureCache)
     text_max_len: int = 32  # instruction tokens kept (MiniLM word pieces, incl. [CLS]/[SEP])
     language_pooling: Literal["tokens", "mean"] = "tokens"  # every token, or one mean token
@@ -102,6 +103,8 @@ class CompactConfig:
             raise bad(
                 f"d_model ({self.d_model}) must be divisible by expert_heads ({self.expert_heads})"
             )
+        if self.vision_layer not in ("head", "mid"):
+            raise bad(f"vision_layer must be 'head' or 'mid', got {self.vision_layer!r}")
         if self.language_pooling not in LANGUAGE_POOLING:
             raise bad(
                 f"language_pooling must be one of {LANGUAGE_POOLING}, got {self.language_pooling!r}"
@@ -119,6 +122,13 @@ class CompactConfig:
             raise bad(f"time_min must be in [0, 0.5), got {self.time_min}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise bad(f"seed must be an int, got {self.seed!r}")
+
+    @property
+    def vision_dim(self) -> int:
+        """Channels of a vision token (the layer's, :data:`backbones.VISION_LAYERS`)."""
+        from pipeline.policy.compact.backbones import VISION_LAYERS
+
+        return VISION_LAYERS[self.vision_layer][1]
 
     @property
     def vision_tokens_per_camera(self) -> int:

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pipeline import constants as C
-from pipeline.policy.compact.backbones import LANGUAGE_DIM, VISION_DIM
+from pipeline.policy.compact.backbones import LANGUAGE_DIM
 from pipeline.policy.compact.configuration_compact import CompactConfig
 
 
@@ -97,7 +97,7 @@ class ActionExpert(nn.Module):
         super().__init__()
         d = cfg.d_model
         self.d_model, self.pool_language = d, cfg.language_pooling == "mean"
-        self.vision_proj = nn.Linear(VISION_DIM, d)
+        self.vision_proj = nn.Linear(cfg.vision_dim, d)
         self.vision_embed = nn.Parameter(torch.randn(2, cfg.vision_tokens_per_camera, d) * 0.02)
         self.lang_proj = nn.Linear(LANGUAGE_DIM, d)
         self.lang_embed = nn.Parameter(torch.randn(d) * 0.02)

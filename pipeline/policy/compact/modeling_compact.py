@@ -42,7 +42,6 @@ from pipeline.policy.base import CONFIG_FILE, WEIGHTS_FILE, ChunkPolicy
 from pipeline.policy.compact import rtc
 from pipeline.policy.compact.backbones import (
     FEATURES_VISION,
-    VISION_DIM,
     LanguageBackbone,
     VisionBackbone,
     backbone_identity,
@@ -78,7 +77,8 @@ class CompactPolicy(ChunkPolicy):
         self.config = cfg = config or CompactConfig()
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg.seed)
-            self.vision = VisionBackbone(cfg.image_size, cfg.vision_grid, frozen=cfg.freeze_vision)
+            self.vision = VisionBackbone(cfg.image_size, cfg.vision_grid, frozen=cfg.freeze_vision,
+                                         layer=cfg.vision_layer)  # fmt: skip
             self.language = LanguageBackbone(
                 rank=cfg.lora_rank,
                 alpha=cfg.lora_alpha,
@@ -116,7 +116,8 @@ class CompactPolicy(ChunkPolicy):
     @property
     def vision_fingerprint(self) -> str:
         """Identity of the frozen features (for :class:`FeatureCache`)."""
-        return vision_fingerprint(self.config.image_size, self.config.vision_grid)
+        cfg = self.config
+        return vision_fingerprint(cfg.image_size, cfg.vision_grid, cfg.vision_layer)
 
     def trainable_parameters(self) -> list[torch.nn.Parameter]:
         params = dict(self.named_parameters())
@@ -128,7 +129,7 @@ class CompactPolicy(ChunkPolicy):
 
     # -- encoders ---------------------------------------------------------------------------
     def vision_features(self, batch: dict) -> torch.Tensor:
-        """(B, 2, T, 1280) features of (base, wrist) images (B, 3, H, W) in [0, 1]."""
+        """(B, 2, T, C) features of (base, wrist) images (B, 3, H, W) in [0, 1]."""
         base, wrist = batch[C.OBS_IMAGE_BASE], batch[C.OBS_IMAGE_WRIST]
         for key, img in ((C.OBS_IMAGE_BASE, base), (C.OBS_IMAGE_WRIST, wrist)):
             if (
@@ -157,7 +158,7 @@ class CompactPolicy(ChunkPolicy):
                 "backbone is trained (freeze_vision=False): pass the images"
             )
         feats = batch[FEATURES_VISION]
-        want = (b, 2, self.config.vision_tokens_per_camera, VISION_DIM)
+        want = (b, 2, self.config.vision_tokens_per_camera, self.config.vision_dim)
         if tuple(feats.shape) != want:
             raise ValueError(f"{FEATURES_VISION}: shape {tuple(feats.shape)}, expected {want}")
         return feats.to(self.device, torch.float32)

@@ -1,0 +1,148 @@
+"""The aggregated dataset: the expert's LeRobot dataset plus each round's relabelled rollouts.
+
+Written with LeRobot's own API, one round at a time:
+
+1. round 1 starts from the expert dataset, copied by LeRobot's ``add_features`` with a
+   per-frame ``source`` feature of 0 (its parquet rewritten, its videos copied, the
+   expert dataset itself untouched); a later round starts from a copy of the previous
+   round's dataset;
+2. ``LeRobotDataset.resume`` opens the copy for writing and every kept rollout becomes
+   one more episode (:func:`pipeline.data.lerobot_export.add_episode`), ``source`` = the
+   round;
+3. ``meta/stats.json`` gets the exact statistics of the whole union (state, action, the
+   chunk's non-padded entries, the anchor), as the export writes them.
+
+The result is built in a hidden temporary sibling of ``out`` and renamed over it only
+when complete, so ``out`` is always either absent, the previous one or the whole new one.
+"""
+
+from __future__ import annotations
+
+import shutil
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import constants as C
+from pipeline.atomic import replace_dir
+from pipeline.data.frames import FramesShard
+from pipeline.data.lerobot_export import abandon, add_episode, load_dataset
+from pipeline.data.stats import exact_stats, write_stats
+from pipeline.progress import quiet
+
+SOURCE_FEATURE = {"dtype": "int64", "shape": (1,), "names": ["round"]}
+
+
+def append_round(
+    previous: str | Path,
+    shards: Sequence[FramesShard],
+    out: str | Path,
+    *,
+    repo_id: str,
+    round_index: int,
+    vcodec: str = "libsvtav1",
+    progress: bool = True,
+) -> dict:
+    """``previous`` (the expert dataset, or the last round's) plus ``shards`` at ``out``.
+
+    Returns the figures of the new dataset: episodes and frames in all and added.
+    """
+    from lerobot.configs import RGBEncoderConfig
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.utils.utils import SuppressProgressBars
+    from tqdm.auto import tqdm
+
+    if round_index < 1:
+        raise ValueError(f"append_round: round must be >= 1, got {round_index}")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    try:
+        with SuppressProgressBars():
+            _start_from(Path(previous), tmp, repo_id)
+            ds = LeRobotDataset.resume(repo_id, root=tmp, video_backend="pyav",
+                                       rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
+                                       streaming_encoding=True)  # fmt: skip
+            source = {C.SOURCE: np.array([round_index], dtype=np.int64)}
+            total = sum(len(s) for s in shards)
+            bar = tqdm(total=total, unit="window", desc=f"aggregate round {round_index}",
+                       disable=not progress or quiet())  # fmt: skip
+            try:
+                for shard in shards:
+                    add_episode(ds, shard, bar, extra=source)
+                ds.finalize()
+            except BaseException:
+                abandon(ds)
+                raise
+            finally:
+                bar.close()
+        figures = write_union_stats(tmp, repo_id)
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return {**figures, "added_episodes": len(shards), "added_frames": total}
+
+
+def _start_from(previous: Path, tmp: Path, repo_id: str) -> None:
+    """Copy ``previous`` to ``tmp``: with LeRobot's ``add_features`` if it has no source yet."""
+    ds = load_dataset(previous, repo_id)
+    if C.SOURCE in ds.meta.features:
+        shutil.copytree(previous, tmp)
+        return
+    from lerobot.datasets.dataset_tools import add_features
+
+    zeros = np.zeros((int(ds.meta.total_frames), 1), dtype=np.int64)
+    add_features(ds, {C.SOURCE: (zeros, dict(SOURCE_FEATURE))}, output_dir=tmp, repo_id=repo_id)
+    _add_source_episode_stats(tmp)
+
+
+def _add_source_episode_stats(root: Path) -> None:
+    """Give the copied episodes' metadata the per-episode stats of their ``source`` (all 0).
+
+    LeRobot 0.6.1's ``add_features`` copies ``meta/episodes`` as it was, without the new
+    feature's ``stats/<feature>/*`` columns, while every episode ``resume`` appends has
+    them, and LeRobot then refuses to read the two files together.  The columns are the
+    ones LeRobot writes for the other per-frame features (min, max, mean, std, count and
+    the quantiles), for a constant 0.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    for path in sorted((root / "meta" / "episodes").glob("*/*.parquet")):
+        table = pq.read_table(path)
+        lengths = table.column("length").to_pylist()
+        prefix = f"stats/{C.OBS_STATE}/"
+        for name in [c for c in table.column_names if c.startswith(prefix)]:
+            stat = name[len(prefix) :]
+            if stat == "count":
+                values = pa.array([[int(n)] for n in lengths], pa.list_(pa.int64()))
+            else:
+                values = pa.array([[0.0] for _ in lengths], pa.list_(pa.float64()))
+            table = table.append_column(f"stats/{C.SOURCE}/{stat}", values)
+        pq.write_table(table, path)
+
+
+def write_union_stats(root: Path, repo_id: str) -> dict:
+    """Exact stats of every frame of the dataset at ``root`` into its ``meta/stats.json``."""
+    ds = load_dataset(root, repo_id)
+    cols = ds.hf_dataset.with_format("numpy")[:]
+
+    def col(key: str) -> np.ndarray:
+        return np.stack(np.asarray(cols[key]))
+
+    chunk, pad = col(C.TARGET_CHUNK), col(C.TARGET_CHUNK_PAD).astype(bool)
+    write_stats(root, {
+        C.OBS_STATE: exact_stats(col(C.OBS_STATE), C.OBS_STATE),
+        C.ACTION: exact_stats(col(C.ACTION), C.ACTION),
+        C.TARGET_CHUNK: exact_stats(chunk[~pad], C.TARGET_CHUNK),
+        C.ANCHOR_POSE: exact_stats(col(C.ANCHOR_POSE), C.ANCHOR_POSE),
+    })  # fmt: skip
+    source = col(C.SOURCE).reshape(-1)
+    return {
+        "episodes": int(ds.meta.total_episodes),
+        "frames": int(ds.meta.total_frames),
+        "expert_frames": int((source == 0).sum()),
+    }

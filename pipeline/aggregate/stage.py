@@ -1,0 +1,213 @@
+"""The aggregate stage's library call: ``aggregate.rounds`` rounds of closed-loop aggregation.
+
+Round r (1-based), under ``<paths.aggregate>/round<r>/``:
+
+1. ``rollouts/<skill>/<seed>/``: the last policy (round 0: the train stage's) rolled
+   out and relabelled on the round's fresh seeds (:mod:`.rollouts`, sharded and
+   resumable, run on the executor), with ``index.json``;
+2. ``dataset/``: the previous dataset plus the kept rollouts (:mod:`.dataset`);
+3. ``features/``: the frozen vision features of the appended rows only, a store that
+   extends the chain before it (:func:`pipeline.train.features.build_feature_store`);
+4. ``policy/``: the policy retrained from scratch on the whole union with the ``train``
+   group's recipe (:func:`pipeline.train.stage.train_stage`), so a round costs one
+   training run whatever the data size and the normalisation is the union's.
+
+``<paths.deployed_policy>/`` receives the last round's ``final/`` checkpoint and its
+dataset's ``stats.json`` (with 0 rounds, the train stage's, and the expert dataset's):
+what the bundle ships.  ``<paths.aggregate>/rounds.json`` and ``rounds.png`` show the
+rollouts' success (the previous round's policy on fresh training scenes) per round.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.aggregate.rollouts import ROLLOUT_CODE, condition_of, run_rollout
+from pipeline.atomic import replace_dir, write_json
+from pipeline.config import to_dict
+from pipeline.data.stats import STATS_PATH
+from pipeline.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
+
+ROUNDS_FILE = "rounds.json"
+
+
+def round_dir(root: Path, r: int) -> Path:
+    return Path(root) / f"round{r}"
+
+
+def rollout_jobs(cfg, r: int, root: Path, policy_dir: Path) -> list[ShardJob]:
+    """One shard job per (skill, seed) of round ``r`` (module doc), skill by skill."""
+    agg, fingerprint = cfg.aggregate, code_fingerprint(ROLLOUT_CODE)
+    sha = _policy_sha(policy_dir)
+    every = agg.replan_check_every
+    jobs = []
+    for skill in cfg.task.skills:
+        for j, seed in enumerate(agg.seeds(r)):
+            inputs = {"round": r, "skill": skill, "seed": int(seed),
+                      "condition": condition_of(seed, agg.conditions), "method": agg.method,
+                      "runtime": to_dict(cfg.runtime), "policy": str(policy_dir),
+                      "policy_sha": sha, "width": cfg.render.width, "height": cfg.render.height,
+                      "preset": cfg.render.preset, "timeout": float(agg.timeout),
+                      "replan_check": bool(every) and j % every == 0}  # fmt: skip
+            digest = shard_hash(inputs, fingerprint, ignore=("policy",))
+            jobs.append(ShardJob(str(root), f"{skill}/{seed}", digest, inputs, run_rollout))
+    return jobs
+
+
+def crashed_rollout(job: ShardJob, reason: str) -> dict:
+    """The index entry of a rollout that crashed or timed out: counted, nothing kept."""
+    i = job.inputs
+    return {"skill": i["skill"], "seed": i["seed"], "condition": i["condition"],
+            "instruction": "", "success": False, "reason": f"crashed: {reason}",
+            "collision": False, "unrecoverable": None, "duration": 0.0, "n_recorded": 0,
+            "n_windows": 0, "crashed": True}  # fmt: skip
+
+
+def _policy_sha(policy_dir: Path) -> str:
+    """sha256 of a checkpoint's files (names and bytes): the rollouts' cache key."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted(p for p in Path(policy_dir).rglob("*") if p.is_file()):
+        h.update(f.relative_to(policy_dir).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def round_summary(records: list[dict]) -> dict:
+    """Counts of one round's rollouts: success overall and per skill, ends, windows, replans."""
+    n = len(records)
+    out = {"rollouts": n, "successes": sum(r["success"] for r in records),
+           "collisions": sum(r["collision"] for r in records),
+           "unrecoverable": sum(r["unrecoverable"] is not None for r in records),
+           "windows": sum(r["n_windows"] for r in records),
+           "dropped_windows": sum(r["n_recorded"] - r["n_windows"] for r in records),
+           "crashed": sum(bool(r.get("crashed")) for r in records)}  # fmt: skip
+    out["success_rate"] = round(out["successes"] / max(n, 1), 4)
+    by_skill: dict[str, list[bool]] = {}
+    for r in records:
+        by_skill.setdefault(r["skill"], []).append(bool(r["success"]))
+    out["by_skill"] = {k: [sum(v), len(v)] for k, v in by_skill.items()}
+    tried = [r["replan"] for r in records if r.get("replan")]
+    checks = [c for c in tried if "pos_m" in c]
+    out["replan_failed"] = len(tried) - len(checks)  # no plan from the visited state
+    if checks:
+        out["replan_checks"] = len(checks)
+        for key in ("pos_m", "joint_rad", "grip_agree"):
+            vals = np.array([c[key] for c in checks])
+            out[f"replan_{key}_p50"] = round(float(np.median(vals)), 4)
+            out[f"replan_{key}_mean"] = round(float(vals.mean()), 4)
+    return out
+
+
+def aggregate_stage(cfg, executor, tracker=None) -> dict:
+    """Run every round (module doc); the stage's flat metrics."""
+    root, deployed = Path(cfg.paths.aggregate), Path(cfg.paths.deployed_policy)
+    root.mkdir(parents=True, exist_ok=True)
+    policy, dataset = Path(cfg.paths.policy), Path(cfg.paths.dataset)
+    stores = [Path(cfg.paths.features)]
+    rounds, metrics = [], {"rounds": cfg.aggregate.rounds}
+    for r in range(1, cfg.aggregate.rounds + 1):
+        summary, policy, dataset, store = _one_round(cfg, r, root, policy / FINAL_DIR, dataset,
+                                                     stores, executor, tracker)  # fmt: skip
+        stores.append(store)
+        rounds.append(summary)
+        metrics.update({f"round{r}_{k}": v for k, v in summary.items() if _scalar(v)})
+    for stale in sorted(root.glob("round*")):  # rounds a smaller `rounds` no longer runs
+        if stale.name not in {f"round{r}" for r in range(1, cfg.aggregate.rounds + 1)}:
+            shutil.rmtree(stale)
+    write_json(root / ROUNDS_FILE, {"rounds": rounds})
+    if rounds:
+        _plot_rounds(rounds, root / "rounds.png")
+    _deploy(policy / FINAL_DIR, dataset, deployed, len(rounds))
+    return metrics
+
+
+def _scalar(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _one_round(cfg, r, root, policy_dir, dataset, stores, executor, tracker):
+    from pipeline.aggregate.dataset import append_round
+    from pipeline.data.frames import read_frames_shard
+    from pipeline.train.features import build_feature_store
+    from pipeline.train.stage import train_stage
+
+    rdir = round_dir(root, r)
+    rollouts = rdir / "rollouts"
+    jobs = rollout_jobs(cfg, r, rollouts, policy_dir)
+    index, built, cached = collect_shards(jobs, rollouts, executor, crashed_rollout,
+                                          desc=f"aggregate round {r}", key="rollouts")  # fmt: skip
+    records = [{k: v for k, v in e.items() if k != "key"} for e in index]
+    shards = [read_frames_shard(rollouts / e["key"]) for e in index if e["n_windows"]]
+    if not shards:
+        raise RuntimeError(
+            f"aggregate round {r}: no rollout kept a window ({len(jobs)} rolled out)"
+        )
+    repo_id = cfg.dataset.repo_id
+    figures = append_round(dataset, shards, rdir / "dataset", repo_id=repo_id, round_index=r,
+                           vcodec=cfg.dataset.vcodec)  # fmt: skip
+    paths = dataclasses.replace(cfg.paths, dataset=str(rdir / "dataset"))
+    round_cfg = dataclasses.replace(cfg, paths=paths)
+    build_feature_store(rdir / "dataset", repo_id, _feature_policy(round_cfg), rdir / "features",
+                        extends=list(stores))  # fmt: skip
+    trained = train_stage(round_cfg, rdir / "policy", tracker,
+                          features=[*stores, rdir / "features"])  # fmt: skip
+    summary = {"round": r, **round_summary(records), **figures, "built": built,
+               "cached": cached}  # fmt: skip
+    kept = ("loss_end", "offline_pos_l2_m", "offline_near_pos_l2_m", "offline_grip_event_recall")
+    summary.update({k: trained[k] for k in kept if k in trained})
+    return summary, rdir / "policy", rdir / "dataset", rdir / "features"
+
+
+def _feature_policy(cfg):
+    """The policy as the features stage builds it (its frozen backbones give the features)."""
+    from pipeline.policy.processor import ChunkProcessor
+    from pipeline.policy.registry import make_policy
+    from pipeline.policy.settings import policy_kwargs
+
+    name, kwargs = policy_kwargs(cfg.policy)
+    return make_policy(name, kwargs, ChunkProcessor.from_dataset(cfg.paths.dataset))
+
+
+def _deploy(final: Path, dataset: Path, out: Path, n_rounds: int) -> None:
+    """``out``/final (the checkpoint) and ``out``/stats.json (its dataset's), atomically."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    try:
+        shutil.copytree(final, tmp / "final")
+        shutil.copy2(dataset / STATS_PATH, tmp / DEPLOYED_STATS)
+        write_json(tmp / "deployed.json", {"rounds": n_rounds, "dataset": str(dataset)})
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _plot_rounds(rounds: list[dict], path: Path) -> None:
+    """Success of each round's rollouts (the previous round's policy), per skill."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    skills = list(dict.fromkeys(k for r in rounds for k in r["by_skill"]))
+    fig, ax = plt.subplots(figsize=(6.5, 3.2))
+    width = 0.8 / max(len(rounds), 1)
+    for i, r in enumerate(rounds):
+        rates = [r["by_skill"].get(s, [0, 1])[0] / max(r["by_skill"].get(s, [0, 1])[1], 1)
+                 for s in skills]  # fmt: skip
+        ax.bar(np.arange(len(skills)) + i * width, rates, width,
+               label=f"round {r['round']}: policy {r['round'] - 1}")  # fmt: skip
+    ax.set_xticks(np.arange(len(skills)) + 0.4 - width / 2, skills, rotation=20, fontsize=7)
+    ax.set_ylabel("rollout success")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
