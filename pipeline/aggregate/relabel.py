@@ -42,11 +42,14 @@ class Relabel:
 class Relabeler:
     """Relabels the visited states of one rollout, in time order (the search is monotone).
 
-    The progress is gated by the plan's gripper events: it stays before an event until
-    the world shows it happened (:meth:`observe`: a close, once the gripper is commanded
-    closed with the object within ``GRASP_M`` of the TCP; an open, once it is commanded
-    open).  A policy hovering at the grasp pose without closing matches the plan's dwell
-    after the close by its pose alone; gated, its relabel closes the gripper there.
+    The progress is kept between the plan's gripper events as the world has them: before
+    an event until the world shows it happened (:meth:`observe`: a close, once the
+    gripper is commanded closed with the object within ``GRASP_M`` of the TCP; an open,
+    once it is commanded open), and after it once it has.  A policy hovering at the grasp
+    pose without closing matches the plan's dwell after the close by its pose alone;
+    gated, its relabel closes the gripper there.  A policy that opens before the plan's
+    matched progress does gets the relabel of after the release, not a plan still
+    holding what the gripper let go.
     """
 
     def __init__(self, plan, scales, t0: float = 0.0) -> None:
@@ -62,6 +65,11 @@ class Relabeler:
             return float("inf")
         return self.events[self.done].time - 1e-3
 
+    @property
+    def floor(self) -> float:
+        """The earliest progress allowed now: just after the last event done."""
+        return self.events[self.done - 1].time + 1e-3 if self.done else 0.0
+
     def observe(self, info, obj: str) -> None:
         """Count the next event as done once ``info`` (a StepInfo) shows it (class doc)."""
         if info is None or self.done >= len(self.events):
@@ -76,9 +84,8 @@ class Relabeler:
             self.done += 1
 
     def __call__(self, t: float, state) -> Relabel:
-        tau = min(self.oracle.progress(t, state), self.gate)
-        self.oracle.tau = max(0.0, tau)
-        tau = self.oracle.tau
+        tau = min(max(self.oracle.progress(t, state), self.floor), self.gate)
+        self.oracle.tau = tau
         return Relabel(tau, self.oracle.targets(tau), self.oracle.padded(tau))
 
     def grasped_at(self, tau: float) -> bool:

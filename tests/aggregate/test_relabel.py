@@ -97,3 +97,20 @@ def test_the_relabel_from_the_start_agrees_with_a_replan_from_there(grasp):
     label = Relabeler(plan, DEFAULT_SCALES)(0.0, _state_at(plan, 0.0))
     err = replan_error(layout, goal, _state_at(plan, 0.0), label)
     assert err["pos_m"] < 1e-3 and err["joint_rad"] < 1e-3 and err["grip_agree"] == 1.0
+
+
+def test_an_early_release_moves_the_progress_past_the_plans_open():
+    layout = layout_for_seed("store_block", 20001)
+    plan = plan_skill(layout, interaction_goal(layout))
+    (release,) = [e for e in plan.events if not e.close]
+    rel = Relabeler(plan, DEFAULT_SCALES)
+    t = 0.5 * release.time  # the policy opens halfway, where the plan still holds
+    obj = np.asarray(layout.asset(layout.held_id).pose.pos, float)
+    rel.observe(_info(layout, obj, obj, closed=True), layout.held_id)
+    assert rel.done == 0 and rel(t, _state_at(plan, t)).tau < release.time
+    rel.observe(_info(layout, obj, obj, closed=False), layout.held_id)
+    label = rel(t + 0.25, _state_at(plan, t + 0.25))
+    assert rel.done == 1 and label.tau > release.time
+    assert not (label.world[:, 3] > C.GRIPPER_CLOSE_THRESHOLD).any()  # the relabel stays open
+    far = obj + np.array([0.0, 0.0, -0.5])  # the block fell: not a drop once released
+    assert unrecoverable(_info(layout, far, obj, False), layout, rel, label.tau, obj) is None
