@@ -21,6 +21,7 @@ rollouts' success (the previous round's policy on fresh training scenes) per rou
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 import uuid
 from pathlib import Path
@@ -35,6 +36,10 @@ from pipeline.shards import ShardJob, code_fingerprint, collect_shards, shard_ha
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 
 ROUNDS_FILE = "rounds.json"
+ROUND_MARKER = "round.json"  # in round<r>/, written last: the round's key and summary
+# what a round's dataset, features and policy depend on besides their inputs
+ROUND_CODE = ("pipeline/aggregate/dataset.py", "pipeline/aggregate/stage.py", "pipeline/data",
+              "pipeline/policy", "pipeline/train")  # fmt: skip
 
 
 def round_dir(root: Path, r: int) -> Path:
@@ -111,15 +116,19 @@ def aggregate_stage(cfg, executor, tracker=None) -> dict:
     root.mkdir(parents=True, exist_ok=True)
     policy, dataset = Path(cfg.paths.policy), Path(cfg.paths.dataset)
     stores = [Path(cfg.paths.features)]
+    key = _start_key(policy / FINAL_DIR, dataset, stores[0])
     rounds, metrics = [], {"rounds": cfg.aggregate.rounds}
     for r in range(1, cfg.aggregate.rounds + 1):
-        summary, policy, dataset, store = _one_round(cfg, r, root, policy / FINAL_DIR, dataset,
-                                                     stores, executor, tracker)  # fmt: skip
-        stores.append(store)
+        summary, key = _one_round(cfg, r, root, policy / FINAL_DIR, dataset, stores, key,
+                                  executor, tracker)  # fmt: skip
+        rdir = round_dir(root, r)
+        policy, dataset = rdir / "policy", rdir / "dataset"
+        stores.append(rdir / "features")
         rounds.append(summary)
         metrics.update({f"round{r}_{k}": v for k, v in summary.items() if _scalar(v)})
+    kept = {round_dir(root, r).name for r in range(1, cfg.aggregate.rounds + 1)}
     for stale in sorted(root.glob("round*")):  # rounds a smaller `rounds` no longer runs
-        if stale.name not in {f"round{r}" for r in range(1, cfg.aggregate.rounds + 1)}:
+        if stale.is_dir() and stale.name[5:].isdigit() and stale.name not in kept:
             shutil.rmtree(stale)
     write_json(root / ROUNDS_FILE, {"rounds": rounds})
     if rounds:
@@ -132,7 +141,31 @@ def _scalar(v) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
-def _one_round(cfg, r, root, policy_dir, dataset, stores, executor, tracker):
+def _start_key(policy_dir: Path, dataset: Path, store: Path) -> str:
+    """What round 1 starts from: the train stage's policy, the dataset and its features."""
+    from pipeline.train.features import dataset_identity, read_meta, store_id
+
+    inputs = {"policy": _policy_sha(policy_dir), "dataset": dataset_identity(dataset),
+              "features": store_id(read_meta(store))}  # fmt: skip
+    return shard_hash(inputs, "")
+
+
+def _reused(rdir: Path, key: str) -> dict | None:
+    """The summary of a round already built with ``key`` (dataset, features, policy kept)."""
+    path = rdir / ROUND_MARKER
+    try:
+        marker = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+    except ValueError:
+        marker = None
+    parts = ("dataset", "features", f"policy/{FINAL_DIR}")
+    if marker is None or marker.get("key") != key or not all((rdir / p).is_dir() for p in parts):
+        return None
+    return dict(marker["summary"])
+
+
+def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tracker):
+    """Round ``r`` (module doc): its summary and key.  A round whose rollouts, inputs,
+    settings and code are those it was built with is reused whole, not rebuilt."""
     from pipeline.aggregate.dataset import append_round
     from pipeline.data.frames import read_frames_shard
     from pipeline.train.features import build_feature_store
@@ -144,6 +177,14 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, executor, tracker):
     index, built, cached = collect_shards(jobs, rollouts, executor, crashed_rollout,
                                           desc=f"aggregate round {r}", key="rollouts")  # fmt: skip
     records = [{k: v for k, v in e.items() if k != "key"} for e in index]
+    key = shard_hash({"round": r, "previous": prev_key, "rollouts": [j.hash for j in jobs],
+                      "train": to_dict(cfg.train), "policy": to_dict(cfg.policy),
+                      "repo_id": cfg.dataset.repo_id, "vcodec": cfg.dataset.vcodec},
+                     code_fingerprint(ROUND_CODE))  # fmt: skip
+    summary = _reused(rdir, key)
+    if summary is not None:
+        return {**summary, "built": built, "cached": cached, "reused": True}, key
+    (rdir / ROUND_MARKER).unlink(missing_ok=True)  # rebuilt below; written back when whole
     shards = [read_frames_shard(rollouts / e["key"]) for e in index if e["n_windows"]]
     if not shards:
         raise RuntimeError(
@@ -160,9 +201,18 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, executor, tracker):
                           features=[*stores, rdir / "features"])  # fmt: skip
     summary = {"round": r, **round_summary(records), **figures, "built": built,
                "cached": cached}  # fmt: skip
-    kept = ("loss_end", "offline_pos_l2_m", "offline_near_pos_l2_m", "offline_grip_event_recall")
+    kept = (
+        "loss_end",
+        "offline_pos_l2_m",
+        "offline_near_pos_l2_m",
+        "offline_grip_event_recall",
+        "offline_near_grip_event_recall",
+        "n_train_episodes",
+        "n_heldout_episodes",
+    )
     summary.update({k: trained[k] for k in kept if k in trained})
-    return summary, rdir / "policy", rdir / "dataset", rdir / "features"
+    write_json(rdir / ROUND_MARKER, {"key": key, "summary": summary})
+    return {**summary, "reused": False}, key
 
 
 def _feature_policy(cfg):

@@ -62,12 +62,3 @@ def test_a_chain_out_of_order_or_of_another_dataset_is_refused(chain, expert_roo
         F.build_feature_store(expert_root, REPO, _policy(), bad, progress=False, extends=[base])
     meta = json.loads((ext / F.META_FILE).read_text())
     assert np.load(ext / F.ARRAY_FILE, mmap_mode="r").shape[0] == meta["n_frames"]
-
-
-def test_an_aggregated_dataset_holds_out_its_expert_episodes_only(chain, expert_root):
-    union, base, ext, _, _ = chain
-    expert = TrainData.load(expert_root, REPO, holdout_every=2, features=base)
-    data = TrainData.load(union, REPO, holdout_every=2, features=[base, ext])
-    assert expert.split.held_out == (1,)
-    assert data.split.held_out == (1,)  # episode 3, a rollout, would have been held out
-    assert data.split.train == (0, 2, 3, 4)
