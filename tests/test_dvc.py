@@ -149,14 +149,16 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     assert _changed_after(smoke_repo.root, "params.yaml", "width: 64", "width: 96") == {
         "render",
         "whole_task",  # the baseline's frames are rendered the same way
+        "aggregate",  # and so are the aggregation's rollouts
     }
     assert _changed_after(smoke_repo.root, "params.yaml", "vcodec: libsvtav1", "vcodec: h264") == {
         "export",
         "whole_task",  # the baseline's dataset is exported the same way
+        "aggregate",  # and the rollouts are appended the same way
     }
     assert _changed_after(
         smoke_repo.root, "params.yaml", "train:\n  steps: 4", "train:\n  steps: 5"
-    ) == {"train", "whole_task_train"}  # the same recipe for both policies
+    ) == {"train", "whole_task_train", "aggregate"}  # one recipe for every policy
     trials = "trials_per_cell: 1"  # evaluation only: the trials, not the data or the policy
     assert _changed_after(smoke_repo.root, "params.yaml", trials, "trials_per_cell: 2") == {
         "evaluate"
@@ -165,7 +167,7 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     edited = '"""Seeded  scene randomiser'  # evaluation scenes are drawn with it too
     assert _changed_after(smoke_repo.root, "pipeline/scene/randomiser.py", doc, edited) == (
         data - {"export"}
-    ) | {"missions", "whole_task", "evaluate"}
+    ) | {"missions", "whole_task", "aggregate", "evaluate"}
     seeds = "seeds_per_family: 1"  # mission scenes: their graphs go into the bundle
     assert _changed_after(smoke_repo.root, "params.yaml", seeds, "seeds_per_family: 2") == {
         "missions"
@@ -174,6 +176,7 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
     assert _changed_after(smoke_repo.root, "pipeline/sim/render.py", render, '"""Edited. ') == {
         "render",
         "whole_task",
+        "aggregate",
         "evaluate",
     }
     assert json.loads(dvc(smoke_repo.root, "status", "--json")) == {}
@@ -194,7 +197,8 @@ def _downstream(repo: Path, stages: set[str]) -> set[str]:
 
 
 RENDER_AND_AFTER = {
-    "render", "export", "features", "train", "bundle", "whole_task", "whole_task_train", "evaluate"
+    "render", "export", "features", "train", "aggregate", "bundle", "whole_task",
+    "whole_task_train", "evaluate",
 }  # fmt: skip
 
 

@@ -11,7 +11,7 @@ from pipeline.config import config_hash, load_config, to_dict
 from pipeline.runtime.bundle import load_bundle
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
 from pipeline.scenegraph.codec import load as load_graph
-from pipeline.train.stage import FINAL_DIR
+from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])
@@ -24,7 +24,7 @@ METRICS = {
 def test_the_stage_writes_a_bundle_and_its_tar_that_verify(smoke_run):
     folder = smoke_run.root / SMOKE.paths.bundle
     tar = smoke_run.root / f"{SMOKE.paths.bundle}.tar"
-    final = smoke_run.root / SMOKE.paths.policy / FINAL_DIR
+    final = smoke_run.root / SMOKE.paths.deployed_policy / FINAL_DIR  # the last round's
     for path in (folder, tar):
         with load_bundle(path) as bundle:
             assert bundle.runtime == to_dict(SMOKE.runtime)
@@ -32,7 +32,7 @@ def test_the_stage_writes_a_bundle_and_its_tar_that_verify(smoke_run):
             assert bundle.manifest.created["policy_type"] == SMOKE.policy.name
             for name in ("model.safetensors", "processor.json", "config.json"):
                 assert (bundle.policy_dir / name).read_bytes() == (final / name).read_bytes()
-            stats = smoke_run.root / SMOKE.paths.dataset / "meta" / "stats.json"
+            stats = smoke_run.root / SMOKE.paths.deployed_policy / DEPLOYED_STATS
             assert bundle.stats_path.read_bytes() == stats.read_bytes()
             graphs = sorted((smoke_run.root / SMOKE.paths.missions / "graphs").glob("*.json"))
             assert [p.name for p in bundle.scene_graph_paths] == [p.name for p in graphs] != []
