@@ -28,7 +28,7 @@ import numpy as np
 from pipeline import constants as C
 from pipeline.atomic import replace_dir
 from pipeline.data.frames import FramesShard
-from pipeline.data.lerobot_export import abandon, add_episode, load_dataset
+from pipeline.data.lerobot_export import add_episodes, load_dataset
 from pipeline.data.stats import exact_stats, write_stats
 from pipeline.progress import quiet
 
@@ -70,12 +70,7 @@ def append_round(
             bar = tqdm(total=total, unit="window", desc=f"aggregate round {round_index}",
                        disable=not progress or quiet())  # fmt: skip
             try:
-                for shard in shards:
-                    add_episode(ds, shard, bar, extra=source)
-                ds.finalize()
-            except BaseException:
-                abandon(ds)
-                raise
+                add_episodes(ds, shards, bar, extra=source)
             finally:
                 bar.close()
         figures = write_union_stats(tmp, repo_id)

@@ -18,6 +18,7 @@ kept a window, and ``rollout.json`` (outcome, counts, the replan check) always.
 from __future__ import annotations
 
 import functools
+import shutil
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -174,7 +175,7 @@ def _run_rollout(folder: Path, inputs: Mapping) -> dict:
         rec = WindowRecorder(ep, layout, Relabeler(plan, settings.takeover.scales), renderer)
         rec.start()
         out = ep.run()
-    _remove_tree(folder / ".scene")
+    shutil.rmtree(folder / ".scene", ignore_errors=True)
     res = out.result
     collided_at = ep.runner.t if res.collision else None
     n = rec.kept(collided_at)
@@ -210,9 +211,3 @@ def _replan_check(layout, goal, rec: WindowRecorder, n: int, seed: int) -> dict 
     except ValueError as exc:  # no plan from there (a rest pose in an obstacle): counted
         return {**head, "error": str(exc)}
     return {**head, **{k: round(v, 5) for k, v in err.items()}}
-
-
-def _remove_tree(path: Path) -> None:
-    import shutil
-
-    shutil.rmtree(path, ignore_errors=True)

@@ -168,7 +168,7 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     settings and code are those it was built with is reused whole, not rebuilt."""
     from pipeline.aggregate.dataset import append_round
     from pipeline.data.frames import read_frames_shard
-    from pipeline.train.features import build_feature_store
+    from pipeline.train.features import features_stage
     from pipeline.train.stage import train_stage
 
     rdir = round_dir(root, r)
@@ -195,8 +195,7 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
                            vcodec=cfg.dataset.vcodec)  # fmt: skip
     paths = dataclasses.replace(cfg.paths, dataset=str(rdir / "dataset"))
     round_cfg = dataclasses.replace(cfg, paths=paths)
-    build_feature_store(rdir / "dataset", repo_id, _feature_policy(round_cfg), rdir / "features",
-                        extends=list(stores))  # fmt: skip
+    features_stage(round_cfg, rdir / "features", extends=list(stores))
     trained = train_stage(round_cfg, rdir / "policy", tracker,
                           features=[*stores, rdir / "features"])  # fmt: skip
     summary = {"round": r, **round_summary(records), **figures, "built": built,
@@ -213,16 +212,6 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     summary.update({k: trained[k] for k in kept if k in trained})
     write_json(rdir / ROUND_MARKER, {"key": key, "summary": summary})
     return {**summary, "reused": False}, key
-
-
-def _feature_policy(cfg):
-    """The policy as the features stage builds it (its frozen backbones give the features)."""
-    from pipeline.policy.processor import ChunkProcessor
-    from pipeline.policy.registry import make_policy
-    from pipeline.policy.settings import policy_kwargs
-
-    name, kwargs = policy_kwargs(cfg.policy)
-    return make_policy(name, kwargs, ChunkProcessor.from_dataset(cfg.paths.dataset))
 
 
 def _deploy(final: Path, dataset: Path, out: Path, n_rounds: int) -> None:

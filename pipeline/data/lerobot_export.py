@@ -232,14 +232,21 @@ def _write_lerobot(shards, tmp: Path, *, repo_id, fps, vcodec, progress, streami
     bar = tqdm(total=total, unit="window", desc="export", disable=not progress or quiet())
     try:
         with SuppressProgressBars():  # datasets' per-episode "Map" bars; ours counts windows
-            for shard in shards:
-                add_episode(ds, shard, bar)
-            ds.finalize()
+            add_episodes(ds, shards, bar)
+    finally:
+        bar.close()
+
+
+def add_episodes(ds, shards, bar=None, extra: dict | None = None) -> None:
+    """Every shard as one episode (:func:`add_episode`), then ``finalize``; on any error
+    the half-written dataset's writers are stopped (:func:`abandon`) and it is raised."""
+    try:
+        for shard in shards:
+            add_episode(ds, shard, bar, extra)
+        ds.finalize()
     except BaseException:
         abandon(ds)
         raise
-    finally:
-        bar.close()
 
 
 def add_episode(ds, shard: FramesShard, bar=None, extra: dict | None = None) -> None:

@@ -313,8 +313,9 @@ def build_feature_store(
     }
 
 
-def features_stage(cfg, out: str | Path) -> dict:
-    """The ``features`` stage: the store of ``cfg.policy``'s frozen vision for the dataset.
+def features_stage(cfg, out: str | Path, extends: list[str | Path] | tuple = ()) -> dict:
+    """The ``features`` stage: the store of ``cfg.policy``'s frozen vision for the dataset
+    (``extends``: as :func:`build_feature_store`, for an aggregated dataset's new rows).
 
     The policy is built as the train stage builds it (its pretrained backbones; the
     trained parts' initialisation does not touch the features).
@@ -326,4 +327,4 @@ def features_stage(cfg, out: str | Path) -> dict:
     processor = ChunkProcessor.from_dataset(cfg.paths.dataset)
     name, kwargs = policy_kwargs(cfg.policy)
     policy = make_policy(name, kwargs, processor)
-    return build_feature_store(cfg.paths.dataset, cfg.dataset.repo_id, policy, out)
+    return build_feature_store(cfg.paths.dataset, cfg.dataset.repo_id, policy, out, extends=extends)
