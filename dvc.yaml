@@ -139,6 +139,7 @@ stages:
       - policy.d_model
       - policy.expert_layers
       - policy.expert_heads
+      - policy.context_layers
       - policy.pretrained
       - policy.dtype
       - policy.gradient_checkpointing
@@ -274,6 +275,7 @@ stages:
       - policy.d_model
       - policy.expert_layers
       - policy.expert_heads
+      - policy.context_layers
       - policy.pretrained
       - policy.dtype
       - policy.gradient_checkpointing
@@ -332,6 +334,7 @@ stages:
       - policy.d_model
       - policy.expert_layers
       - policy.expert_heads
+      - policy.context_layers
       - policy.pretrained
       - policy.dtype
       - policy.gradient_checkpointing

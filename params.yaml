@@ -41,6 +41,7 @@ policy:
   d_model: 128
   expert_layers: 2
   expert_heads: 4
+  context_layers: 0
   pretrained: null
   dtype: float32
   gradient_checkpointing: false

@@ -7,6 +7,7 @@ flow_steps: 10
 d_model: 128
 expert_layers: 2
 expert_heads: 4
+context_layers: 0  # self-attention layers over the image, text and state tokens before the expert
 pretrained: null  # pi05 only
 dtype: float32  # pi05 only
 gradient_checkpointing: false  # pi05 only

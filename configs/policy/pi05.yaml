@@ -7,6 +7,7 @@ flow_steps: 10
 d_model: 128  # compact only
 expert_layers: 2  # compact only
 expert_heads: 4  # compact only
+context_layers: 0  # compact only
 pretrained: lerobot/pi05_base  # a local folder or a hub id (null: tiny random, for tests)
 dtype: bfloat16
 gradient_checkpointing: true

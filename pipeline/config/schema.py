@@ -176,6 +176,7 @@ class PolicyConfig:
     d_model: int
     expert_layers: int
     expert_heads: int
+    context_layers: int  # compact: self-attention layers over the conditioning tokens (0: none)
     pretrained: str | None  # pi05: local checkpoint folder or hub id (None: tiny random)
     dtype: Literal["float32", "bfloat16"]
     gradient_checkpointing: bool
@@ -198,6 +199,8 @@ class PolicyConfig:
             flow_steps=self.flow_steps, d_model=self.d_model, expert_layers=self.expert_layers,
             expert_heads=self.expert_heads, vision_grid=self.vision_grid,
         )  # fmt: skip
+        if self.context_layers < 0:
+            raise ConfigError(f"policy.context_layers must be >= 0, got {self.context_layers}")
         if self.d_model % self.expert_heads:
             raise ConfigError(
                 f"policy.d_model ({self.d_model}) must be a multiple of policy.expert_heads "

@@ -18,6 +18,7 @@ def policy_kwargs(policy_cfg) -> tuple[str, dict]:
             "d_model": p.d_model,
             "expert_layers": p.expert_layers,
             "expert_heads": p.expert_heads,
+            "context_layers": p.context_layers,
             "flow_steps": p.flow_steps,
             "velocity_dropout": p.velocity_dropout,
             "vision_grid": p.vision_grid,

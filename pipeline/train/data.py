@@ -5,7 +5,11 @@
 * :func:`split_episodes`: episode ``e`` is held out iff ``e % k == k - 1``
   (``k = train.holdout_every``; 0 holds none out), so evaluation never sees a training
   episode.  The export orders episodes round-robin over the skills, so a ``k`` coprime
-  with the number of skills (7 with the six skills) holds out every skill alike.
+  with the number of skills (7 with the six skills) holds out every skill alike.  In an
+  aggregated dataset (a per-frame ``source``) only the expert episodes are candidates,
+  ranked in dataset order, so its held-out set is the expert dataset's own and the
+  offline figures of every round compare with the train stage's; every aggregated
+  episode trains.
 * :class:`FrameCache`: every frame decoded once (one pass per episode and camera through
   LeRobot's ``decode_video_frames``, :func:`episode_frames`) into uint8 tensors in memory,
   or, for a frozen-vision policy with a feature store (:mod:`pipeline.train.features`,
@@ -56,13 +60,17 @@ class EpisodeSplit:
     held_out: tuple[int, ...]
 
 
-def split_episodes(n_episodes: int, holdout_every: int) -> EpisodeSplit:
-    """Episode ``e`` is held out iff ``e % k == k - 1`` (module doc); k = 0 holds none out."""
+def split_episodes(n_episodes: int, holdout_every: int, candidates=None) -> EpisodeSplit:
+    """The ``i``-th of the ``candidates`` (default: every episode) is held out iff
+    ``i % k == k - 1`` (module doc); k = 0 holds none out."""
     if holdout_every < 0 or holdout_every == 1:
         raise ValueError(f"holdout_every must be 0 or >= 2, got {holdout_every}")
     eps = range(n_episodes)
     k = holdout_every
-    held = tuple(e for e in eps if k and e % k == k - 1)
+    pool = eps if candidates is None else sorted(int(e) for e in candidates)
+    if any(not 0 <= e < n_episodes for e in pool):
+        raise ValueError(f"holdout candidates outside the {n_episodes} episodes")
+    held = tuple(e for i, e in enumerate(pool) if k and i % k == k - 1)
     train = tuple(e for e in eps if e not in set(held))
     if not train:
         raise ValueError(f"no training episode among {n_episodes} with holdout_every={k}")
@@ -125,6 +133,7 @@ class FrameCache:
         self.arrays = arrays  # key -> (N, ...) tensor
         self.tasks = tasks  # per frame
         self.episode = episode  # (N,) int64
+        self.source = None  # (N,) int64 per-frame source of an aggregated dataset, else None
         self.store = None  # a FeatureStore of this dataset's rows (TrainData.load sets it)
         self.features = None  # a (N, ...) tensor, or the store, once attached
         if image_size is None:
@@ -148,7 +157,18 @@ class FrameCache:
             for j, key in enumerate(IMAGE_KEYS):
                 decoded[key] = torch.cat([p[j] for p in parts]).contiguous()
         size = tuple(ds.meta.features[C.OBS_IMAGE_BASE]["shape"][:2])  # (H, W, 3)
-        return cls(decoded, arrays, tasks, episode, image_size=size)
+        cache = cls(decoded, arrays, tasks, episode, image_size=size)
+        if C.SOURCE in cols:
+            cache.source = torch.as_tensor(np.asarray(cols[C.SOURCE], dtype=np.int64).reshape(-1))
+        return cache
+
+    def expert_episodes(self) -> list[int] | None:
+        """Episodes whose frames are all expert (source 0); None without a source column."""
+        if self.source is None:
+            return None
+        eps = self.episode.numpy()
+        aggregated = set(np.unique(eps[self.source.numpy() != 0]).tolist())
+        return [e for e in np.unique(eps).tolist() if e not in aggregated]
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -299,7 +319,8 @@ class TrainData:
         cache.store = store
         if store is not None and len(store) != len(cache):
             raise ValueError(f"{features}: {len(store)} feature rows, {root} has {len(cache)}")
-        return cls(cache, split_episodes(int(ds.meta.total_episodes), holdout_every), Path(root))
+        split = split_episodes(int(ds.meta.total_episodes), holdout_every, cache.expert_episodes())
+        return cls(cache, split, Path(root))
 
     @property
     def train_rows(self) -> np.ndarray:

@@ -53,6 +53,17 @@ def test_round_one_is_the_expert_episodes_then_the_rollouts_with_their_source(
     assert ds.meta.tasks is not None and rollout_shards[0].instruction in ds.meta.tasks.index
 
 
+def test_the_union_holds_out_the_expert_datasets_own_episodes(expert_root, round1):
+    from pipeline.train.data import TrainData
+
+    out, _ = round1
+    union = TrainData.load(out, REPO, holdout_every=2)
+    expert = TrainData.load(expert_root, REPO, holdout_every=2)
+    assert union.cache.expert_episodes() == [0, 1, 2] and expert.cache.expert_episodes() is None
+    assert union.split.held_out == expert.split.held_out == (1,)
+    assert union.split.train == (0, 2, 3, 4)  # every aggregated episode trains
+
+
 def test_the_union_gets_exact_stats_of_every_frame(round1):
     out, _ = round1
     ds, stats = load_dataset(out, REPO), read_stats_json(out)

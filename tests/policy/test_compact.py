@@ -49,6 +49,8 @@ def test_config_round_trip_and_checks():
         CompactConfig.from_dict({"d_modle": 64})
     with pytest.raises(ValueError, match="missing"):
         CompactConfig.from_dict({"d_model": 64}, strict=True)
+    old = {k: v for k, v in cfg.to_dict().items() if k != "context_layers"}  # saved before it
+    assert CompactConfig.from_dict(old, strict=True) == cfg
     for bad in (
         {"d_model": 65, "expert_heads": 4},
         {"lora_rank": -1},
@@ -58,6 +60,8 @@ def test_config_round_trip_and_checks():
         {"flow_steps": 0},
         {"velocity_dropout": -0.1},
         {"velocity_dropout": 1.5},
+        {"context_layers": -1},
+        {"context_layers": True},
     ):
         with pytest.raises(ValueError, match="CompactConfig"):
             CompactConfig(**bad)
@@ -316,6 +320,37 @@ def test_the_mid_layer_gives_8_by_8_tokens_of_block_10_and_trains():
     assert mid.expert.vision_proj.in_features == 112
     with pytest.raises(ValueError, match="vision_layer must be 'head' or 'mid'"):
         new_policy(vision_layer="tail")
+
+
+def test_context_layers_mix_the_conditioning_tokens_and_ignore_padded_text():
+    """With context_layers > 0 every vision token's key depends on the instruction (the
+    encoder's self-attention); padded language tokens stay invisible; and it trains."""
+    policy = new_policy(context_layers=2).eval()
+    assert len(policy.expert.encoder) == 2
+    plain = new_policy().eval()
+    assert len(plain.expert.encoder) == 0
+    b, t, d = 2, plain.config.vision_tokens_per_camera, plain.config.vision_dim
+    g = torch.Generator().manual_seed(3)
+    vision = torch.randn(b, 2, t, d, generator=g)
+    lang, state = torch.randn(b, 5, 384, generator=g), torch.randn(b, C.STATE_DIM, generator=g)
+    mask = torch.tensor([[True] * 5, [True, True, True, False, False]])
+    other = lang.clone()
+    other[:, 0] += 1.0  # a real token of both samples
+    padded = lang.clone()
+    padded[1, 3:] += 100.0  # sample 1's padded tokens only
+    with torch.no_grad():
+        for model, mixes in ((policy, True), (plain, False)):
+            ref = model.expert.context(vision, lang, mask, state).kv[0][0][:, :, : 2 * t]
+            moved = model.expert.context(vision, other, mask, state).kv[0][0][:, :, : 2 * t]
+            assert torch.allclose(ref, moved) is not mixes  # vision keys see the text or not
+        ref = policy.expert.context(vision, lang, mask, state).kv[1]
+        same = policy.expert.context(vision, padded, mask, state).kv[1]
+    assert torch.allclose(ref[0][1, :, : 2 * t], same[0][1, :, : 2 * t], atol=1e-5)
+    policy.train()
+    loss, _ = policy(_fixed_flow(make_batch(2)))
+    loss.backward()
+    grad = policy.expert.encoder[0].qkv.weight.grad
+    assert grad is not None and torch.isfinite(grad).all() and grad.abs().sum() > 0
 
 
 def test_feature_cache_gives_the_same_loss_and_computes_once(tmp_path):

@@ -33,6 +33,15 @@ def test_seven_holds_out_every_one_of_six_round_robin_skills():
     assert {e % 6 for e in held} == set(range(6))
 
 
+def test_only_the_candidates_are_held_out_ranked_in_order():
+    split = split_episodes(12, 3, candidates=[0, 1, 2, 3, 4, 5, 6])  # 7..11: always train
+    assert split.held_out == (2, 5)
+    assert sorted(split.train + split.held_out) == list(range(12))
+    assert split_episodes(7, 3).held_out == split.held_out  # the candidates' own split
+    with pytest.raises(ValueError, match="outside the 5 episodes"):
+        split_episodes(5, 2, candidates=[4, 5])
+
+
 def test_bad_splits_are_refused():
     with pytest.raises(ValueError, match="holdout_every"):
         split_episodes(5, 1)

@@ -15,7 +15,8 @@ inside PyPI wheels so nothing is downloaded:
   ``vision_grid`` x ``vision_grid`` tokens per camera;
 * a flow-matching action expert (pi0-style): a small pre-norm transformer over
   the 10 action tokens that self-attend and cross-attend to the vision, language
-  and state tokens; flow time enters through pi0's action-time MLP.
+  and state tokens; flow time enters through pi0's action-time MLP.  ``context_layers``
+  self-attention layers may first mix the conditioning tokens among themselves.
 
 **Velocity dropout.**  z_t carries the body velocity v^B.  A policy cloned from demos in
 which a moving UAM keeps moving can learn to continue its own motion (the "copycat"
@@ -40,6 +41,9 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
 
 LANGUAGE_POOLING = ("tokens", "mean")
+# keys added after checkpoints were saved without them: their absence means this value,
+# the behaviour those checkpoints were trained with
+ADDED_LATER: dict[str, Any] = {"context_layers": 0}
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,7 @@ class CompactConfig:
     expert_layers: int = 2
     expert_heads: int = 4
     ff_mult: int = 4
+    context_layers: int = 0  # self-attention layers over the vision, language, state tokens
     # -- flow matching (pi0 convention, see modeling_compact) --------------------------
     flow_steps: int = 10  # Euler steps of sampling
     time_beta: tuple[float, float] = (1.5, 1.0)  # tau ~ Beta(a, b), as pi0
@@ -97,6 +102,12 @@ class CompactConfig:
             or self.lora_rank < 0
         ):
             raise bad(f"lora_rank must be an int >= 0 (0: MiniLM frozen), got {self.lora_rank!r}")
+        if (
+            not isinstance(self.context_layers, int)
+            or isinstance(self.context_layers, bool)
+            or self.context_layers < 0
+        ):
+            raise bad(f"context_layers must be an int >= 0, got {self.context_layers!r}")
         if self.text_max_len < 3:
             raise bad(f"text_max_len must be >= 3 ([CLS] word [SEP]), got {self.text_max_len}")
         if self.d_model % self.expert_heads:
@@ -148,6 +159,7 @@ class CompactConfig:
         """Inverse of :meth:`to_dict`; unknown keys are an error, and so are missing ones
         when ``strict`` (a saved checkpoint must name every key; a fresh config may not)."""
         known = {f.name for f in fields(cls)}
+        data = {**{k: v for k, v in ADDED_LATER.items() if strict}, **data}
         unknown, missing = sorted(set(data) - known), sorted(known - set(data))
         if unknown:
             raise ValueError(

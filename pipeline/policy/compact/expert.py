@@ -6,7 +6,12 @@ Conditioning tokens (built once per observation by :meth:`ActionExpert.context`)
   embedding per (camera, cell), so base and wrist tokens stay distinguishable;
 * language: MiniLM token features (384 -> d) plus a type embedding, padded tokens
   masked out (or one mean-pooled token, ``language_pooling="mean"``);
-* state: z_t (8 -> d), one token.
+* state: z_t (8 -> d), one token;
+* ``context_layers`` pre-norm self-attention layers (:class:`ContextLayer`) over all of
+  these tokens, so an image token can be read in the light of the instruction and the
+  state before the action tokens query it (the role of pi0's VLM prefix and of ACT's
+  encoder; with none, only the action tokens' cross-attention can tie a colour word to
+  an image region).
 
 Action tokens (one per chunk entry, :meth:`ActionExpert.velocity`): the noisy action
 x_tau (8 -> d) concatenated with a sinusoidal embedding of the flow time and mixed by
@@ -90,6 +95,26 @@ class ExpertLayer(nn.Module):
         return h + self.ff(self.norm_ff(h))
 
 
+class ContextLayer(nn.Module):
+    """Pre-norm encoder block over the conditioning tokens: self-attention, GELU MLP."""
+
+    def __init__(self, d: int, heads: int, ff: int):
+        super().__init__()
+        self.heads = heads
+        self.norm_att, self.norm_ff = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.qkv, self.out = nn.Linear(d, 3 * d), nn.Linear(d, d)
+        self.ff = nn.Sequential(nn.Linear(d, ff), nn.GELU(), nn.Linear(ff, d))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``x`` (B, N, d); ``mask`` (B, 1, 1, N) True at the tokens to attend to."""
+        b, n, d = x.shape
+        qkv = self.qkv(self.norm_att(x)).view(b, n, 3, self.heads, d // self.heads)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4)  # each (B, H, N, d/H)
+        att = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        x = x + self.out(att.transpose(1, 2).reshape(b, n, d))
+        return x + self.ff(self.norm_ff(x))
+
+
 class ActionExpert(nn.Module):
     """Context encoder + velocity field v(x_tau, tau | context) of the flow (module doc)."""
 
@@ -103,6 +128,10 @@ class ActionExpert(nn.Module):
         self.lang_embed = nn.Parameter(torch.randn(d) * 0.02)
         self.state_proj = nn.Linear(C.STATE_DIM, d)
         self.context_norm = nn.LayerNorm(d)
+        self.encoder = nn.ModuleList(
+            ContextLayer(d, cfg.expert_heads, cfg.ff_mult * d) for _ in range(cfg.context_layers)
+        )
+        self.encoder_norm = nn.LayerNorm(d) if cfg.context_layers else nn.Identity()
         self.action_in = nn.Linear(C.ACTION_DIM, d)
         self.action_time_mlp = nn.Sequential(nn.Linear(2 * d, d), nn.SiLU(), nn.Linear(d, d))
         self.action_pos = nn.Parameter(torch.randn(C.CHUNK_LEN, d) * 0.02)
@@ -136,7 +165,11 @@ class ActionExpert(nn.Module):
         tokens = self.context_norm(torch.cat([vis, txt, st], dim=1))
         ones = torch.ones(b, 1, dtype=torch.bool, device=state.device)
         keep = torch.cat([ones.expand(b, vis.shape[1]), lang_mask.bool(), ones], dim=1)
-        return Context([layer.memory(tokens) for layer in self.layers], keep[:, None, None, :])
+        mask = keep[:, None, None, :]
+        for layer in self.encoder:
+            tokens = layer(tokens, mask)
+        tokens = self.encoder_norm(tokens)
+        return Context([layer.memory(tokens) for layer in self.layers], mask)
 
     def velocity(self, x: torch.Tensor, t: torch.Tensor, ctx: Context) -> torch.Tensor:
         """v(x_t, t) (B, 10, 8) for noisy chunks x (B, 10, 8) at flow times t (B,)."""
