@@ -60,7 +60,8 @@ POLICY_TIMING = "policy_timing"  # {"infer_ms": float}
 _SEED_LIMIT = 2**63
 
 
-def _float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
+def float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
+    """``obs[key]`` as a finite float64 array of ``shape``; ValueError naming the key."""
     value = obs[key]
     if not isinstance(value, np.ndarray) or value.dtype.kind != "f":
         got = value.dtype if isinstance(value, np.ndarray) else type(value).__name__
@@ -72,13 +73,95 @@ def _float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
     return value.astype(np.float64)
 
 
-def _int(obs: Mapping, key: str, lo: int, hi: int) -> int:
+def int_value(obs: Mapping, key: str, lo: int, hi: int) -> int:
+    """``obs[key]`` as an int in [lo, hi]; ValueError naming the key."""
     value = obs[key]
     if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
         raise ValueError(f"{key}: expected an int, got {type(value).__name__}")
     if not lo <= int(value) <= hi:
         raise ValueError(f"{key}: {int(value)} is outside [{lo}, {hi}]")
     return int(value)
+
+
+def image_array(obs: Mapping, key: str, size: tuple[int, int]) -> np.ndarray:
+    """``obs[key]`` checked to be an (H, W, 3) uint8 image of ``size`` = (H, W)."""
+    img = obs[key]
+    h, w = size
+    want = f"a ({h}, {w}, 3) uint8 numpy array (HWC RGB)"
+    if not isinstance(img, np.ndarray):
+        raise ValueError(f"{key}: expected {want}, got {type(img).__name__}")
+    if img.dtype != np.uint8:
+        raise ValueError(f"{key}: dtype {img.dtype}, expected {want}")
+    if img.ndim != 3 or img.shape[2] != 3:
+        hint = " (channels first? send HWC)" if img.ndim == 3 and img.shape[0] == 3 else ""
+        raise ValueError(f"{key}: shape {img.shape}, expected {want}{hint}")
+    if img.shape[:2] != (h, w):
+        raise ValueError(f"{key}: image size {img.shape[:2]}, the policy expects ({h}, {w})")
+    return img
+
+
+def prompt_text(obs: Mapping) -> str:
+    """The instruction under ``prompt`` or its alias ``task`` (exactly one of them)."""
+    keys = [k for k in (OBS_PROMPT, OBS_TASK) if k in obs]
+    if not keys:
+        raise ValueError(f"{OBS_PROMPT}: missing (the instruction; {OBS_TASK!r} also works)")
+    if len(keys) == 2:
+        raise ValueError(f"give one of {OBS_PROMPT!r} and {OBS_TASK!r}, not both")
+    text = obs[keys[0]]
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"{keys[0]}: expected a non-empty str, got {text!r:.60}")
+    return text
+
+
+def rtc_fields(obs: Mapping) -> dict[str, Any]:
+    """The validated RTC prefix keys of ``obs`` (empty without a prefix)."""
+    has_prefix, has_len = RTC_PREFIX in obs, RTC_PREFIX_LEN in obs
+    if has_prefix != has_len:
+        missing = RTC_PREFIX_LEN if has_prefix else RTC_PREFIX
+        raise ValueError(f"{missing}: missing ({RTC_PREFIX} and {RTC_PREFIX_LEN} go together)")
+    if RTC_SOFT_LEN in obs and not has_prefix:
+        raise ValueError(f"{RTC_SOFT_LEN}: given without {RTC_PREFIX}")
+    if not has_prefix:
+        return {}
+    soft = RTC_SOFT_LEN in obs
+    return {
+        RTC_PREFIX: float_array(obs, RTC_PREFIX, (C.CHUNK_LEN, C.ACTION_DIM)),
+        RTC_PREFIX_LEN: int_value(obs, RTC_PREFIX_LEN, 0, C.CHUNK_LEN),
+        RTC_SOFT_LEN: int_value(obs, RTC_SOFT_LEN, 0, C.CHUNK_LEN) if soft else None,
+    }
+
+
+def validate_observation(obs: Any, image_size: tuple[int, int]) -> dict[str, Any]:
+    """Every key of an observation checked (module doc); ValueError naming the bad key."""
+    if not isinstance(obs, Mapping):
+        raise ValueError(f"observation: expected a dict, got {type(obs).__name__}")
+    unknown = sorted(str(k) for k in obs if k not in OBS_KEYS)
+    if unknown:
+        raise ValueError(f"unknown observation keys {unknown} (known: {list(OBS_KEYS)})")
+    for key in (OBS_IMAGE_BASE, OBS_IMAGE_WRIST, OBS_STATE, OBS_ANCHOR):
+        if key not in obs:
+            raise ValueError(f"{key}: missing")
+    return {
+        OBS_IMAGE_BASE: image_array(obs, OBS_IMAGE_BASE, image_size),
+        OBS_IMAGE_WRIST: image_array(obs, OBS_IMAGE_WRIST, image_size),
+        OBS_STATE: float_array(obs, OBS_STATE, (C.STATE_DIM,)),
+        OBS_ANCHOR: float_array(obs, OBS_ANCHOR, (4,)),
+        OBS_PROMPT: prompt_text(obs),
+        OBS_SEED: int_value(obs, OBS_SEED, 0, _SEED_LIMIT - 1) if OBS_SEED in obs else None,
+        **rtc_fields(obs),
+    }
+
+
+def check_seed(seed: Any) -> int:
+    """A constructor seed: an int in [0, 2**63)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < _SEED_LIMIT:
+        raise ValueError(f"seed must be an int in [0, 2**63), got {seed!r}")
+    return seed
+
+
+def call_seed(seed: int, calls: int) -> int:
+    """The noise seed of the ``calls``-th unseeded inference of a ``seed``-ed server."""
+    return int(np.random.SeedSequence([seed, calls]).generate_state(1, np.uint64)[0])
 
 
 class PolicyInference:
@@ -92,8 +175,7 @@ class PolicyInference:
         seed: int = 0,
         num_steps: int | None = None,
     ):
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < _SEED_LIMIT:
-            raise ValueError(f"seed must be an int in [0, 2**63), got {seed!r}")
+        check_seed(seed)
         if num_steps is not None and (isinstance(num_steps, bool) or num_steps < 1):
             raise ValueError(f"num_steps must be None or >= 1, got {num_steps!r}")
         self.policy = policy.eval()
@@ -142,67 +224,13 @@ class PolicyInference:
         }
 
     # -- validation ---------------------------------------------------------------------------
-    def _image(self, obs: Mapping, key: str) -> np.ndarray:
-        img = obs[key]
-        h, w = self.processor.image_size
-        want = f"a ({h}, {w}, 3) uint8 numpy array (HWC RGB)"
-        if not isinstance(img, np.ndarray):
-            raise ValueError(f"{key}: expected {want}, got {type(img).__name__}")
-        if img.dtype != np.uint8:
-            raise ValueError(f"{key}: dtype {img.dtype}, expected {want}")
-        if img.ndim != 3 or img.shape[2] != 3:
-            hint = " (channels first? send HWC)" if img.ndim == 3 and img.shape[0] == 3 else ""
-            raise ValueError(f"{key}: shape {img.shape}, expected {want}{hint}")
-        if img.shape[:2] != (h, w):
-            raise ValueError(f"{key}: image size {img.shape[:2]}, the policy expects ({h}, {w})")
-        return img
-
-    def _prompt(self, obs: Mapping) -> str:
-        keys = [k for k in (OBS_PROMPT, OBS_TASK) if k in obs]
-        if not keys:
-            raise ValueError(f"{OBS_PROMPT}: missing (the instruction; {OBS_TASK!r} also works)")
-        if len(keys) == 2:
-            raise ValueError(f"give one of {OBS_PROMPT!r} and {OBS_TASK!r}, not both")
-        text = obs[keys[0]]
-        if not isinstance(text, str) or not text.strip():
-            raise ValueError(f"{keys[0]}: expected a non-empty str, got {text!r:.60}")
-        return text
-
     def _validate(self, obs: Any) -> dict[str, Any]:
-        if not isinstance(obs, Mapping):
-            raise ValueError(f"observation: expected a dict, got {type(obs).__name__}")
-        unknown = sorted(str(k) for k in obs if k not in OBS_KEYS)
-        if unknown:
-            raise ValueError(f"unknown observation keys {unknown} (known: {list(OBS_KEYS)})")
-        for key in (OBS_IMAGE_BASE, OBS_IMAGE_WRIST, OBS_STATE, OBS_ANCHOR):
-            if key not in obs:
-                raise ValueError(f"{key}: missing")
-        out = {
-            OBS_IMAGE_BASE: self._image(obs, OBS_IMAGE_BASE),
-            OBS_IMAGE_WRIST: self._image(obs, OBS_IMAGE_WRIST),
-            OBS_STATE: _float_array(obs, OBS_STATE, (C.STATE_DIM,)),
-            OBS_ANCHOR: _float_array(obs, OBS_ANCHOR, (4,)),
-            OBS_PROMPT: self._prompt(obs),
-            OBS_SEED: _int(obs, OBS_SEED, 0, _SEED_LIMIT - 1) if OBS_SEED in obs else None,
-        }
-        has_prefix, has_len = RTC_PREFIX in obs, RTC_PREFIX_LEN in obs
-        if has_prefix != has_len:
-            missing = RTC_PREFIX_LEN if has_prefix else RTC_PREFIX
-            raise ValueError(f"{missing}: missing ({RTC_PREFIX} and {RTC_PREFIX_LEN} go together)")
-        if RTC_SOFT_LEN in obs and not has_prefix:
-            raise ValueError(f"{RTC_SOFT_LEN}: given without {RTC_PREFIX}")
-        if has_prefix:
-            out[RTC_PREFIX] = _float_array(obs, RTC_PREFIX, (C.CHUNK_LEN, C.ACTION_DIM))
-            out[RTC_PREFIX_LEN] = _int(obs, RTC_PREFIX_LEN, 0, C.CHUNK_LEN)
-            soft = RTC_SOFT_LEN in obs
-            out[RTC_SOFT_LEN] = _int(obs, RTC_SOFT_LEN, 0, C.CHUNK_LEN) if soft else None
-        return out
+        return validate_observation(obs, self.processor.image_size)
 
     # -- inference ----------------------------------------------------------------------------
     def _generator(self, seed: int | None) -> torch.Generator:
         if seed is None:
-            state = np.random.SeedSequence([self.seed, self.calls]).generate_state(1, np.uint64)
-            seed = int(state[0])
+            seed = call_seed(self.seed, self.calls)
             self.calls += 1
         return torch.Generator().manual_seed(seed)
 
