@@ -1,14 +1,17 @@
 """``uam-serve``: serve the policy of a verified runtime bundle.
 
-    uam-serve --bundle models/bundle.tar [--host 127.0.0.1] [--port 8000] [--device cpu]
+    uam-serve --bundle models/bundle.tar [--host 127.0.0.1] [--port 8000] [--device cpu] \\
+        [--lerobot-policy PATH]
 
 The bundle (folder or tar) is loaded and checked first (manifest, hashes,
 versions; :func:`pipeline.runtime.bundle.load_bundle`), so a robot never serves
 a tampered, incomplete or mismatched policy; then its policy is served over
 the websocket protocol of :class:`pipeline.runtime.server.PolicyServer`, with
 the bundle's provenance and runtime parameters added to the metadata a client
-receives on connect.  Exit status 2 with one ``uam-serve: error:`` line when the
-bundle or its policy cannot be loaded.
+receives on connect.  ``--lerobot-policy`` serves a stock LeRobot ``pretrained_model``
+folder (:mod:`pipeline.runtime.lerobot_stock`) in place of the bundle's policy, with the
+bundle's runtime parameters and provenance beside it in the metadata.  Exit status 2
+with one ``uam-serve: error:`` line when the bundle or the policy cannot be loaded.
 """
 
 from __future__ import annotations
@@ -57,6 +60,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the flow noise (default 0)")
     p.add_argument("--num-steps", type=_positive, default=None, help="flow steps (default: config)")
     p.add_argument(
+        "--lerobot-policy",
+        default=None,
+        metavar="PATH",
+        help="serve this stock LeRobot pretrained_model folder, not the bundle's policy",
+    )
+    p.add_argument(
         "--no-strict-versions",
         action="store_true",
         help="accept a bundle built with another torch/mujoco/numpy major.minor (logged)",
@@ -85,13 +94,21 @@ def make_server(
     device: str = "cpu",
     seed: int = 0,
     num_steps: int | None = None,
+    lerobot_policy: str | None = None,
 ):
-    """A :class:`~pipeline.runtime.server.PolicyServer` of the bundle's policy (not started)."""
-    from pipeline.runtime.inference import PolicyInference
+    """A :class:`~pipeline.runtime.server.PolicyServer` of the bundle's policy (not started),
+    or of the stock LeRobot checkpoint ``lerobot_policy``."""
     from pipeline.runtime.server import PolicyServer
 
-    policy, processor = bundle.load_policy(device=device)
-    inference = PolicyInference(policy, processor, seed=seed, num_steps=num_steps)
+    if lerobot_policy:
+        from pipeline.runtime.lerobot_stock import LeRobotInference
+
+        inference = LeRobotInference.from_pretrained(lerobot_policy, device, seed=seed)
+    else:
+        from pipeline.runtime.inference import PolicyInference
+
+        policy, processor = bundle.load_policy(device=device)
+        inference = PolicyInference(policy, processor, seed=seed, num_steps=num_steps)
     metadata = {**inference.metadata, "bundle": bundle_metadata(bundle)}
     return PolicyServer(inference, host=host, port=port, metadata=metadata)
 
@@ -115,10 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             server = make_server(
                 bundle, host=args.host, port=args.port, device=args.device, seed=args.seed,
-                num_steps=args.num_steps,
+                num_steps=args.num_steps, lerobot_policy=args.lerobot_policy,
             )  # fmt: skip
         except (OSError, ValueError, ImportError, TypeError, RuntimeError) as exc:
-            return _fail(f"cannot load the policy of {args.bundle}: {exc}")
+            return _fail(f"cannot load the policy of {args.lerobot_policy or args.bundle}: {exc}")
         log.info("bundle %s verified (%d files)", args.bundle, len(bundle.manifest.files))
         try:
             server.serve_forever()

@@ -2,14 +2,17 @@
 
     uam-run-skill --bundle models/bundle.tar --task grasp_rect_block --seed 0 \\
         [--method mpar|nominal_time|rtc_direct] [--condition C0|C1|C2|C3] \\
-        [--source policy|oracle] [--server HOST:PORT] [--out outputs/run_skill]
+        [--source policy|oracle] [--server HOST:PORT] [--lerobot-policy PATH] \\
+        [--out outputs/run_skill]
 
 The bundle is loaded and checked first (:func:`pipeline.runtime.bundle.load_bundle`);
 its ``runtime.json`` gives the realization, limits and latency settings.  A
 scene of ``--task`` is drawn from ``--seed`` (the scenes stage's randomiser),
 compiled with cameras at the policy's image size, and the episode runs on the
 simulated clock (:mod:`pipeline.runtime.episode`) with the bundle's policy in
-process, a policy server at ``--server``, or the expert oracle.  Writes
+process, a stock LeRobot checkpoint in process (``--lerobot-policy``, a
+``pretrained_model`` folder of lerobot-train: :mod:`pipeline.runtime.lerobot_stock`),
+a policy server at ``--server``, or the expert oracle.  Writes
 ``result.json`` (outcome, metrics, every chunk and handoff) and
 ``trajectory.png`` (the base path over the scene from above) to ``--out``.
 Exit status 0 on success of the task, 1 on failure, 2 on bad input.
@@ -41,6 +44,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--condition", default="C0", choices=("C0", "C1", "C2", "C3"))
     p.add_argument("--source", default="policy", choices=("policy", "oracle"))
     p.add_argument("--server", default=None, help="HOST:PORT of a running uam-serve")
+    p.add_argument("--lerobot-policy", default=None, metavar="PATH",
+                   help="a LeRobot pretrained_model folder: the policy, in process")  # fmt: skip
     p.add_argument("--device", default="cpu")
     p.add_argument("--slack", type=float, default=6.0, help="oracle: s beyond the expert's plan")
     p.add_argument("--timeout", type=float, default=30.0, help="policy: simulated s (default 30)")
@@ -55,6 +60,12 @@ def _client(args, bundle):
         host, _, port = args.server.rpartition(":")
         return PolicyClient(host or "127.0.0.1", int(port))
     from pipeline.runtime.client import InProcessClient
+
+    if args.lerobot_policy:
+        from pipeline.runtime.lerobot_stock import LeRobotInference
+
+        return InProcessClient(LeRobotInference.from_pretrained(args.lerobot_policy, args.device,
+                                                                seed=args.seed))  # fmt: skip
     from pipeline.runtime.inference import PolicyInference
 
     policy, processor = bundle.load_policy(args.device)
@@ -102,7 +113,10 @@ def result_dict(out) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if args.lerobot_policy and (args.server or args.source == "oracle"):
+        p.error("--lerobot-policy is the in-process policy: not with --server or --source oracle")
     from pipeline.runtime.bundle import BundleError, load_bundle
     from pipeline.runtime.episode import EpisodeSettings
     from pipeline.runtime.local import oracle_episode, run_episode
@@ -134,7 +148,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = oracle_episode(scene, plan, method, args.condition, settings, args.seed,
                                  slack=args.slack, instruction=text)  # fmt: skip
         else:
-            client = _client(args, bundle)
+            try:
+                client = _client(args, bundle)
+            except ValueError as exc:
+                print(f"{PROG}: error: {exc}", file=sys.stderr)
+                return 2
             h, w = client.metadata["image_size"]
             scene = build_scene(layout, out_dir, offscreen=(w, h))
             episode = EpisodeSettings(timeout=args.timeout)

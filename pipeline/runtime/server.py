@@ -23,7 +23,9 @@ connections are served one at a time in arrival order while the event loop keeps
 answering pings and other connections.
 
 The server binds 127.0.0.1 by default (no authentication: expose it deliberately).
-``python -m pipeline.runtime.server --policy DIR`` serves a checkpoint folder.
+``python -m pipeline.runtime.server --policy DIR`` serves a checkpoint folder,
+``--lerobot-policy DIR`` a stock LeRobot ``pretrained_model`` folder
+(:mod:`pipeline.runtime.lerobot_stock`).
 """
 
 from __future__ import annotations
@@ -212,13 +214,32 @@ class PolicyServer:
         self.stop()
 
 
+def _inference(args):
+    """The inference object of ``--policy`` or ``--lerobot-policy``; ValueError if it fails."""
+    if args.lerobot_policy:
+        from pipeline.runtime.lerobot_stock import LeRobotInference
+
+        return LeRobotInference.from_pretrained(args.lerobot_policy, args.device, seed=args.seed)
+    from pipeline.policy.base import CONFIG_FILE
+    from pipeline.runtime.inference import PolicyInference
+
+    directory = Path(args.policy)
+    if not (directory / CONFIG_FILE).is_file():
+        raise ValueError(f"{directory} is not a policy checkpoint folder (no {CONFIG_FILE})")
+    return PolicyInference.from_checkpoint(
+        directory, device=args.device, seed=args.seed, num_steps=args.num_steps
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m pipeline.runtime.server --policy DIR``: serve a checkpoint folder."""
     parser = argparse.ArgumentParser(
         prog="python -m pipeline.runtime.server",
         description="Serve a policy checkpoint over OpenPI's websocket protocol.",
     )
-    parser.add_argument("--policy", required=True, help="checkpoint folder (config.json, ...)")
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--policy", help="checkpoint folder (config.json, ...)")
+    which.add_argument("--lerobot-policy", help="a stock LeRobot pretrained_model folder")
     parser.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="port (0: a free one)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
@@ -229,19 +250,10 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    from pipeline.policy.base import CONFIG_FILE
-    from pipeline.runtime.inference import PolicyInference
-
-    directory = Path(args.policy)
-    if not (directory / CONFIG_FILE).is_file():
-        logger.error("%s is not a policy checkpoint folder (no %s)", directory, CONFIG_FILE)
-        return 2
     try:
-        inference = PolicyInference.from_checkpoint(
-            directory, device=args.device, seed=args.seed, num_steps=args.num_steps
-        )
+        inference = _inference(args)
     except (OSError, ValueError, ImportError, TypeError) as exc:
-        logger.error("cannot load the policy in %s: %s", directory, exc)
+        logger.error("cannot load the policy in %s: %s", args.policy or args.lerobot_policy, exc)
         return 2
     server = PolicyServer(inference, host=args.host, port=args.port)
     try:
