@@ -489,6 +489,7 @@ stages:
       - eval.tasks
       - eval.methods
       - eval.source
+      - eval.lerobot_policy
       - eval.seed_base
       - eval.timeout
       - eval.missions.enabled

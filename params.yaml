@@ -167,6 +167,7 @@ eval:
   - nominal_time
   - mpar
   source: policy
+  lerobot_policy: null
   seed_base: 7000
   timeout: 25.0
   missions:

@@ -163,6 +163,14 @@ def test_a_config_whose_evaluation_scenes_were_trained_on_is_refused(overrides, 
         load_config(overrides)
 
 
+def test_eval_source_lerobot_needs_the_stock_checkpoint_path():
+    with pytest.raises(ConfigError, match=r"eval\.lerobot_policy: missing"):
+        load_config(["eval.source=lerobot"])
+    cfg = load_config(["eval.source=lerobot", "eval.lerobot_policy=outputs/act/pretrained_model"])
+    assert (cfg.eval.source, cfg.eval.lerobot_policy) == ("lerobot", "outputs/act/pretrained_model")
+    assert load_config().eval.lerobot_policy is None
+
+
 def test_every_schema_field_has_a_value_in_every_preset():
     for preset in ("smoke", "default", "paper"):
         flat = to_dict(load_config([f"preset={preset}"]))

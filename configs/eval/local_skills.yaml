@@ -4,7 +4,8 @@ trials_per_cell: 10  # scenes per task (the paper: 10 paired trials per task, me
 conditions: [C0, C1, C2, C3]
 tasks: [grasp_rect_block, water_plant, store_block]  # Table II's local skills
 methods: [rtc_direct, nominal_time, mpar]
-source: policy  # the bundle's trained policy; or oracle (the expert's reference)
+source: policy  # the bundle's trained policy; or oracle (the expert's reference); or lerobot
+lerobot_policy: null  # source lerobot: a stock LeRobot pretrained_model folder (docs/stock_lerobot.md)
 seed_base: 7000  # scene seeds seed_base .. seed_base + trials_per_cell - 1 (not training scenes)
 timeout: 40.0  # simulated s per trial
 # Cross-site missions on the missions stage's scenes (Tables I and IV): the full system on

@@ -409,15 +409,18 @@ class EvalConfig:
 
     ``trials_per_cell`` scenes per task (seeds ``seed_base ..``, apart from the
     training scenes), each run for every method under every condition with the
-    same seed; ``source`` is the bundle's trained ``policy`` or the expert
-    ``oracle``; ``timeout`` is simulated seconds per trial.
+    same seed; ``source`` is the bundle's trained ``policy``, the expert
+    ``oracle`` or a stock LeRobot checkpoint (``lerobot``: the ``pretrained_model``
+    folder ``lerobot_policy`` of lerobot-train, :mod:`pipeline.runtime.lerobot_stock`;
+    the missions keep ``missions.source``); ``timeout`` is simulated seconds per trial.
     """
 
     trials_per_cell: int
     conditions: tuple[str, ...]
     tasks: tuple[str, ...]
     methods: tuple[str, ...]
-    source: Literal["policy", "oracle"]
+    source: Literal["policy", "oracle", "lerobot"]
+    lerobot_policy: str | None  # read only with source lerobot
     seed_base: int
     timeout: float
     missions: MissionEvalConfig
@@ -429,6 +432,11 @@ class EvalConfig:
         _known("eval", "methods", self.methods, ("rtc_direct", "nominal_time", "mpar"))
         if not self.conditions or not self.tasks or not self.methods:
             raise ConfigError("eval: conditions, tasks and methods must not be empty")
+        if self.source == "lerobot" and not self.lerobot_policy:
+            raise ConfigError(
+                "eval.lerobot_policy: missing (eval.source=lerobot needs the path of a LeRobot "
+                "pretrained_model folder, e.g. outputs/act/checkpoints/last/pretrained_model)"
+            )
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,9 @@ One trial is (task, scene seed, condition, method): the scene is drawn from
 the seed with the scenes stage's randomiser, and the same scenes, seeds and
 latency draws are used for every method and condition (paired trials).  The
 chunk source is the bundle's trained policy (in process, cameras rendered
-per observation) or the expert oracle.  Each trial is a shard
+per observation), a stock LeRobot checkpoint the same way (``eval.source`` ``lerobot``:
+:mod:`pipeline.runtime.lerobot_stock`, keyed by the checkpoint's digest) or the
+expert oracle.  Each trial is a shard
 (:mod:`pipeline.shards`) keyed by its inputs, the bundle's manifest hash
 and the code, run through the executor with its per-task timeout; a trial
 that crashes or times out is recorded as a failure with its reason
@@ -33,6 +35,7 @@ TRIAL_CODE = ("pipeline/runtime", "pipeline/eval/local_skills.py", "pipeline/sim
               "pipeline/policy", "pipeline/data")  # fmt: skip
 # the stage's code (dvc.yaml deps): the trials' and the whole of pipeline/eval
 EVAL_CODE = (*(c for c in TRIAL_CODE if not c.startswith("pipeline/eval/")), "pipeline/eval")
+SOURCES = ("policy", "oracle", "lerobot")  # eval.source: the chunk source of the trials
 _SCENE_STREAM = 0x51DE  # instruction draws, apart from the scene's own
 # (phrase of the predicate's reason, failure class) for the failure analysis
 FAILURE_KEYS = (
@@ -50,12 +53,19 @@ def trial_jobs(
     tasks: Sequence[str], seeds: Sequence[int], conditions: Sequence[str],
     methods: Sequence[str], root: Path, *, source: str, runtime: Mapping,
     bundle: str | None, bundle_sha: str | None, timeout: float,
+    lerobot: str | None = None, lerobot_sha: str | None = None,
 ) -> list[ShardJob]:  # fmt: skip
-    """One shard job per paired trial (module doc), in table order."""
-    if source not in ("policy", "oracle"):
-        raise ValueError(f"eval source must be 'policy' or 'oracle', got {source!r}")
+    """One shard job per paired trial (module doc), in table order.
+
+    ``lerobot``/``lerobot_sha``: the stock checkpoint and its digest (source ``lerobot``).
+    """
+    if source not in SOURCES:
+        raise ValueError(f"eval source must be one of {SOURCES}, got {source!r}")
     if source == "policy" and not bundle:
         raise ValueError("eval source 'policy' needs the runtime bundle")
+    if source == "lerobot" and not (lerobot and lerobot_sha):
+        raise ValueError("eval source 'lerobot' needs the checkpoint and its digest")
+    stock = {"lerobot_policy": lerobot, "lerobot_sha": lerobot_sha} if source == "lerobot" else {}
     fingerprint = code_fingerprint(TRIAL_CODE)
     jobs = []
     for task in tasks:
@@ -65,8 +75,8 @@ def trial_jobs(
                     inputs = {"task": task, "seed": int(seed), "condition": cond,
                               "method": method, "source": source, "runtime": dict(runtime),
                               "bundle": bundle, "bundle_sha": bundle_sha,
-                              "timeout": float(timeout)}  # fmt: skip
-                    digest = shard_hash(inputs, fingerprint, ignore=("bundle",))
+                              "timeout": float(timeout), **stock}  # fmt: skip
+                    digest = shard_hash(inputs, fingerprint, ignore=("bundle", "lerobot_policy"))
                     key = trial_key(task, seed, cond, method)
                     jobs.append(ShardJob(str(root), key, digest, inputs, run_trial))
     return jobs
@@ -81,6 +91,37 @@ def _policy(bundle: str, sha: str | None):
     with load_bundle(bundle) as b:
         policy, processor = b.load_policy("cpu")
     return PolicyInference(policy, processor, seed=0)
+
+
+@functools.lru_cache(maxsize=2)
+def _stock(path: str, sha: str):
+    """The stock LeRobot checkpoint wrapped for inference, loaded once per worker process."""
+    from pipeline.runtime.lerobot_stock import LeRobotInference
+
+    return LeRobotInference.from_pretrained(path, "cpu", seed=0)
+
+
+def _inference(inputs: Mapping):
+    """The trial's policy: the stock checkpoint (source ``lerobot``) or the bundle's."""
+    if inputs["source"] == "lerobot":
+        return _stock(inputs["lerobot_policy"], inputs["lerobot_sha"])
+    return _policy(inputs["bundle"], inputs["bundle_sha"])
+
+
+def lerobot_checkpoint(ev) -> tuple[str | None, str | None]:
+    """(absolute path, digest) of ``eval.lerobot_policy`` with source ``lerobot``, else Nones.
+
+    ConfigError naming the key when the path is not a LeRobot ``pretrained_model`` folder.
+    """
+    if ev.source != "lerobot":
+        return None, None
+    from pipeline.config.errors import ConfigError
+    from pipeline.runtime.lerobot_stock import checkpoint_digest
+
+    try:
+        return str(Path(ev.lerobot_policy).resolve()), checkpoint_digest(ev.lerobot_policy)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"eval.lerobot_policy: {exc}") from exc
 
 
 def classify_failure(out) -> str:
@@ -141,7 +182,7 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
         from pipeline.planning.wholebody import plan_skill
         from pipeline.runtime.sources import OracleSource, ShadowedSource
 
-        inference = _policy(inputs["bundle"], inputs["bundle_sha"])
+        inference = _inference(inputs)
         h, w = inference.metadata["image_size"]
         scene = build_scene(layout, folder, offscreen=(w, h))
         expert = OracleSource(plan_skill(layout, interaction_goal(layout)),
@@ -292,9 +333,11 @@ def local_jobs(cfg, root: Path, runtime: Mapping, bundle_dir: Path | None, sha: 
     """The paired local-skill trials of ``cfg.eval`` (Table II)."""
     ev = cfg.eval
     seeds = [ev.seed_base + i for i in range(ev.trials_per_cell)]
+    stock, stock_sha = lerobot_checkpoint(ev)
     return trial_jobs(ev.tasks, seeds, ev.conditions, ev.methods, root, source=ev.source,
                       runtime=runtime, bundle=str(bundle_dir) if bundle_dir else None,
-                      bundle_sha=sha, timeout=ev.timeout)  # fmt: skip
+                      bundle_sha=sha, timeout=ev.timeout, lerobot=stock,
+                      lerobot_sha=stock_sha)  # fmt: skip
 
 
 def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:

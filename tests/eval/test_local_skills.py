@@ -1,11 +1,20 @@
-"""The local-skill trial's closest-approach record (the failure analysis' distances)."""
+"""The local-skill trials: the closest-approach record (the failure analysis' distances),
+the stock LeRobot source's checkpoint check and shard keys."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipeline.eval.local_skills import approach, shadow_bins, shadow_errors, summary
+from pipeline.config import ConfigError, load_config
+from pipeline.eval.local_skills import (
+    approach,
+    lerobot_checkpoint,
+    shadow_bins,
+    shadow_errors,
+    summary,
+    trial_jobs,
+)
 from pipeline.runtime.metrics import ChunkRecord
 from pipeline.runtime.sources import ShadowRecord
 
@@ -71,3 +80,39 @@ def test_the_shadow_errors_compare_both_chunks_at_the_tcps_distance():
     assert bins[0]["expert_closes"] == 1 and bins[0]["both_close"] == 0
     assert bins[-1]["pos_sum"] == pytest.approx(0.1)
     assert sum(b["n"] for b in shadow_bins([])) == 0
+
+
+def _fake_checkpoint(folder, weights: bytes = b"w"):
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text('{"type": "act"}')
+    (folder / "model.safetensors").write_bytes(weights)
+    for name in ("policy_preprocessor.json", "policy_postprocessor.json"):
+        (folder / name).write_text("{}")
+    return folder
+
+
+def test_the_stock_source_checks_its_checkpoint_and_keys_trials_by_its_digest(tmp_path):
+    ev = load_config(["eval.source=lerobot", f"eval.lerobot_policy={tmp_path / 'none'}"]).eval
+    with pytest.raises(ConfigError, match=r"eval\.lerobot_policy: .*no such folder"):
+        lerobot_checkpoint(ev)
+    (tmp_path / "empty").mkdir()
+    ev = load_config(["eval.source=lerobot", f"eval.lerobot_policy={tmp_path / 'empty'}"]).eval
+    with pytest.raises(ConfigError, match=r"not a LeRobot checkpoint.*config\.json"):
+        lerobot_checkpoint(ev)
+    assert lerobot_checkpoint(load_config().eval) == (None, None)
+
+    def jobs(folder):
+        ev = load_config(["eval.source=lerobot", f"eval.lerobot_policy={folder}"]).eval
+        path, sha = lerobot_checkpoint(ev)
+        return trial_jobs(["grasp_bottle"], [7000], ["C0"], ["mpar"], tmp_path / "eval",
+                          source="lerobot", runtime={}, bundle=None, bundle_sha=None,
+                          timeout=1.0, lerobot=path, lerobot_sha=sha)  # fmt: skip
+
+    (a,) = jobs(_fake_checkpoint(tmp_path / "a"))
+    assert a.inputs["lerobot_policy"] == str(tmp_path / "a") and len(a.inputs["lerobot_sha"]) == 64
+    (moved,) = jobs(_fake_checkpoint(tmp_path / "b"))  # the same files elsewhere: the same key
+    (other,) = jobs(_fake_checkpoint(tmp_path / "c", b"other weights"))
+    assert moved.hash == a.hash != other.hash
+    with pytest.raises(ValueError, match="needs the checkpoint"):
+        trial_jobs(["grasp_bottle"], [7000], ["C0"], ["mpar"], tmp_path, source="lerobot",
+                   runtime={}, bundle=None, bundle_sha=None, timeout=1.0)  # fmt: skip
