@@ -251,3 +251,40 @@ def test_the_serve_commands_take_a_stock_checkpoint(bundle, ckpt, monkeypatch, t
         server = cli.make_server(b, port=0, lerobot_policy=str(ckpt))
     assert server.metadata["policy_type"] == "lerobot.act" and "bundle" in server.metadata
     assert cli.parser().parse_args(["--bundle", "b", "--lerobot-policy", "p"]).lerobot_policy == "p"
+
+
+# -- lerobot-train on our dataset, then the runtime ----------------------------------------------
+TRAIN_ARGS = (  # docs/stock_lerobot.md's CPU-sized command, two steps
+    "--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
+    "--policy.pretrained_backbone_weights=null", "--policy.dim_model=32", "--policy.n_heads=2",
+    "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1",
+    "--policy.n_vae_encoder_layers=1", "--policy.chunk_size=10", "--policy.n_action_steps=10",
+    "--dataset.video_backend=pyav", "--batch_size=4", "--steps=2", "--save_freq=2",
+    "--log_freq=1", "--num_workers=0", "--wandb.enable=false", "--seed=0",
+)  # fmt: skip
+
+
+def test_lerobot_train_on_an_exported_dataset_gives_a_checkpoint_the_runtime_serves(tmp_path):
+    import subprocess
+    import sys
+
+    from pipeline.data.lerobot_export import export_dataset
+    from tests.data.test_frames import make_shard
+
+    shards = [make_shard(tmp_path / "shards", task=t, seed=s, n=n, size=SIZE)[0]
+              for s, (t, n) in enumerate((("grasp_bottle", 12), ("water_plant", 9)))]  # fmt: skip
+    export_dataset(shards, tmp_path / "dataset", repo_id="local/uam-tiny", progress=False)
+    out = tmp_path / "act"
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", *TRAIN_ARGS,
+           "--dataset.repo_id=local/uam-tiny", f"--dataset.root={tmp_path / 'dataset'}",
+           f"--output_dir={out}", "--job_name=act_tiny"]  # fmt: skip
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    inference = LeRobotInference.from_pretrained(ckpt, seed=0)
+    stats = json.loads((tmp_path / "dataset" / "meta" / "stats.json").read_text())
+    post = inference.post.steps[0]  # the unnormaliser, with the dataset's action stats
+    np.testing.assert_allclose(np.asarray(post.stats[C.ACTION]["mean"]), stats[C.ACTION]["mean"],
+                               rtol=1e-6)  # fmt: skip
+    out = inference.infer(observation(0))
+    assert out[I.ACTIONS].shape == (10, 8) and np.all(np.isfinite(out[I.ACTIONS]))
