@@ -46,8 +46,8 @@ policy:
   dtype: float32
   gradient_checkpointing: false
   velocity_dropout: 1.0
-  vision_grid: 4
-  vision_layer: head
+  vision_grid: 8
+  vision_layer: mid
 train:
   steps: 16000
   batch_size: 16
@@ -64,7 +64,7 @@ train:
   device: cpu
   seed: 0
 aggregate:
-  rounds: 1
+  rounds: 2
   episodes_per_skill: 40
   seed_base: 20000
   conditions:

@@ -11,7 +11,11 @@ render:  # smaller than the paper's 224x224 so the compact policy trains on this
 policy:  # CPU-sized recipe (configs/policy/compact.yaml keeps the paper's rank-16 LoRA):
   lora_rank_language: 0  # MiniLM frozen, its features cached: an update is ~7x cheaper
   velocity_dropout: 1.0  # the policy never sees v^B (no "keep moving" shortcut)
-  vision_grid: 4  # the whole 4 x 4 map at 128 px (16 tokens per camera): where the object is
+  # EfficientNet block 10's 8 x 8 map (112 channels, 64 tokens per camera, 16 px each): the
+  # head's 4 x 4 map (32 px a token) gave 15/60 local MPAR trials, this 26/60
+  # (docs/policy_variants.md)
+  vision_layer: mid
+  vision_grid: 8
 train:  # the compact policy from its pretrained backbones, ~5 min on 2 cores (features cached)
   steps: 16000
   batch_size: 16
@@ -25,6 +29,8 @@ runtime:
   # asked every 0.25 s, only entries 0-1 ran, and gripper events and the lift after a
   # grasp, which the policy kept predicting 3-7 entries ahead, never came
   obs_period: 1.0
+aggregate:  # two DAgger rounds (docs/policy_variants.md: success after each)
+  rounds: 2
 mission:  # at least 4 missions per family, so Table I can tell methods apart
   seeds_per_family: 4
 whole_task:  # 3 complete missions per family for the monolithic baseline
