@@ -8,7 +8,7 @@ Without ``--stage`` the rows are pipeline (parent) runs, whose metrics are
 named ``<stage>.<metric>``; with it, that stage's child runs and their plain
 metric names.  The backend is the project's (``MLFLOW_TRACKING_URI`` or the
 sqlite database of ``tracking.db``); MLflow is reached only through
-:mod:`pipeline.tracking`.
+:mod:`pipeline.infra.tracking`.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from pipeline.atomic import write_with
 from pipeline.config import load_config
-from pipeline.tracking import RunRecord, TrackingError, find_runs, tracking_uri
+from pipeline.infra.atomic import write_with
+from pipeline.infra.tracking import RunRecord, TrackingError, find_runs, tracking_uri
 
 DEFAULT_PLOT = Path("reports/compare.png")
 

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from pipeline.atomic import write_json, write_with
 from pipeline.config import Config, load_config
-from pipeline.progress import progress_bar
+from pipeline.infra.atomic import write_json, write_with
+from pipeline.infra.progress import progress_bar
 from pipeline.scene.checks import approach_base
 from pipeline.scene.compiler import compile_stage
 from pipeline.scene.environment import environment_from_static

@@ -21,9 +21,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.aggregate.stage import aggregate_stage
-from pipeline.executor import make_executor
+from pipeline.infra.executor import make_executor
+from pipeline.infra.workflow import stage_main
 from pipeline.train.stage import FINAL_DIR
-from pipeline.workflow import stage_main
 
 STAGE = "aggregate"
 # config keys read (dvc.yaml params: their leaf keys); the rollouts use the runtime group

@@ -23,11 +23,11 @@ import time
 from pathlib import Path
 
 from pipeline.config import config_hash, to_dict
+from pipeline.infra.workflow import stage_main
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.bundle import build_bundle, indexed_scene_graphs, load_bundle, write_tar
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
-from pipeline.workflow import stage_main
 
 STAGE = "bundle"
 PARAMS = ("runtime", "robot")  # config keys read (dvc.yaml params: their leaf keys)

@@ -24,9 +24,9 @@ from pathlib import Path
 
 from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.local_skills import EVAL_CODE
-from pipeline.executor import make_executor
+from pipeline.infra.executor import make_executor
+from pipeline.infra.workflow import stage_main
 from pipeline.train.stage import FINAL_DIR
-from pipeline.workflow import stage_main
 
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's

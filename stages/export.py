@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.lerobot_export import export_dataset, round_robin
-from pipeline.workflow import stage_main
+from pipeline.infra.workflow import stage_main
 
 STAGE = "export"
 PARAMS = ("dataset",)  # config keys read (dvc.yaml params: their leaf keys)

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.infra.workflow import stage_main
 from pipeline.train.features import features_stage
-from pipeline.workflow import stage_main
 
 STAGE = "features"
 PARAMS = (

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.infra.workflow import stage_main
 from pipeline.scenegraph.mission_set import INDEX_FILE, MISSION_CODE, build_mission_set
-from pipeline.workflow import stage_main
 
 STAGE = "missions"
 PARAMS = ("mission",)  # config keys read (dvc.yaml params: their leaf keys)

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.executor import make_executor
+from pipeline.infra.executor import make_executor
+from pipeline.infra.workflow import stage_main
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.sim.rollouts import ROLLOUT_CODE, build_rollout_set, rollout_metrics
-from pipeline.workflow import stage_main
 
 STAGE = "plan"
 PARAMS = ("planner", "task.skills")  # config keys read (dvc.yaml params: their leaf keys)

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.executor import make_executor
+from pipeline.infra.executor import make_executor
+from pipeline.infra.workflow import stage_main
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.sim.replay import FRAMES_CODE, PREVIEW_FILE, build_frame_set
-from pipeline.workflow import stage_main
 
 STAGE = "render"
 PARAMS = ("render",)  # config keys read (dvc.yaml params: their leaf keys)

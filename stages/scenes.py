@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.executor import make_executor
+from pipeline.infra.executor import make_executor
+from pipeline.infra.workflow import stage_main
 from pipeline.scene.batch import INDEX_FILE, SCENE_CODE, build_scene_set
-from pipeline.workflow import stage_main
 
 STAGE = "scenes"
 PARAMS = ("scene", "task.skills")  # config keys read (dvc.yaml params: their leaf keys)

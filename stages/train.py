@@ -17,8 +17,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.infra.workflow import stage_main
 from pipeline.train.stage import train_stage
-from pipeline.workflow import stage_main
 
 STAGE = "train"
 PARAMS = ("policy", "train", "dataset.repo_id")  # config keys read (dvc.yaml: leaf keys)

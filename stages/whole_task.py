@@ -18,10 +18,10 @@ from pathlib import Path
 
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.lerobot_export import export_dataset, round_robin
-from pipeline.executor import make_executor
+from pipeline.infra.executor import make_executor
+from pipeline.infra.workflow import stage_main
 from pipeline.scenegraph.whole_task import WHOLE_TASK_CODE, build_whole_task_rollouts
 from pipeline.sim.replay import FRAMES_CODE, build_frame_set
-from pipeline.workflow import stage_main
 
 STAGE = "whole_task"
 PARAMS = ("whole_task", "runtime", "render", "dataset.fps", "dataset.vcodec")  # (dvc.yaml: leaves)

@@ -16,8 +16,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from pipeline.infra.workflow import stage_main
 from pipeline.train.stage import train_stage
-from pipeline.workflow import stage_main
 
 STAGE = "whole_task_train"
 PARAMS = ("policy", "train", "whole_task.repo_id")  # config keys read (dvc.yaml: leaf keys)

@@ -8,8 +8,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 # Workflow scaffolding a stage imports that never changes what it computes.
-INFRA = {"atomic", "executor", "executor_ray", "memwatch", "progress", "shards", "tracking",
-         "workflow", "config"}  # fmt: skip
+INFRA = {"infra", "config"}  # pipeline.infra (the package) and pipeline.config
 
 
 def _file(name: str) -> Path:

@@ -6,9 +6,9 @@ import uuid
 
 from PIL import Image
 
-from pipeline import tracking
 from pipeline.compare import main
 from pipeline.config import load_config
+from pipeline.infra import tracking
 
 
 def _pipeline_run(monkeypatch, experiment: str, n_per_skill: int, seconds: float) -> None:

@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import constants as C
-from pipeline.atomic import replace_dir
 from pipeline.data.frames import FramesShard
 from pipeline.data.lerobot_export import add_episodes, load_dataset
 from pipeline.data.stats import exact_stats, write_stats
-from pipeline.progress import quiet
+from pipeline.infra.atomic import replace_dir
+from pipeline.infra.progress import quiet
 
 SOURCE_FEATURE = {"dtype": "int64", "shape": (1,), "names": ["round"]}
 

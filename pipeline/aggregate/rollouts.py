@@ -10,7 +10,7 @@ the expert (:mod:`.relabel`).  The rollout ends on success (plus the episode's 0
 a collision, an unrecoverable state or the timeout; the windows of the last ``CUT_S``
 before a collision or an unrecoverable state are dropped, not relabelled.
 
-Each rollout is a shard (:mod:`pipeline.shards`) holding a frames shard
+Each rollout is a shard (:mod:`pipeline.infra.shards`) holding a frames shard
 (:mod:`pipeline.data.frames`: ``windows.safetensors``, ``base/``, ``wrist/``) when it
 kept a window, and ``rollout.json`` (outcome, counts, the replan check) always.
 """
@@ -32,8 +32,8 @@ from pipeline.aggregate.relabel import (
     unrecoverable,
     window_arrays,
 )
-from pipeline.atomic import write_json
 from pipeline.data.windows import EpisodeWindows
+from pipeline.infra.atomic import write_json
 
 ROLLOUT_FILE = "rollout.json"
 CUT_S = 0.5  # s of windows dropped before a collision or an unrecoverable state

@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.aggregate.rollouts import ROLLOUT_CODE, condition_of, run_rollout
-from pipeline.atomic import replace_dir, write_json
 from pipeline.config import to_dict
 from pipeline.data.stats import STATS_PATH
-from pipeline.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.infra.atomic import replace_dir, write_json
+from pipeline.infra.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 
 ROUNDS_FILE = "rounds.json"

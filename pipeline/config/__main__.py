@@ -15,9 +15,9 @@ from pathlib import Path
 
 import yaml
 
-from pipeline.atomic import write_text
 from pipeline.config.compose import PARAMS_FILE, params_text
 from pipeline.config.errors import ConfigError
+from pipeline.infra.atomic import write_text
 
 
 def main(argv: list[str] | None = None) -> int:

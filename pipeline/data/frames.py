@@ -27,9 +27,9 @@ from safetensors import SafetensorError, safe_open
 from safetensors.numpy import save_file
 
 from pipeline import constants as C
-from pipeline.atomic import write_with
-from pipeline.shards import read_index
 from pipeline.data.windows import EpisodeWindows
+from pipeline.infra.atomic import write_with
+from pipeline.infra.shards import read_index
 
 WINDOWS_FILE = "windows.safetensors"
 FRAME_INDEX = "index.json"  # the render stage's list of episodes, beside the shards
@@ -233,4 +233,3 @@ def _open_png(path: Path, name: str, size: tuple[int, int]) -> Image.Image:
 def load_frame_index(frames_root: Path) -> list[dict]:
     """The render stage's index, with a clear error when the stage has not run."""
     return read_index(frames_root, "episodes", "render")
-

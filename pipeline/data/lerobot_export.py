@@ -24,7 +24,6 @@ import contextlib
 import importlib
 import json
 import shutil
-import sys
 import time
 import uuid
 from collections.abc import Sequence
@@ -35,10 +34,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from pipeline import constants as C
-from pipeline.atomic import replace_dir
-from pipeline.progress import quiet
 from pipeline.data.frames import FramesShard, read_frames_shard
 from pipeline.data.stats import exact_stats, write_stats
+from pipeline.infra.atomic import replace_dir
+from pipeline.infra.progress import quiet
 
 IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
 # Streaming encodes during add_frame (no PNG round trip): measured faster on this CPU.

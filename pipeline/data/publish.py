@@ -29,7 +29,7 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
-from pipeline.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir
 
 
 class PublishError(RuntimeError):

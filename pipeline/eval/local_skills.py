@@ -7,7 +7,7 @@ chunk source is the bundle's trained policy (in process, cameras rendered
 per observation), a stock LeRobot checkpoint the same way (``eval.source`` ``lerobot``:
 :mod:`pipeline.runtime.lerobot_stock`, keyed by the checkpoint's digest) or the
 expert oracle.  Each trial is a shard
-(:mod:`pipeline.shards`) keyed by its inputs, the bundle's manifest hash
+(:mod:`pipeline.infra.shards`) keyed by its inputs, the bundle's manifest hash
 and the code, run through the executor with its per-task timeout; a trial
 that crashes or times out is recorded as a failure with its reason
 (:func:`collect`), never dropped.  Success is decided by the task predicate
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_json
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
-from pipeline.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.infra.atomic import write_json
+from pipeline.infra.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
 
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
@@ -304,7 +304,7 @@ def shadow_bins(errors: Sequence[Mapping]) -> list[dict]:
 
 def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",
             crashed=None, key: str = "trials"):  # fmt: skip
-    """:func:`pipeline.shards.collect_shards` with the local-skill failure entry by default."""
+    """:func:`~pipeline.infra.shards.collect_shards` defaulting to the local-skill failure entry."""
     return collect_shards(jobs, root, executor, crashed or _crashed, desc=desc, key=key,
                           index_file=INDEX_FILE)  # fmt: skip
 

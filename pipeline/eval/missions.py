@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_json
-from pipeline.shards import ShardJob, code_fingerprint, shard_hash
+from pipeline.infra.atomic import write_json
+from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 
 MISSION_FILE = "mission.json"
 PLOT_FILE = "mission.png"

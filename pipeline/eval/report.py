@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_text
 from pipeline.eval import diagnostic
 from pipeline.eval.tables import MECHANISM, NAMES, approach_table
+from pipeline.infra.atomic import write_text
 
 TASK_NAMES = {"grasp_rect_block": "Grasp Rect", "water_plant": "Watering", "store_block": "Storage"}
 # Table II and III of the paper (RTC-Direct, nominal-time, MPAR)

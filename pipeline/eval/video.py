@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_with
+from pipeline.infra.atomic import write_with
 
 
 def _frames(stage, t: np.ndarray, qpos: np.ndarray, width: int, height: int, fps: float,

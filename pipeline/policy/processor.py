@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
-from pipeline.atomic import write_json
 from pipeline.data.encoding import decode_chunk
+from pipeline.infra.atomic import write_json
 from pipeline.policy.base import PROCESSOR_FILE
 
 MIN_RANGE = 1e-3

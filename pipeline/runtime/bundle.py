@@ -29,7 +29,7 @@ import typing
 from collections.abc import Sequence
 from pathlib import Path
 
-from pipeline.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir
 from pipeline.robot.model import uam_xml
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.runtime.bundle_manifest import (
@@ -91,8 +91,8 @@ def build_bundle(
     creation info (e.g. ``config_hash``), recorded with the git commit of the working
     folder.  The same inputs give the same bytes (no timestamps).
     """
+    from pipeline.infra.tracking import git_commit
     from pipeline.policy.registry import read_policy_type
-    from pipeline.tracking import git_commit
 
     out_dir, policy_dir = Path(out_dir), Path(policy_dir)
     try:

@@ -15,7 +15,7 @@ import os
 import tarfile
 from pathlib import Path, PurePosixPath
 
-from pipeline.atomic import write_with
+from pipeline.infra.atomic import write_with
 from pipeline.runtime.bundle_manifest import BundleError, check_relpath
 
 TOP = "bundle"  # the tar's top folder

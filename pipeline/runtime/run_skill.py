@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import constants as C
-from pipeline.atomic import write_json
+from pipeline.infra.atomic import write_json
 
 PROG = "uam-run-skill"
 

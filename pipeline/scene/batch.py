@@ -1,7 +1,7 @@
 """A set of randomised task scenes on disk: ``<root>/<skill>/<seed>/scene.usda`` + ``index.json``.
 
 The scenes stage's library call.  Every (skill, seed) is one shard of
-:mod:`pipeline.shards`, cached by the hash of its inputs and of the scene
+:mod:`pipeline.infra.shards`, cached by the hash of its inputs and of the scene
 code (:data:`SCENE_CODE`), so an interrupted run resumes and a finished scene
 is never recomputed.  The index lists the scenes in a fixed order (skills as
 configured, seeds ascending) with what later stages need to pick them.
@@ -14,12 +14,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.atomic import write_json
-from pipeline.executor import Executor
+from pipeline.infra.atomic import write_json
+from pipeline.infra.executor import Executor
+from pipeline.infra.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.scene import schema as S
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.scene.stage import write_stage
-from pipeline.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 
 INDEX_FILE = "index.json"
 # The code a scene depends on (dvc.yaml lists the same folders as the stage's deps).
@@ -68,7 +68,7 @@ def build_scene_set(
 ) -> SceneSetReport:
     """Build (or reuse) every scene of the configuration under ``root`` and write the index.
 
-    Raises :class:`~pipeline.executor.TaskFailures` naming the scenes that
+    Raises :class:`~pipeline.infra.executor.TaskFailures` naming the scenes that
     failed; the others are kept, so the next run rebuilds only those.
     """
     t0 = time.perf_counter()

@@ -17,7 +17,7 @@ import json
 import os
 from pathlib import Path
 
-from pipeline.atomic import write_text
+from pipeline.infra.atomic import write_text
 from pipeline.scenegraph.model import (
     FORMAT,
     SCHEMA_VERSION,

@@ -17,7 +17,7 @@ result (:meth:`pipeline.scenegraph.outcome.MissionResult.to_json`) and draws
 and, in the side view, the path, route points, handoffs and the furniture's
 boxes in x-z.  The title names the mission, seed, ablation ("full" for none),
 the outcome and, for a failure, its stage and shortened reason.  The image is
-written atomically (:func:`pipeline.atomic.write_with`).
+written atomically (:func:`pipeline.infra.atomic.write_with`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_with
+from pipeline.infra.atomic import write_with
 from pipeline.scenegraph.model import Node, SceneGraph
 
 __all__ = ["REQUIRED", "plot_mission"]

@@ -21,8 +21,8 @@ import shutil
 import time
 from pathlib import Path
 
-from pipeline.atomic import replace_dir, write_json
-from pipeline.progress import progress_bar
+from pipeline.infra.atomic import replace_dir, write_json
+from pipeline.infra.progress import progress_bar
 from pipeline.scene.stage import write_stage
 from pipeline.scenegraph.builder import build_scene_graph
 from pipeline.scenegraph.codec import load, save

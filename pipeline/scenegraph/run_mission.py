@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import constants as C
-from pipeline.atomic import write_json
+from pipeline.infra.atomic import write_json
 
 PROG = "uam-run-mission"
 MISSION_TEXT_STREAM = 0x3E55  # seed stream of the mission instruction, beside the mission seed

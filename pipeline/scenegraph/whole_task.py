@@ -18,7 +18,7 @@ statistics computed from its own dataset:
     <root>/<mission>/<seed>/rollout.safetensors   a kept mission's record (``save_record``)
     <root>/<mission>/<seed>/scene/scene.usda      the mission scene (the shard's ``stage`` input)
     <root>/<mission>/<seed>/mission.json          the MissionResult (stages, milestones, routes)
-    <root>/<mission>/<seed>/shard.json            the marker (:mod:`pipeline.shards`)
+    <root>/<mission>/<seed>/shard.json            the marker (:mod:`pipeline.infra.shards`)
     <root>/index.json                             {"episodes": [...], "failures": {...}}
 
 A record holds, every ``record_every`` physics steps from t = 0 (:class:`RecordingRunner`),
@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_json
+from pipeline.infra.atomic import write_json
+from pipeline.infra.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.schema import STAGE_FILE
@@ -59,7 +60,6 @@ from pipeline.scenegraph.run_mission import (
     mission_instruction,
     prepare,
 )
-from pipeline.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.sim.expert import REF_KEYS, Outcome, _coarse
 from pipeline.sim.rollouts import ROLLOUT_FILE, RolloutSetReport, failure_summary
 from pipeline.sim.runner import EpisodeRunner
@@ -224,7 +224,7 @@ def record_mission(
 
 
 def record_episode(folder: Path, inputs: Mapping) -> dict:
-    """Build one whole-task shard in ``folder`` (a :class:`~pipeline.shards.ShardJob` build)."""
+    """Build a whole-task shard in ``folder`` (a :class:`~pipeline.infra.shards.ShardJob` build)."""
     from pipeline.runtime.settings import runtime_settings
 
     folder = Path(folder)

@@ -27,14 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import constants as C
-from pipeline.atomic import write_json, write_with
 from pipeline.data.frames import read_frames_shard, write_frames_shard
 from pipeline.data.windows import build_windows
-from pipeline.executor import Executor
+from pipeline.infra.atomic import write_json, write_with
+from pipeline.infra.executor import Executor
+from pipeline.infra.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
 from pipeline.mj import mujoco
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.compiler import compile_stage
-from pipeline.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
 from pipeline.sim.render import MultiViewRenderer
 from pipeline.sim.rollouts import ROLLOUT_CODE
 from pipeline.sim.synthesis import load_record

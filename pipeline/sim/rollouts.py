@@ -9,7 +9,7 @@ or rejected (:mod:`.expert`).  A kept rollout's record is
 references every ``record_every`` physics steps from t = 0, the robot's own
 columns, the plan's arrays); a rejected one leaves only its shard marker
 with the reason.  Shards are cached by the hash of the scene, the planner
-settings and the code (:mod:`pipeline.shards`), so an interrupted stage
+settings and the code (:mod:`pipeline.infra.shards`), so an interrupted stage
 resumes and nothing finished is planned again.  ``<root>/index.json`` lists
 every episode in the scenes' order with its outcome, and the rejections
 counted by reason.
@@ -25,13 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_json
-from pipeline.executor import Executor
+from pipeline.infra.atomic import write_json
+from pipeline.infra.executor import Executor
+from pipeline.infra.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.batch import INDEX_FILE, SCENE_CODE
 from pipeline.scene.compiler import compile_stage
 from pipeline.scene.stage import read_stage
-from pipeline.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
 from pipeline.sim.expert import ExecutionOptions, classify, execute_plan
 from pipeline.sim.synthesis import EpisodeRecord, plan_for, save_record
 from pipeline.tasks.skills import instruction

@@ -28,7 +28,7 @@ import numpy as np
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
-from pipeline.atomic import write_with
+from pipeline.infra.atomic import write_with
 from pipeline.planning.wholebody import PlanOptions, plan_skill
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.compiler import CompiledScene, compile_stage

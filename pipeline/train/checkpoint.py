@@ -30,7 +30,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from pipeline.atomic import replace_dir, write_json
+from pipeline.infra.atomic import replace_dir, write_json
 from pipeline.policy.base import CONFIG_FILE, PROCESSOR_FILE, WEIGHTS_FILE
 from pipeline.policy.processor import ChunkProcessor
 

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from pipeline.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir
 
 FORMAT = "uam-feature-store/1"
 ARRAY_FILE = "features.npy"

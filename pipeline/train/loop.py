@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
-from pipeline.atomic import write_json
+from pipeline.infra.atomic import write_json
 from pipeline.policy.processor import ChunkProcessor
 from pipeline.train import checkpoint as ckpt_io
 from pipeline.train.data import FEATURES_KEY, IMAGE_KEYS, TrainData

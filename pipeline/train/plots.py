@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_with
+from pipeline.infra.atomic import write_with
 
 
 def smooth(values: Sequence[float], window: int) -> np.ndarray:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from pipeline.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir
 from pipeline.policy.processor import ChunkProcessor
 from pipeline.policy.registry import load_policy, make_policy
 from pipeline.policy.settings import policy_kwargs

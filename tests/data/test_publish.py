@@ -20,7 +20,7 @@ from pipeline.data.publish import (
     publish_local,
     push_to_hub,
 )
-from pipeline.shards import REPO_ROOT
+from pipeline.infra.shards import REPO_ROOT
 from tests.data.test_frames import make_shard
 
 REPO = "local/uam-publish"

@@ -15,7 +15,7 @@ from pipeline import constants as C
 from pipeline.config.compose import load_config
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.windows import RECORD_FIELDS, build_windows
-from pipeline.executor import SerialExecutor
+from pipeline.infra.executor import SerialExecutor
 from pipeline.scenegraph import whole_task as W
 from pipeline.sim import replay
 from pipeline.sim.rollouts import ROLLOUT_FILE

@@ -11,7 +11,7 @@ import pytest
 from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.data.windows import RECORD_FIELDS, build_windows
-from pipeline.executor import SerialExecutor
+from pipeline.infra.executor import SerialExecutor
 from pipeline.sim import rollouts
 from pipeline.sim.synthesis import load_record
 from tests.mlflow_query import runs_of

@@ -17,7 +17,7 @@ from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.lerobot_export import export_dataset
-from pipeline.executor import SerialExecutor
+from pipeline.infra.executor import SerialExecutor
 from pipeline.scene.compiler import compile_stage
 from pipeline.sim import replay
 from pipeline.sim.synthesis import load_record

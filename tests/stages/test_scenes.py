@@ -9,11 +9,11 @@ import pytest
 
 from pipeline import constants as C
 from pipeline.config import load_config
-from pipeline.executor import SerialExecutor, TaskFailures
+from pipeline.infra.executor import SerialExecutor, TaskFailures
+from pipeline.infra.shards import MARKER
 from pipeline.scene import batch
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.scene.stage import read_stage, write_stage
-from pipeline.shards import MARKER
 from stages import scenes
 from tests.mlflow_query import runs_of
 

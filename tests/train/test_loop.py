@@ -136,8 +136,8 @@ def test_the_stage_run_gets_the_summary_and_the_plot(
 ):
     from mlflow import MlflowClient
 
-    from pipeline import tracking
     from pipeline.config import load_config
+    from pipeline.infra import tracking
     from tests.mlflow_query import runs_of
 
     cfg = load_config(["preset=smoke"])

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
-from pipeline.atomic import write_json, write_with
+from pipeline.infra.atomic import write_json, write_with
 from pipeline.policy.base import CONFIG_FILE, WEIGHTS_FILE, ChunkPolicy
 from pipeline.policy.compact import rtc
 from pipeline.policy.compact.backbones import (

@@ -50,7 +50,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from pipeline import constants as C
-from pipeline.atomic import write_json, write_with
+from pipeline.infra.atomic import write_json, write_with
 from pipeline.policy.base import CONFIG_FILE, WEIGHTS_FILE, ChunkPolicy
 from pipeline.policy.pi05.configuration_pi05 import PI05_BASE, Pi05ChunkConfig, TinyDims
 from pipeline.policy.pi05.lora import apply_lora, lora_config

@@ -8,7 +8,7 @@ import time
 import pytest
 
 from pipeline.config import load_config
-from pipeline.executor import (
+from pipeline.infra.executor import (
     ProcessExecutor,
     SerialExecutor,
     Task,

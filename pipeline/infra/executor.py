@@ -27,7 +27,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
 
-from pipeline.progress import progress_bar
+from pipeline.infra.progress import progress_bar
 
 GRACE_S = 30.0  # past the task timeout, a silent worker is considered hung
 
@@ -221,7 +221,7 @@ def make_executor(cfg) -> Executor:
     if cfg.kind == "process":
         return ProcessExecutor(cfg.workers, timeout)
     if cfg.kind == "ray":
-        from pipeline.executor_ray import RayExecutor
+        from pipeline.infra.executor_ray import RayExecutor
 
         return RayExecutor(cfg.workers, timeout, address=cfg.ray_address)
     raise ValueError(f"executor.kind: unknown {cfg.kind!r} (serial, process, ray)")

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.atomic import replace_dir, write_json
+from pipeline.infra.atomic import replace_dir, write_json
 
 MARKER = "shard.json"
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def code_fingerprint(paths: Iterable[str]) -> str:
@@ -151,7 +151,7 @@ def run_shards(
     only after every shard has finished).  Raises the executor's
     ``TaskFailures`` naming the failed shards; finished ones are kept.
     """
-    from pipeline.executor import Task
+    from pipeline.infra.executor import Task
 
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -173,7 +173,7 @@ def collect_shards(jobs: Sequence[ShardJob], root: Path, executor, crashed, *, d
     under ``key``.  Returns (index entries in job order, built, cached); built and cached
     are None when some job failed.
     """
-    from pipeline.executor import TaskFailures
+    from pipeline.infra.executor import TaskFailures
 
     failures: dict[str, str] = {}
     try:

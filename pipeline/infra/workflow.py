@@ -8,7 +8,7 @@
 ``stage_main`` reads the configuration (``params.yaml``, as DVC runs it, or a
 Hydra composition when overrides are given), opens the stage's MLflow child
 run, calls the body, adds the wall time and the peak memory of the stage's
-process tree (``peak_memory_mb``, :mod:`pipeline.memwatch`), writes ``metrics/<stage>.json``
+process tree (``peak_memory_mb``, :mod:`pipeline.infra.memwatch`), writes ``metrics/<stage>.json``
 atomically and logs the metrics and the metrics file.
 """
 
@@ -21,10 +21,10 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from pipeline import tracking
-from pipeline.atomic import write_json
 from pipeline.config import PARAMS_FILE, Config, ConfigError, load_config, load_params
-from pipeline.memwatch import PeakMemory
+from pipeline.infra import tracking
+from pipeline.infra.atomic import write_json
+from pipeline.infra.memwatch import PeakMemory
 
 
 def stage_config(argv: Sequence[str] | None, prog: str = "stage") -> Config:

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from pipeline import memwatch
+from pipeline.infra import memwatch
 
 pytestmark = pytest.mark.skipif(not memwatch.PROC.is_dir(), reason="needs Linux /proc")
 

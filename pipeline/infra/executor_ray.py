@@ -1,4 +1,4 @@
-"""The Ray backend of :mod:`pipeline.executor` (``ray`` is imported only here).
+"""The Ray backend of :mod:`pipeline.infra.executor` (``ray`` is imported only here).
 
 Connects to the cluster at ``address`` (``"auto"`` or ``ray://...``) or starts
 a local instance with ``workers`` CPUs, and shuts down only what it started.
@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import os
 
-from pipeline.executor import GRACE_S, Executor, call_task, failed
+from pipeline.infra.executor import GRACE_S, Executor, call_task, failed
 
 
 class RayExecutor(Executor):
-    """One Ray task (one CPU) per :class:`~pipeline.executor.Task`."""
+    """One Ray task (one CPU) per :class:`~pipeline.infra.executor.Task`."""
 
     def __init__(self, workers: int = 2, task_timeout_s: float | None = None, address=None):
         super().__init__(workers, task_timeout_s)

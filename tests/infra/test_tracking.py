@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from pipeline import tracking
 from pipeline.config import config_hash, load_config
+from pipeline.infra import tracking
 from tests.mlflow_query import runs_of
 
 CFG = load_config(["preset=smoke"])
