@@ -159,8 +159,8 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     from pipeline.runtime.episode import EpisodeSettings
     from pipeline.runtime.local import oracle_episode, run_episode
     from pipeline.runtime.policy_source import PolicySource
-    from pipeline.runtime.run_skill import result_dict
     from pipeline.runtime.settings import runtime_settings
+    from pipeline.runtime.skill import result_dict
     from pipeline.scene.randomiser import layout_for_seed
     from pipeline.sim.render import MultiViewRenderer
     from pipeline.sim.synthesis import build_scene

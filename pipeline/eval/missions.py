@@ -100,12 +100,12 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     from pipeline.scene.compiler import compile_stage
     from pipeline.scenegraph.composer import RuleComposer
     from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
-    from pipeline.scenegraph.mission_plot import plot_mission
-    from pipeline.scenegraph.run_mission import (
+    from pipeline.scenegraph.mission import (
         MISSION_TEXT_STREAM,
         PolicySkills,
         mission_instruction,
     )
+    from pipeline.scenegraph.mission_plot import plot_mission
     from pipeline.sim.render import MultiViewRenderer
 
     seed, variant = int(inputs["seed"]), inputs["variant"]

@@ -34,7 +34,7 @@ WHOLE_TASK_TRIAL_CODE = ("pipeline/eval/monolithic.py", "pipeline/runtime", "pip
                          "pipeline/planning", "pipeline/tasks", "pipeline/scene",
                          "pipeline/robot", "pipeline/policy", "pipeline/data",
                          "pipeline/scenegraph/mission_scene.py",
-                         "pipeline/scenegraph/run_mission.py")  # fmt: skip
+                         "pipeline/scenegraph/mission.py")  # fmt: skip
 _LATENCY_STREAM = 0x7A7E
 
 
@@ -145,7 +145,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     from pipeline.runtime.policy_source import PolicySource
     from pipeline.runtime.settings import runtime_settings
     from pipeline.scene.compiler import compile_stage
-    from pipeline.scenegraph.run_mission import MISSION_TEXT_STREAM, mission_instruction
+    from pipeline.scenegraph.mission import MISSION_TEXT_STREAM, mission_instruction
     from pipeline.sim.render import MultiViewRenderer
     from pipeline.sim.runner import EpisodeRunner
     from pipeline.tasks.contacts import StepInfoExtractor

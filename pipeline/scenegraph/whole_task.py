@@ -6,7 +6,7 @@ transfer, or feasible handoff ... trained on complete-task trajectories":
 its demonstrations are whole cross-site missions flown by the expert system
 (the full :class:`~.executor.MissionExecutor` with :class:`~.executor.OracleSkills`,
 MPAR under C0), recorded as *one* episode per mission, from the first physics
-step to the last, with the mission instruction (:func:`~.run_mission.mission_instruction`)
+step to the last, with the mission instruction (:func:`~.mission.mission_instruction`)
 as its text.
 
 The records are written in exactly the plan stage's format
@@ -52,14 +52,14 @@ from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.schema import STAGE_FILE
 from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
-from pipeline.scenegraph.mission_scene import mission_seeds
-from pipeline.scenegraph.outcome import MissionResult
-from pipeline.scenegraph.run_mission import (
+from pipeline.scenegraph.mission import (
     MISSION_TEXT_STREAM,
     compose,
     mission_instruction,
     prepare,
 )
+from pipeline.scenegraph.mission_scene import mission_seeds
+from pipeline.scenegraph.outcome import MissionResult
 from pipeline.sim.expert import REF_KEYS, Outcome, _coarse
 from pipeline.sim.rollouts import ROLLOUT_FILE, RolloutSetReport, failure_summary
 from pipeline.sim.runner import EpisodeRunner
@@ -70,8 +70,9 @@ from pipeline.tasks.monitors import build_collision_monitor
 MISSION_FILE = "mission.json"
 SCENE_DIR = "scene"  # prepare() writes the stage here, inside the shard
 # The code a whole-task rollout depends on (for dvc.yaml deps, like ROLLOUT_CODE): every
-# pipeline module this one imports, transitively (the rule of tests/test_dvc.py); run_mission's
-# policy path brings in the policy package, sim/render.py and train/checkpoint.py.
+# pipeline module this one imports, transitively (the rule of tests/test_dvc.py). The policy
+# package, sim/render.py and train/checkpoint.py came in through run_mission's policy path,
+# which mission.py no longer carries; they stay listed (more deps than imports is safe).
 WHOLE_TASK_CODE = (
     "pipeline/constants.py",
     "pipeline/mj.py",

@@ -1,0 +1,107 @@
+"""One local-skill episode: its policy client, its run (oracle or policy), record and plot.
+
+Library side of ``uam-run-skill`` (:mod:`pipeline.runtime.run_skill`), also used by the
+evaluation's trials (:mod:`pipeline.eval.local_skills`, :func:`result_dict`) and by
+``uam-run-mission`` (:func:`policy_client`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+
+def policy_client(args, bundle):
+    """The chunk client ``args`` names: a policy server (``args.server``, ``HOST:PORT``), a
+    stock LeRobot checkpoint in process (``args.lerobot_policy``) or the bundle's policy in
+    process, on ``args.device`` and seeded by ``args.seed``."""
+    if args.server:
+        from pipeline.runtime.client import PolicyClient
+
+        host, _, port = args.server.rpartition(":")
+        return PolicyClient(host or "127.0.0.1", int(port))
+    from pipeline.runtime.client import InProcessClient
+
+    if args.lerobot_policy:
+        from pipeline.runtime.lerobot_stock import LeRobotInference
+
+        return InProcessClient(LeRobotInference.from_pretrained(args.lerobot_policy, args.device,
+                                                                seed=args.seed))  # fmt: skip
+    from pipeline.runtime.inference import PolicyInference
+
+    policy, processor = bundle.load_policy(args.device)
+    return InProcessClient(PolicyInference(policy, processor, seed=args.seed))
+
+
+def plot_episode(layout, out, path: Path) -> Path:
+    """The static scene's footprints from above with the executed base path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for s in layout.static:
+        if s.name == "floor":
+            continue
+        (x, y, _), (hx, hy, _) = s.pose.pos, s.half_size
+        ax.add_patch(plt.Rectangle((x - hx, y - hy), 2 * hx, 2 * hy, color="0.8"))
+    for a in layout.assets:
+        ax.plot(*a.pose.pos[:2], "s" if a.instance_id == layout.target_id else ".", color="C1")
+    pos = out.trajectory["pos"]
+    ax.plot(pos[:, 0], pos[:, 1], color="C0", label=f"{out.method} ({out.condition})")
+    for h in out.handoffs:
+        k = int(np.argmin(np.abs(out.trajectory["t"] - h.t_handoff)))
+        ax.plot(*pos[k, :2], "x", color="C3", ms=4)
+    ax.set_aspect("equal")
+    ax.set_title(f"{layout.task}: {'success' if out.success else out.result.reason[:50]}")
+    ax.legend(loc="best")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def result_dict(out) -> dict:
+    """The JSON-ready record of one :class:`~pipeline.runtime.episode.AsyncEpisodeResult`."""
+    res = out.result
+    return {
+        "method": out.method, "condition": out.condition, "success": out.success,
+        "reason": res.reason, "duration": res.duration, "collision": res.collision,
+        "hold": out.hold, "warning": out.warning, "metrics": out.metrics.to_dict(),
+        "chunks": [dataclasses.asdict(c) for c in out.chunks],
+        "handoffs": [dict(dataclasses.asdict(h), error=h.error) for h in out.handoffs],
+    }  # fmt: skip
+
+
+def oracle_skill_episode(layout, out_dir: Path, method: str, condition: str, settings,
+                         seed: int, *, slack: float, instruction: str):  # fmt: skip
+    """The expert oracle's episode on ``layout``'s scene, compiled under ``out_dir``."""
+    from pipeline.planning.wholebody import plan_skill
+    from pipeline.runtime.local import oracle_episode
+    from pipeline.sim.synthesis import build_scene
+    from pipeline.tasks.goals import interaction_goal
+
+    scene = build_scene(layout, out_dir)
+    plan = plan_skill(layout, interaction_goal(layout))
+    return oracle_episode(scene, plan, method, condition, settings, seed,
+                          slack=slack, instruction=instruction)  # fmt: skip
+
+
+def policy_skill_episode(client, layout, out_dir: Path, method: str, condition: str, settings,
+                         seed: int, *, timeout: float, instruction: str):  # fmt: skip
+    """``client``'s episode on ``layout``'s scene, with cameras at the policy's image size."""
+    from pipeline.runtime.episode import EpisodeSettings
+    from pipeline.runtime.local import run_episode
+    from pipeline.runtime.policy_source import PolicySource
+    from pipeline.sim.render import MultiViewRenderer
+    from pipeline.sim.synthesis import build_scene
+
+    h, w = client.metadata["image_size"]
+    scene = build_scene(layout, out_dir, offscreen=(w, h))
+    episode = EpisodeSettings(timeout=timeout)
+    with MultiViewRenderer(scene.model, w, h, "fast") as renderer:
+        return run_episode(scene, PolicySource(client, seed=seed), method, condition, settings,
+                           seed, instruction=instruction, episode=episode,
+                           renderer=renderer)  # fmt: skip
