@@ -60,7 +60,7 @@ from pipeline.scenegraph.mission import (
 )
 from pipeline.scenegraph.mission_scene import mission_seeds
 from pipeline.scenegraph.outcome import MissionResult
-from pipeline.sim.expert import REF_KEYS, Outcome, _coarse
+from pipeline.sim.expert import REF_KEYS, Outcome, coarse_reason
 from pipeline.sim.rollouts import ROLLOUT_FILE, RolloutSetReport, failure_summary
 from pipeline.sim.runner import EpisodeRunner
 from pipeline.sim.synthesis import EpisodeRecord, save_record
@@ -164,7 +164,7 @@ def mission_outcome(res: MissionResult) -> Outcome:
         kind = "planning"
     else:
         kind = "predicate"
-    return Outcome(kind, reason, _coarse(reason))
+    return Outcome(kind, reason, coarse_reason(reason))
 
 
 def mission_steps(t: np.ndarray, res: MissionResult) -> np.ndarray:

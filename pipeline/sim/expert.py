@@ -80,7 +80,7 @@ class Outcome:
         return self.kind == KEPT
 
 
-def _coarse(text: str) -> str:
+def coarse_reason(text: str) -> str:
     """Counting key: numbers and instance indices removed (``bottle_1`` -> ``bottle``)."""
     text = re.sub(r"\s*(at )?t=[-+0-9.e]+s?", "", text)
     text = re.sub(r"_\d+\b", "", text)
@@ -96,19 +96,19 @@ def classify(
     """Kept, or rejected by collision / predicate / planning / MuJoCo warning."""
     if planning_error is not None:
         reason = f"planning failed: {planning_error}"
-        return Outcome("planning", reason, _coarse(reason.split(";")[0]))
+        return Outcome("planning", reason, coarse_reason(reason.split(";")[0]))
     if warning is not None:
         reason = warning if warning.startswith("MuJoCo warning") else f"MuJoCo warning: {warning}"
-        return Outcome("mujoco_warning", reason, _coarse(reason))
+        return Outcome("mujoco_warning", reason, coarse_reason(reason))
     if result is None:
         raise ValueError("classify needs an episode result, a planning error or a warning")
     if result.collision:
         a, b = result.collision_pair
         reason = f"collision with {a} - {b} at t={result.collision_time:.2f}s"
-        return Outcome("collision", reason, _coarse(f"collision with {a} - {b}"))
+        return Outcome("collision", reason, coarse_reason(f"collision with {a} - {b}"))
     if not result.success:
         reason = f"predicate not met: {result.reason}"
-        return Outcome("predicate", reason, _coarse(reason))
+        return Outcome("predicate", reason, coarse_reason(reason))
     return Outcome(KEPT, KEPT, KEPT)
 
 
