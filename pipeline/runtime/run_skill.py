@@ -86,7 +86,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                                        args.seed, slack=args.slack, instruction=text)  # fmt: skip
         else:
             try:
-                client = policy_client(args, bundle)
+                client = policy_client(
+                    bundle,
+                    server=args.server,
+                    device=args.device,
+                    lerobot_policy=args.lerobot_policy,
+                    seed=args.seed,
+                )
             except ValueError as exc:
                 print(f"{PROG}: error: {exc}", file=sys.stderr)
                 return 2

@@ -13,26 +13,26 @@ from pathlib import Path
 import numpy as np
 
 
-def policy_client(args, bundle):
-    """The chunk client ``args`` names: a policy server (``args.server``, ``HOST:PORT``), a
-    stock LeRobot checkpoint in process (``args.lerobot_policy``) or the bundle's policy in
-    process, on ``args.device`` and seeded by ``args.seed``."""
-    if args.server:
+def policy_client(bundle, *, server: str | None = None, lerobot_policy: str | None = None,
+                  device: str = "cpu", seed: int = 0):  # fmt: skip
+    """The chunk client: a policy server (``server``, ``HOST:PORT``), a stock LeRobot
+    checkpoint in process (``lerobot_policy``) or the bundle's policy in process, on
+    ``device`` and seeded by ``seed``."""
+    if server:
         from pipeline.runtime.client import PolicyClient
 
-        host, _, port = args.server.rpartition(":")
+        host, _, port = server.rpartition(":")
         return PolicyClient(host or "127.0.0.1", int(port))
     from pipeline.runtime.client import InProcessClient
 
-    if args.lerobot_policy:
+    if lerobot_policy:
         from pipeline.runtime.lerobot_stock import LeRobotInference
 
-        return InProcessClient(LeRobotInference.from_pretrained(args.lerobot_policy, args.device,
-                                                                seed=args.seed))  # fmt: skip
+        return InProcessClient(LeRobotInference.from_pretrained(lerobot_policy, device, seed=seed))
     from pipeline.runtime.inference import PolicyInference
 
-    policy, processor = bundle.load_policy(args.device)
-    return InProcessClient(PolicyInference(policy, processor, seed=args.seed))
+    policy, processor = bundle.load_policy(device)
+    return InProcessClient(PolicyInference(policy, processor, seed=seed))
 
 
 def plot_episode(layout, out, path: Path) -> Path:

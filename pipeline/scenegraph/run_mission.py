@@ -77,8 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from pipeline.runtime.skill import policy_client
             from pipeline.sim.render import MultiViewRenderer
 
-            args.device, args.server = "cpu", None
-            client = policy_client(args, bundle)
+            client = policy_client(bundle, seed=args.seed)
             h, w = client.metadata["image_size"]
             ms = prepare(args.mission, args.seed, out, offscreen=(w, h))
             renderer = MultiViewRenderer(ms.scene.model, w, h, "fast")
