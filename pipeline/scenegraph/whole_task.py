@@ -6,7 +6,7 @@ transfer, or feasible handoff ... trained on complete-task trajectories":
 its demonstrations are whole cross-site missions flown by the expert system
 (the full :class:`~.executor.MissionExecutor` with :class:`~.executor.OracleSkills`,
 MPAR under C0), recorded as *one* episode per mission, from the first physics
-step to the last, with the mission instruction (:func:`~.run_mission.mission_instruction`)
+step to the last, with the mission instruction (:func:`~.mission.mission_instruction`)
 as its text.
 
 The records are written in exactly the plan stage's format
@@ -18,7 +18,7 @@ statistics computed from its own dataset:
     <root>/<mission>/<seed>/rollout.safetensors   a kept mission's record (``save_record``)
     <root>/<mission>/<seed>/scene/scene.usda      the mission scene (the shard's ``stage`` input)
     <root>/<mission>/<seed>/mission.json          the MissionResult (stages, milestones, routes)
-    <root>/<mission>/<seed>/shard.json            the marker (:mod:`pipeline.shards`)
+    <root>/<mission>/<seed>/shard.json            the marker (:mod:`pipeline.infra.shards`)
     <root>/index.json                             {"episodes": [...], "failures": {...}}
 
 A record holds, every ``record_every`` physics steps from t = 0 (:class:`RecordingRunner`),
@@ -46,21 +46,21 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_json
+from pipeline.infra.atomic import write_json
+from pipeline.infra.shards import ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.schema import STAGE_FILE
 from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
-from pipeline.scenegraph.mission_scene import mission_seeds
-from pipeline.scenegraph.outcome import MissionResult
-from pipeline.scenegraph.run_mission import (
+from pipeline.scenegraph.mission import (
     MISSION_TEXT_STREAM,
     compose,
     mission_instruction,
     prepare,
 )
-from pipeline.shards import ShardJob, code_fingerprint, run_shards, shard_hash
-from pipeline.sim.expert import REF_KEYS, Outcome, _coarse
+from pipeline.scenegraph.mission_scene import mission_seeds
+from pipeline.scenegraph.outcome import MissionResult
+from pipeline.sim.expert import REF_KEYS, Outcome, coarse_reason
 from pipeline.sim.rollouts import ROLLOUT_FILE, RolloutSetReport, failure_summary
 from pipeline.sim.runner import EpisodeRunner
 from pipeline.sim.synthesis import EpisodeRecord, save_record
@@ -70,8 +70,9 @@ from pipeline.tasks.monitors import build_collision_monitor
 MISSION_FILE = "mission.json"
 SCENE_DIR = "scene"  # prepare() writes the stage here, inside the shard
 # The code a whole-task rollout depends on (for dvc.yaml deps, like ROLLOUT_CODE): every
-# pipeline module this one imports, transitively (the rule of tests/test_dvc.py); run_mission's
-# policy path brings in the policy package, sim/render.py and train/checkpoint.py.
+# pipeline module this one imports, transitively (the rule of tests/test_dvc.py). The policy
+# package, sim/render.py and train/checkpoint.py came in through run_mission's policy path,
+# which mission.py no longer carries; they stay listed (more deps than imports is safe).
 WHOLE_TASK_CODE = (
     "pipeline/constants.py",
     "pipeline/mj.py",
@@ -163,7 +164,7 @@ def mission_outcome(res: MissionResult) -> Outcome:
         kind = "planning"
     else:
         kind = "predicate"
-    return Outcome(kind, reason, _coarse(reason))
+    return Outcome(kind, reason, coarse_reason(reason))
 
 
 def mission_steps(t: np.ndarray, res: MissionResult) -> np.ndarray:
@@ -224,7 +225,7 @@ def record_mission(
 
 
 def record_episode(folder: Path, inputs: Mapping) -> dict:
-    """Build one whole-task shard in ``folder`` (a :class:`~pipeline.shards.ShardJob` build)."""
+    """Build a whole-task shard in ``folder`` (a :class:`~pipeline.infra.shards.ShardJob` build)."""
     from pipeline.runtime.settings import runtime_settings
 
     folder = Path(folder)
