@@ -94,9 +94,9 @@ def test_the_default_policy_sees_the_whole_vision_map_and_the_group_default_pool
     from pipeline.policy.settings import policy_kwargs
 
     name, kwargs = policy_kwargs(load_config().policy)
-    assert name == "compact" and kwargs["vision_grid"] == 4
+    assert name == "compact" and kwargs["vision_grid"] == 8 and kwargs["vision_layer"] == "mid"
     cfg = CompactConfig(**kwargs)
-    assert cfg.vision_tokens_per_camera == 16  # 128 px / EfficientNet's stride 32, unpooled
+    assert cfg.vision_tokens_per_camera == 64  # 128 px / block 10's stride 16, unpooled
     assert policy_kwargs(load_config(["preset=smoke"]).policy)[1]["vision_grid"] == 2
 
 
@@ -154,8 +154,8 @@ def test_evaluation_seeds_are_disjoint_from_every_training_seed(preset):
         ),
         (["scene.n_per_skill=7001"], r"and eval \(seeds 7000..7004\) share seeds 7000..7000"),
         (["mission.seed_base=150"], r"whole_task \(seeds 0..199\) and mission"),
-        (["aggregate.seed_base=6990"], r"aggregate \(seeds 6990..7029\) and eval"),
-        (["aggregate.seed_base=9100"], r"aggregate \(seeds 9100..9139\) and mission"),
+        (["aggregate.seed_base=6990"], r"aggregate \(seeds 6990..7069\) and eval"),
+        (["aggregate.seed_base=9100"], r"aggregate \(seeds 9100..9179\) and mission"),
     ],
 )
 def test_a_config_whose_evaluation_scenes_were_trained_on_is_refused(overrides, message):

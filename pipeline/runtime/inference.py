@@ -164,6 +164,23 @@ def call_seed(seed: int, calls: int) -> int:
     return int(np.random.SeedSequence([seed, calls]).generate_state(1, np.uint64)[0])
 
 
+def contract_metadata(policy_type: str, image_size) -> dict[str, Any]:
+    """The data contract a client needs before its first observation (sent on connect)."""
+    h, w = image_size
+    return {
+        "policy_type": policy_type,
+        "image_size": [int(h), int(w)],
+        "chunk_len": C.CHUNK_LEN,
+        "action_dim": C.ACTION_DIM,
+        "action_names": list(C.WORLD_ACTION_NAMES),
+        "trained_action_names": list(C.ACTION_NAMES),
+        "chunk_dt": C.CHUNK_DT,
+        "state_names": list(C.STATE_NAMES),
+        "image_keys": [OBS_IMAGE_BASE, OBS_IMAGE_WRIST],
+        "observation_keys": list(OBS_KEYS),
+    }
+
+
 class PolicyInference:
     """A loaded policy answering observation dicts with decoded chunks (module doc)."""
 
@@ -209,19 +226,7 @@ class PolicyInference:
     @property
     def metadata(self) -> dict[str, Any]:
         """What a client needs to know before its first observation (sent on connect)."""
-        h, w = self.processor.image_size
-        return {
-            "policy_type": self.policy.policy_type,
-            "image_size": [int(h), int(w)],
-            "chunk_len": C.CHUNK_LEN,
-            "action_dim": C.ACTION_DIM,
-            "action_names": list(C.WORLD_ACTION_NAMES),
-            "trained_action_names": list(C.ACTION_NAMES),
-            "chunk_dt": C.CHUNK_DT,
-            "state_names": list(C.STATE_NAMES),
-            "image_keys": [OBS_IMAGE_BASE, OBS_IMAGE_WRIST],
-            "observation_keys": list(OBS_KEYS),
-        }
+        return contract_metadata(self.policy.policy_type, self.processor.image_size)
 
     # -- validation ---------------------------------------------------------------------------
     def _validate(self, obs: Any) -> dict[str, Any]:

@@ -139,17 +139,8 @@ class LeRobotInference:
         from lerobot import __version__
 
         return {
-            "policy_type": f"lerobot.{self.policy.config.type}",
+            **I.contract_metadata(f"lerobot.{self.policy.config.type}", self.image_size),
             "lerobot_version": str(__version__),
-            "image_size": list(self.image_size),
-            "chunk_len": C.CHUNK_LEN,
-            "action_dim": C.ACTION_DIM,
-            "action_names": list(C.WORLD_ACTION_NAMES),
-            "trained_action_names": list(C.ACTION_NAMES),
-            "chunk_dt": C.CHUNK_DT,
-            "state_names": list(C.STATE_NAMES),
-            "image_keys": list(IMAGE_KEYS),
-            "observation_keys": list(I.OBS_KEYS),
             "stock_fps": self.fps,
             "stock_steps": self.steps.tolist(),
             "rtc": "post_hoc_blend",

@@ -63,6 +63,17 @@ def build(out: Path, inputs: SimpleNamespace, **kwargs):
     )
 
 
+def smoke_bundle(root: Path) -> Path:
+    """A bundle of the tiny policy with the smoke preset's runtime at ``root``/bundle."""
+    from pipeline.config.compose import load_config
+    from pipeline.config.validate import to_dict
+
+    inputs = write_inputs(root / "inputs")
+    inputs.runtime = to_dict(load_config(["preset=smoke"]).runtime)
+    build(root / "bundle", inputs)
+    return root / "bundle"
+
+
 @pytest.fixture(scope="module", name="inputs")
 def inputs_fixture(tmp_path_factory) -> SimpleNamespace:
     return write_inputs(tmp_path_factory.mktemp("bundle_inputs"))

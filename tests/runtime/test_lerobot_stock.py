@@ -203,15 +203,9 @@ def test_the_policy_server_serves_it_unchanged(inference):
 # -- the command lines -------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory):
-    from pipeline.config.compose import load_config
-    from pipeline.config.validate import to_dict
-    from tests.runtime.bundle_support import build, write_inputs
+    from tests.runtime.bundle_support import smoke_bundle
 
-    root = tmp_path_factory.mktemp("stock_bundle")
-    inputs = write_inputs(root / "inputs")
-    inputs.runtime = to_dict(load_config(["preset=smoke"]).runtime)
-    build(root / "bundle", inputs)
-    return root / "bundle"
+    return smoke_bundle(tmp_path_factory.mktemp("stock_bundle"))
 
 
 def test_run_skill_runs_an_episode_with_the_stock_policy(bundle, ckpt, tmp_path):

@@ -6,19 +6,13 @@ import json
 
 import pytest
 
-from pipeline.config.compose import load_config
-from pipeline.config.validate import to_dict
 from pipeline.runtime import run_skill
-from tests.runtime.bundle_support import build, write_inputs
+from tests.runtime.bundle_support import smoke_bundle
 
 
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory):
-    root = tmp_path_factory.mktemp("run_skill")
-    inputs = write_inputs(root / "inputs")
-    inputs.runtime = to_dict(load_config(["preset=smoke"]).runtime)
-    build(root / "bundle", inputs)
-    return root / "bundle"
+    return smoke_bundle(tmp_path_factory.mktemp("run_skill"))
 
 
 def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):

@@ -4,17 +4,12 @@ from __future__ import annotations
 
 import json
 
-from pipeline.config.compose import load_config
-from pipeline.config.validate import to_dict
 from pipeline.scenegraph import run_mission
-from tests.runtime.bundle_support import build, write_inputs
+from tests.runtime.bundle_support import smoke_bundle
 
 
 def test_a_policy_mission_runs_from_the_bundle_and_writes_its_record(tmp_path):
-    inputs = write_inputs(tmp_path / "inputs")
-    inputs.runtime = to_dict(load_config(["preset=smoke"]).runtime)
-    bundle = tmp_path / "bundle"
-    build(bundle, inputs)
+    bundle = smoke_bundle(tmp_path)
     out = tmp_path / "out"
     code = run_mission.main(["--mission", "store_rect_block", "--source", "policy", "--bundle",
                              str(bundle), "--timeout", "0.5", "--out", str(out)])  # fmt: skip
