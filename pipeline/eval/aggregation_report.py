@@ -51,7 +51,8 @@ def aggregation_section(rounds_file: Path, report_dir: Path) -> list[str]:
     lines += ["", "The relabel (the plan's reference from the matched progress) against a full "
               "replan of the skill from the visited state, on one window before the grasp or "
               "release per checked rollout, and the retrained policy's offline error on the "
-              "held-out episodes of the union:", "",
+              "expert dataset's own held-out episodes (the train stage's, so the rounds compare):",
+              "",
               "| Round | replan checks | base target P50 [cm] | joint P50 [rad] | grip agrees | "
               "offline pos L2 [cm] | near goal [cm] | grip-event recall |",
               "|---|---|---|---|---|---|---|---|"]  # fmt: skip
