@@ -24,15 +24,10 @@ from pipeline.runtime.lerobot_stock import (
     stock_steps,
 )
 from pipeline.runtime.sources import world_targets
+from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 from tests.runtime.lerobot_support import SIZE, observation, save_tiny_act
 
-
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 @pytest.fixture(scope="module")
