@@ -146,6 +146,7 @@ stages:
       - policy.velocity_dropout
       - policy.vision_grid
       - policy.vision_layer
+      - policy.sample_noise_scale
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -282,6 +283,7 @@ stages:
       - policy.velocity_dropout
       - policy.vision_grid
       - policy.vision_layer
+      - policy.sample_noise_scale
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -341,6 +343,7 @@ stages:
       - policy.velocity_dropout
       - policy.vision_grid
       - policy.vision_layer
+      - policy.sample_noise_scale
       - train.steps
       - train.batch_size
       - train.lr_peak

@@ -48,9 +48,10 @@ policy:
   velocity_dropout: 1.0
   vision_grid: 8
   vision_layer: mid
+  sample_noise_scale: 0.0
 train:
   steps: 16000
-  batch_size: 16
+  batch_size: 64
   lr_peak: 0.001
   lr_final: 0.0001
   warmup_steps: 50
@@ -64,7 +65,7 @@ train:
   device: cpu
   seed: 0
 aggregate:
-  rounds: 2
+  rounds: 1
   episodes_per_skill: 40
   seed_base: 20000
   conditions:

@@ -154,8 +154,8 @@ def test_evaluation_seeds_are_disjoint_from_every_training_seed(preset):
         ),
         (["scene.n_per_skill=7001"], r"and eval \(seeds 7000..7004\) share seeds 7000..7000"),
         (["mission.seed_base=150"], r"whole_task \(seeds 0..199\) and mission"),
-        (["aggregate.seed_base=6990"], r"aggregate \(seeds 6990..7069\) and eval"),
-        (["aggregate.seed_base=9100"], r"aggregate \(seeds 9100..9179\) and mission"),
+        (["aggregate.seed_base=6990"], r"aggregate \(seeds 6990..7029\) and eval"),
+        (["aggregate.seed_base=9100"], r"aggregate \(seeds 9100..9139\) and mission"),
     ],
 )
 def test_a_config_whose_evaluation_scenes_were_trained_on_is_refused(overrides, message):

@@ -14,3 +14,4 @@ gradient_checkpointing: false  # pi05 only
 velocity_dropout: 0.0  # share of training samples with v^B hidden (1.0: never seen)
 vision_grid: 2  # EfficientNet's last feature map average-pooled to 2 x 2 tokens per camera
 vision_layer: head  # the final 1280-channel map; mid: block 10's 112 channels at 1/16
+sample_noise_scale: 1.0  # sampling starts from noise x this (0: one deterministic chunk per call)

@@ -183,6 +183,7 @@ class PolicyConfig:
     velocity_dropout: float  # compact: share of training samples with v^B hidden (1: always)
     vision_grid: int  # compact: EfficientNet's map pooled to grid x grid tokens per camera
     vision_layer: Literal["head", "mid"]  # compact: the final map or block 10's (8 x 8 at 128 px)
+    sample_noise_scale: float  # compact: sampling's initial noise scale (0: deterministic)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.velocity_dropout <= 1.0:
@@ -201,6 +202,10 @@ class PolicyConfig:
         )  # fmt: skip
         if self.context_layers < 0:
             raise ConfigError(f"policy.context_layers must be >= 0, got {self.context_layers}")
+        if not 0.0 <= self.sample_noise_scale <= 1.0:
+            raise ConfigError(
+                f"policy.sample_noise_scale must be in [0, 1], got {self.sample_noise_scale}"
+            )
         if self.d_model % self.expert_heads:
             raise ConfigError(
                 f"policy.d_model ({self.d_model}) must be a multiple of policy.expert_heads "

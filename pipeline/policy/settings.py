@@ -23,6 +23,7 @@ def policy_kwargs(policy_cfg) -> tuple[str, dict]:
             "velocity_dropout": p.velocity_dropout,
             "vision_grid": p.vision_grid,
             "vision_layer": p.vision_layer,
+            "sample_noise_scale": p.sample_noise_scale,
         }
     if p.name == "pi05":
         kwargs = {

@@ -16,6 +16,7 @@ from pipeline.policy.compact import (
     CompactConfig,
     FeatureCache,
     content_key,
+    rtc,
 )
 from pipeline.policy.compact.backbones import VisionBackbone
 from pipeline.policy.compact.modeling_compact import hold_padded
@@ -199,6 +200,25 @@ def test_sample_chunk_shape_and_determinism():
     assert not torch.allclose(a, few)
     single = {**make_batch(1, target=False), "task": "water the plant pot"}
     assert policy.sample_chunk(single).shape == (1, C.CHUNK_LEN, C.ACTION_DIM)
+
+
+def test_sample_noise_scale_zero_gives_one_chunk_per_observation():
+    policy = shared_policy()
+    batch = make_batch(2, target=False)
+    flat = new_policy(sample_noise_scale=0.0).eval()
+    flat.load_state_dict(policy.state_dict())
+
+    def sample(p, seed):
+        return p.sample_chunk(batch, generator=torch.Generator().manual_seed(seed))
+
+    assert torch.equal(sample(flat, 0), sample(flat, 1))  # no noise: the seed does not matter
+    assert not torch.allclose(sample(flat, 0), sample(policy, 0))
+    zero = torch.zeros(2, C.CHUNK_LEN, C.ACTION_DIM)
+    assert torch.equal(
+        sample(flat, 0), rtc.euler_sample(policy._velocity_fn(policy._context(batch)), zero, 10)
+    )
+    with pytest.raises(ValueError, match="sample_noise_scale"):
+        CompactConfig(sample_noise_scale=1.5)
 
 
 def test_inference_latency_batch1_is_printed():

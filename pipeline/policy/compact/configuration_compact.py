@@ -43,7 +43,7 @@ from typing import Any, Literal
 LANGUAGE_POOLING = ("tokens", "mean")
 # keys added after checkpoints were saved without them: their absence means this value,
 # the behaviour those checkpoints were trained with
-ADDED_LATER: dict[str, Any] = {"context_layers": 0}
+ADDED_LATER: dict[str, Any] = {"context_layers": 0, "sample_noise_scale": 1.0}
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,9 @@ class CompactConfig:
     flow_steps: int = 10  # Euler steps of sampling
     time_beta: tuple[float, float] = (1.5, 1.0)  # tau ~ Beta(a, b), as pi0
     time_min: float = 0.001  # tau = time_min + (1 - time_min) * Beta sample
+    # sampling starts from noise * this scale (1: the flow's own prior; 0: one
+    # deterministic chunk per observation, the flow integrated from the prior's mean)
+    sample_noise_scale: float = 1.0
     seed: int = 0  # initial weights and the policy's own noise generators
 
     def __post_init__(self) -> None:
@@ -131,6 +134,9 @@ class CompactConfig:
             raise bad(f"time_beta must be two positive numbers, got {self.time_beta}")
         if not 0.0 <= self.time_min < 0.5:
             raise bad(f"time_min must be in [0, 0.5), got {self.time_min}")
+        if not 0.0 <= self.sample_noise_scale <= 1.0:
+            raise bad(f"sample_noise_scale must be in [0, 1], got {self.sample_noise_scale!r}")
+        object.__setattr__(self, "sample_noise_scale", float(self.sample_noise_scale))
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise bad(f"seed must be an int, got {self.seed!r}")
 

@@ -270,7 +270,9 @@ class CompactPolicy(ChunkPolicy):
     def _noise(self, b: int, generator: torch.Generator | None) -> torch.Tensor:
         g = self.sample_generator if generator is None else generator
         shape = (b, C.CHUNK_LEN, C.ACTION_DIM)
-        return torch.randn(shape, generator=g, device=g.device).to(self.device)
+        noise = torch.randn(shape, generator=g, device=g.device).to(self.device)
+        scale = self.config.sample_noise_scale
+        return noise if scale == 1.0 else noise * scale
 
     def _velocity_fn(self, ctx: Context) -> rtc.Velocity:
         def velocity(x: torch.Tensor, t: float) -> torch.Tensor:
