@@ -6,6 +6,11 @@
 
 ``python -m pipeline.config --write-params`` regenerates the committed
 ``params.yaml`` from the default preset (see :mod:`pipeline.config.compose`).
+
+From this project it imports only :mod:`pipeline.constants` (and, in the ``__main__``
+writer, :mod:`pipeline.infra.atomic`); it must import no domain package, not even lazily,
+since :mod:`pipeline.infra` imports it and ``tests/infra/test_boundaries.py`` walks
+through it.  PyYAML is imported eagerly, Hydra and OmegaConf when a config is composed.
 """
 
 from pipeline.config.compose import (

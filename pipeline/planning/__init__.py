@@ -12,5 +12,11 @@
   groups), :mod:`.phases` (one joint base/yaw/arm MINCO problem per phase),
   :mod:`.skillphases` and :mod:`.sequences` (the phases of each skill).
 
-Nothing here imports mujoco or torch (a test checks it).
+From this project it imports only :mod:`pipeline.constants`, the numpy modules of
+:mod:`pipeline.robot`, the records of :mod:`pipeline.scene.layout` and the MuJoCo-free
+modules of :mod:`pipeline.tasks` (``geometry``, ``goals``, ``skills``).  It must not
+import sim, runtime, scenegraph or any other package that executes or learns from its
+plans, and nothing here imports mujoco or torch (a test checks it).  scipy is imported
+eagerly; numba only by the compiled kernels (``_minco_jit``, ``_penalty_jit``,
+``_fused_jit``, ``fused``), which are loaded on first use (``UAM_NO_JIT=1``: numpy only).
 """

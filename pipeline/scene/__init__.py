@@ -14,5 +14,14 @@ Modules: ``layout`` (records), ``assets``/``asset_shapes``/``asset_types``/
 ``meshes`` (trimesh assets), ``schema``/``stage``/``asset_layer``/``usd_util``
 (USD), ``environment``/``requests``/``ranges``/``placement``/``reach``/
 ``checks``/``randomiser`` (sampling), ``compiler``/``scene_visuals`` (MuJoCo),
-``validate``/``errors`` (checks and :class:`~pipeline.scene.errors.SceneError`).
+``validate``/``errors`` (checks and :class:`~pipeline.scene.errors.SceneError`),
+``geometry`` (numpy footprint and clearance helpers), ``batch`` (the scenes stage's set
+of scene shards).
+
+From this project it imports only :mod:`pipeline.robot`, :mod:`pipeline.constants`,
+:mod:`pipeline.mj` and, in ``batch``, :mod:`pipeline.infra`; it must not import tasks,
+planning, sim or any package built on them (they all read scenes), nor torch.  usd-core,
+trimesh and, through :mod:`pipeline.mj`, MuJoCo are imported eagerly by the modules that
+use them; ``layout`` imports only the standard library and must stay so, since planning
+and tasks import it (and a test checks that planning loads no MuJoCo).
 """

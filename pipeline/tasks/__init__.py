@@ -11,4 +11,10 @@
 * ``geometry`` - asset extents and frames read off a layout.
 
 Nothing is imported eagerly, so the numpy-only modules stay MuJoCo-free.
+
+From this project it imports only :mod:`pipeline.constants`, the records of
+:mod:`pipeline.scene.layout` (``geometry`` also reads :mod:`pipeline.scene.assets`,
+lazily) and, in ``contacts``, :mod:`pipeline.mj`.  It must not import planning, sim or
+any package built on them, nor torch; and since the planners import ``skills``, ``goals``
+and ``geometry``, every module but ``contacts`` must stay MuJoCo-free.
 """
