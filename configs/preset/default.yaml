@@ -19,7 +19,7 @@ policy:  # CPU-sized recipe (configs/policy/compact.yaml keeps the paper's rank-
   # one deterministic chunk per observation (the flow from the prior's mean): policy 0
   # (batch 64) gave 39/60 local MPAR trials with it, 36/60 with sampled noise
   sample_noise_scale: 0.0
-train:  # the compact policy from its pretrained backbones, ~18 min on 2 cores (features cached)
+train:  # the compact policy from its pretrained backbones, ~20 min on 2 cores (features cached)
   steps: 16000
   # 64 (1.0M samples, ~27 epochs): held-out error 3.9 cm, 26/60 -> 36/60 local MPAR trials
   # against batch 16 (underfitted: the loss still fell at the end)
@@ -35,7 +35,7 @@ runtime:
   # grasp, which the policy kept predicting 3-7 entries ahead, never came
   obs_period: 1.0
 aggregate:  # one DAgger round (docs/policy_variants.md: success after each); each round
-  # retrains on the union (~18 min), so two no longer fit the main job's 2 hours
+  # retrains on the union (~20 min), so two no longer fit the main job's 2 hours
   rounds: 1
 mission:  # at least 4 missions per family, so Table I can tell methods apart
   seeds_per_family: 4
