@@ -61,11 +61,12 @@ from pipeline.runtime.latency import LatencyModel
 from pipeline.runtime.settings import RuntimeSettings
 from pipeline.runtime.sources import OracleSource
 from pipeline.scene.layout import SceneLayout, UAMInitialState
+from pipeline.scenegraph.approach import cell_boxes
 from pipeline.scenegraph.mission_scene import step_layout
 from pipeline.scenegraph.model import SceneGraph
 from pipeline.scenegraph.outcome import MissionResult, StageRecord, check_ablation
 from pipeline.scenegraph.plan import ExecuteVLA, MissionPlan, Navigate, Recover
-from pipeline.scenegraph.regions import cell_boxes, graph_layout, interaction_candidates
+from pipeline.scenegraph.regions import graph_layout, interaction_candidates
 from pipeline.scenegraph.resolver import GroundingError, category_matches, resolve_unique
 from pipeline.scenegraph.routing import (
     RouteSettings,

@@ -53,6 +53,15 @@ _METRIC_TEXT = re.compile(
 )
 
 
+class CompositionError(ValueError):
+    """No plan: no mission family matches, or a reference does not ground uniquely."""
+
+    def __init__(self, message: str, reason: str = "", candidates: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.reason = reason  # "no_family", "unsupported", a GroundingError reason, ...
+        self.candidates = candidates
+
+
 class PlanError(ValueError):
     """A malformed or non-executable plan; ``step`` (index) and ``field`` say where."""
 

@@ -11,7 +11,7 @@ ExecuteTransfer).
   :meth:`~.regions.CandidateSet.attach`); moving from cell a to a neighbour b
   costs the distance from the entry point into a to the portal point of (a, b)
   plus ``height_weight`` per metre climbed or descended; a candidate is
-  reached from a cell it links to (:class:`~.regions.Attachment`) at the cost
+  reached from a cell it links to (:class:`~.approach.Attachment`) at the cost
   of the last legs plus ``terminal_weight`` times its terminal cost.  So the
   first candidate settled is the joint optimum of route and terminal cost.
   Cells and portals too thin for the corridor planner's ``margin`` are skipped.
@@ -42,15 +42,10 @@ from pipeline.planning.corridor import TransferResult, plan_corridor_transfer
 from pipeline.planning.polytope import Polyhedron
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
+from pipeline.scenegraph.approach import Attachment, box_bounds, direct_links
 from pipeline.scenegraph.freespace import base_radius
 from pipeline.scenegraph.model import SceneGraph
-from pipeline.scenegraph.regions import (
-    Attachment,
-    Candidate,
-    CandidateSet,
-    box_bounds,
-    direct_links,
-)
+from pipeline.scenegraph.regions import Candidate, CandidateSet
 
 
 class RoutingError(ValueError):
@@ -198,7 +193,7 @@ def _usable_links(att: Attachment, margin: float):
 def route(graph: SceneGraph, start, candidates, settings: RouteSettings | None = None) -> Route:
     """Gamma and h*: the cheapest route from ``start`` to any candidate (module doc).
 
-    ``start`` is a position, a RestPose or an :class:`~.regions.Attachment`;
+    ``start`` is a position, a RestPose or an :class:`~.approach.Attachment`;
     ``candidates`` a :class:`~.regions.CandidateSet` or a list of candidates.
     """
     s = settings or RouteSettings()
