@@ -30,13 +30,15 @@ system-deps:
 # openpi-client (OpenPI's stock client, which tests/runtime run against the policy server)
 # declares numpy<2, which conflicts with the pinned numpy 2 although its code works with it:
 # installed on its own, without dependencies (what its client imports, msgpack, websockets and
-# typing_extensions, comes with the project).
+# typing_extensions, comes with the project).  --no-cache-dir: the wheels (about 3.5 GB, most
+# of them torch's CUDA libraries) are not written a second time into pip's cache, which
+# saves that much disk during and after the install (a CI run once ran out of disk here).
 $(STAMP): pyproject.toml | system-deps
 	@[ -n "$(PYTHON)" ] || { echo "Python 3.12 not found: install it (pyenv install 3.12.1) or pass PYTHON=/path/to/python3.12"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip==26.0.1
-	$(BIN)/python -m pip install -q -e '.[dev,distributed]'
-	$(BIN)/python -m pip install -q --no-deps openpi-client==0.1.2
+	$(BIN)/python -m pip install -q --no-cache-dir -e '.[dev,distributed]'
+	$(BIN)/python -m pip install -q --no-cache-dir --no-deps openpi-client==0.1.2
 	touch $(STAMP)
 
 # The DVC pipeline on the default preset (params.yaml); one MLflow parent run per call.
