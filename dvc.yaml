@@ -299,6 +299,7 @@ stages:
       - train.device
       - train.seed
       - whole_task.repo_id
+      - whole_task.train_steps
     outs:
       - models/whole_task_policy
       - metrics/whole_task_train.json:

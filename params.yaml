@@ -153,6 +153,7 @@ whole_task:
   seeds_per_family: 3
   seed_base: 0
   repo_id: local/uam-whole-task
+  train_steps: 2000
 eval:
   trials_per_cell: 5
   conditions:

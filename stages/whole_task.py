@@ -24,7 +24,17 @@ from pipeline.scenegraph.whole_task import WHOLE_TASK_CODE, build_whole_task_rol
 from pipeline.sim.replay import FRAMES_CODE, build_frame_set
 
 STAGE = "whole_task"
-PARAMS = ("whole_task", "runtime", "render", "dataset.fps", "dataset.vcodec")  # (dvc.yaml: leaves)
+# config keys read (dvc.yaml: their leaves); not whole_task.train_steps (its training's)
+PARAMS = (
+    "whole_task.families",
+    "whole_task.seeds_per_family",
+    "whole_task.seed_base",
+    "whole_task.repo_id",
+    "runtime",
+    "render",
+    "dataset.fps",
+    "dataset.vcodec",
+)
 _ALL = tuple(dict.fromkeys((*WHOLE_TASK_CODE, *FRAMES_CODE, "pipeline/data")))
 CODE = tuple(c for c in _ALL if not any(c.startswith(f"{d}/") for d in _ALL))  # no overlaps
 

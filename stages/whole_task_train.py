@@ -1,8 +1,8 @@
 """DVC stage ``whole_task_train``: the monolithic whole-task VLA, with the same recipe.
 
 Trains ``cfg.policy`` with the ``train`` group (initialisation, LoRA, optimisation
-budget, fixed final checkpoint) on the complete-mission dataset
-``<paths.whole_task>/dataset`` (normalisation from its own stats) into
+budget, fixed final checkpoint; ``whole_task.train_steps`` updates where set) on the
+complete-mission dataset ``<paths.whole_task>/dataset`` (normalisation from its own stats) into
 ``<paths.whole_task_policy>/`` (:func:`pipeline.train.stage.train_stage`, as the
 train stage does for the local skills).  The evaluate stage runs it as Table I's
 baseline.
@@ -20,7 +20,12 @@ from pipeline.infra.workflow import stage_main
 from pipeline.train.stage import train_stage
 
 STAGE = "whole_task_train"
-PARAMS = ("policy", "train", "whole_task.repo_id")  # config keys read (dvc.yaml: leaf keys)
+PARAMS = (
+    "policy",
+    "train",
+    "whole_task.repo_id",
+    "whole_task.train_steps",
+)  # config keys read (dvc.yaml: leaf keys)
 CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
 
 
@@ -37,7 +42,10 @@ def outputs(cfg) -> list[str]:
 def run(cfg, tracker) -> dict:
     """Train on the whole-task dataset and keep the fixed final checkpoint."""
     paths = replace(cfg.paths, dataset=inputs(cfg)[0])
-    whole = replace(cfg, paths=paths, dataset=replace(cfg.dataset, repo_id=cfg.whole_task.repo_id))
+    steps = cfg.whole_task.train_steps
+    train = cfg.train if steps is None else replace(cfg.train, steps=steps)
+    dataset = replace(cfg.dataset, repo_id=cfg.whole_task.repo_id)
+    whole = replace(cfg, paths=paths, dataset=dataset, train=train)
     return train_stage(whole, Path(cfg.paths.whole_task_policy), tracker)
 
 

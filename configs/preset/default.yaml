@@ -41,6 +41,10 @@ mission:  # at least 4 missions per family, so Table I can tell methods apart
   seeds_per_family: 4
 whole_task:  # 3 complete missions per family for the monolithic baseline
   seeds_per_family: 3
+  # its ~1,700 windows are 4 % of the local skills': 16,000 updates of 64 were about 600
+  # passes over them (the loss fell to 0.006) and 18 of the main job's minutes; 2,000
+  # updates are still 75 passes, three times the local policy's 27
+  train_steps: 2000
 eval:
   trials_per_cell: 5  # 60 paired local trials per method (2 per cell could not tell them apart)
   timeout: 25.0  # simulated s per trial (the expert needs 8-14 s)

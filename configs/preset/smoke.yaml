@@ -20,9 +20,10 @@ train:
 mission:  # one mission scene
   families: [water_plant]
   seeds_per_family: 1
-whole_task:  # one complete mission
+whole_task:  # one complete mission, trained for fewer updates than the local skills
   families: [water_plant]
   seeds_per_family: 1
+  train_steps: 3
 eval:  # one short trial per method on one task, C2, with the (untrained) policy
   trials_per_cell: 1
   conditions: [C2]

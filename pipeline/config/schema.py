@@ -182,7 +182,7 @@ class PolicyConfig:
     gradient_checkpointing: bool
     velocity_dropout: float  # compact: share of training samples with v^B hidden (1: always)
     vision_grid: int  # compact: EfficientNet's map pooled to grid x grid tokens per camera
-    vision_layer: Literal["head", "mid"]  # compact: the final map or block 10's (8 x 8 at 128 px)
+    vision_layer: Literal["head", "mid", "early"]  # compact: the final map, block 10's or 4's
     sample_noise_scale: float  # compact: sampling's initial noise scale (0: deterministic)
 
     def __post_init__(self) -> None:
@@ -475,16 +475,22 @@ class WholeTaskConfig:
     ``seeds_per_family`` mission scenes per family from ``seed_base`` (apart from
     the evaluation's), each executed end to end by the expert through the Scene
     Graph executor and kept when it succeeds; the dataset's ``repo_id``.  The
-    policy trains on it with the ``train`` group's recipe.
+    policy trains on it with the ``train`` group's recipe, for ``train_steps`` updates
+    instead of ``train.steps`` where that is set (a dataset a few per cent of the
+    local skills' size reaches the same number of passes in as many per cent of the
+    updates).
     """
 
     families: tuple[str, ...]
     seeds_per_family: int
     seed_base: int
     repo_id: str
+    train_steps: int | None  # None: train.steps
 
     def __post_init__(self) -> None:
         _positive("whole_task", seeds_per_family=self.seeds_per_family)
+        if self.train_steps is not None:
+            _positive("whole_task", train_steps=self.train_steps)
         _known("whole_task", "families", self.families, C.MISSIONS)
         if not self.families or self.seed_base < 0 or not self.repo_id:
             raise ConfigError("whole_task: families, seed_base >= 0 and repo_id are required")

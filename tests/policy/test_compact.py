@@ -338,8 +338,28 @@ def test_the_mid_layer_gives_8_by_8_tokens_of_block_10_and_trains():
     loss.backward()
     assert torch.isfinite(mid.expert.vision_proj.weight.grad).all()
     assert mid.expert.vision_proj.in_features == 112
-    with pytest.raises(ValueError, match="vision_layer must be 'head' or 'mid'"):
+    with pytest.raises(ValueError, match="vision_layer must be 'head', 'mid' or 'early'"):
         new_policy(vision_layer="tail")
+
+
+def test_the_early_layer_gives_16_by_16_tokens_of_block_4():
+    """vision_layer 'early': block 4's 40-channel map (1/8 of the image: 16 x 16 at 128 px),
+    the unfolded network's first 5 blocks, with a fingerprint of its own."""
+    batch = make_batch(2, size=(128, 128))
+    early = new_policy(image_size=(128, 128), vision_grid=16, vision_layer="early").eval()
+    mid = new_policy(image_size=(128, 128), vision_grid=16, vision_layer="mid").eval()
+    assert early.vision_fingerprint != mid.vision_fingerprint
+    with torch.no_grad():
+        f = early.vision_features(batch)
+    assert f.shape == (2, 2, 256, 40) and early.expert.vision_proj.in_features == 40
+    ref = VisionBackbone((128, 128), 16, frozen=False)
+    with torch.no_grad():
+        net, x = ref.net, (batch[C.OBS_IMAGE_WRIST] - ref.mean) / ref.std
+        x = net._swish(net._bn0(net._conv_stem(x)))
+        for block in net._blocks[:5]:
+            x = block(x, drop_connect_rate=None)
+    assert x.shape[-2:] == (16, 16)  # no pooling at this grid
+    assert torch.allclose(f[:, 1], x.flatten(2).transpose(1, 2), atol=1e-4)
 
 
 def test_context_layers_mix_the_conditioning_tokens_and_ignore_padded_text():

@@ -38,6 +38,11 @@ def test_the_whole_task_policy_trains_with_the_same_recipe(smoke_run):
     local = json.loads((smoke_run.root / "metrics" / "train.json").read_text())
     # the same training figures (one smoke episode leaves none held out for the offline ones)
     assert "final_step" in train and set(train) <= set(local)
+    # whole_task.train_steps (3) replaces train.steps (4): the last update is the final one
+    assert SMOKE.whole_task.train_steps != SMOKE.train.steps
+    assert train["final_step"] == SMOKE.whole_task.train_steps - 1
+    assert local["final_step"] == SMOKE.train.steps - 1
     run = runs_of(smoke_run.uri, smoke_run.run_key)["whole_task_train"]
     assert run.data.params["train.steps"] == str(SMOKE.train.steps)
+    assert run.data.params["whole_task.train_steps"] == str(SMOKE.whole_task.train_steps)
     assert run.data.params["whole_task.repo_id"] == SMOKE.whole_task.repo_id

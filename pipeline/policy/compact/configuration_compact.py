@@ -53,7 +53,7 @@ class CompactConfig:
     # -- inputs ----------------------------------------------------------------------
     image_size: tuple[int, int] = (224, 224)  # (H, W) of both cameras; the processor's
     vision_grid: int = 2  # the EfficientNet map pooled to grid x grid tokens per camera
-    vision_layer: Literal["head", "mid"] = "head"  # the final map or block 10's (backbones)
+    vision_layer: Literal["head", "mid", "early"] = "head"  # the final map, block 10's or 4's
     freeze_vision: bool = True  # frozen backbone: features can be cached (FeatureCache)
     text_max_len: int = 32  # instruction tokens kept (MiniLM word pieces, incl. [CLS]/[SEP])
     language_pooling: Literal["tokens", "mean"] = "tokens"  # every token, or one mean token
@@ -117,8 +117,8 @@ class CompactConfig:
             raise bad(
                 f"d_model ({self.d_model}) must be divisible by expert_heads ({self.expert_heads})"
             )
-        if self.vision_layer not in ("head", "mid"):
-            raise bad(f"vision_layer must be 'head' or 'mid', got {self.vision_layer!r}")
+        if self.vision_layer not in ("head", "mid", "early"):
+            raise bad(f"vision_layer must be 'head', 'mid' or 'early', got {self.vision_layer!r}")
         if self.language_pooling not in LANGUAGE_POOLING:
             raise bad(
                 f"language_pooling must be one of {LANGUAGE_POOLING}, got {self.language_pooling!r}"
