@@ -161,6 +161,7 @@ stages:
       - train.ckpt_every
       - train.device
       - train.seed
+      - train.event_repeat
     outs:
       - models/policy
       - metrics/train.json:
@@ -298,6 +299,7 @@ stages:
       - train.ckpt_every
       - train.device
       - train.seed
+      - train.event_repeat
       - whole_task.repo_id
       - whole_task.train_steps
     outs:
@@ -359,6 +361,7 @@ stages:
       - train.ckpt_every
       - train.device
       - train.seed
+      - train.event_repeat
       - aggregate.rounds
       - aggregate.episodes_per_skill
       - aggregate.seed_base

@@ -15,3 +15,4 @@ log_every: 10
 ckpt_every: null  # null: only the final step and the last step
 device: cuda
 seed: 0
+event_repeat: 1  # each window whose chunk closes or releases the gripper, per epoch

@@ -236,10 +236,11 @@ class TrainConfig:
     ckpt_every: int | None
     device: Literal["cpu", "cuda"]
     seed: int
+    event_repeat: int  # each window before a grasp or release this many times per epoch
 
     def __post_init__(self) -> None:
         _positive("train", steps=self.steps, batch_size=self.batch_size, lr_peak=self.lr_peak)
-        _positive("train", log_every=self.log_every)
+        _positive("train", log_every=self.log_every, event_repeat=self.event_repeat)
         if self.warmup_steps >= self.steps:
             raise ConfigError(
                 f"train.warmup_steps ({self.warmup_steps}) must be < train.steps ({self.steps})"

@@ -29,6 +29,9 @@
   ``config.freeze_vision`` true, is taken as the same hook.
 * :class:`BatchSampler`: seeded epoch permutations (``torch.Generator``); its state is
   (epoch, position), stored in the checkpoint, so batch order resumes exactly.
+  :meth:`TrainData.sampler` can put the windows before a grasp or release into each epoch
+  ``event_repeat`` times (``train.event_repeat``): the final approach is a small share of
+  each demonstration and of the loss, and where the learned policy stops short.
 
 A raw batch holds OBS_IMAGE_BASE/OBS_IMAGE_WRIST (B, 3, H, W) float32 (or FEATURES_KEY),
 OBS_STATE (B, 8), TARGET_CHUNK (B, 10, 8), TARGET_CHUNK_PAD (B, 10) bool, ANCHOR_POSE
@@ -50,6 +53,7 @@ from pipeline.train.features import check_fingerprint, open_store
 FEATURES_KEY = "features.vision"
 IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
 _ARRAY_KEYS = (C.OBS_STATE, C.TARGET_CHUNK, C.TARGET_CHUNK_PAD, C.ANCHOR_POSE)
+_GRIPPER = C.ACTION_NAMES.index("gripper")  # the chunk's close command (absolute in both forms)
 
 
 @dataclass(frozen=True)
@@ -338,5 +342,25 @@ class TrainData:
                 f"policy's processor expects {tuple(processor.image_size)}"
             )
 
-    def sampler(self, batch_size: int, seed: int) -> BatchSampler:
-        return BatchSampler(self.train_rows, batch_size, seed)
+    def event_rows(self, rows) -> np.ndarray:
+        """Those of ``rows`` whose target chunk closes or releases the gripper between two
+        kept entries: the last 2.5 s before a grasp or a release."""
+        rows = np.asarray(rows, dtype=np.int64)
+        idx = torch.as_tensor(rows)
+        grip = self.cache.arrays[C.TARGET_CHUNK].index_select(0, idx)[..., _GRIPPER]
+        keep = ~self.cache.arrays[C.TARGET_CHUNK_PAD].index_select(0, idx).bool()
+        closed = (grip > C.GRIPPER_CLOSE_THRESHOLD).numpy()
+        keep = keep.numpy()
+        change = (closed[:, 1:] != closed[:, :-1]) & keep[:, 1:] & keep[:, :-1]
+        return rows[change.any(axis=1)]
+
+    def sampler(self, batch_size: int, seed: int, event_repeat: int = 1) -> BatchSampler:
+        """Batches of the training rows, each :meth:`event_rows` one ``event_repeat`` times
+        per epoch (1: every row once)."""
+        if not isinstance(event_repeat, int) or event_repeat < 1:
+            raise ValueError(f"event_repeat must be an int >= 1, got {event_repeat!r}")
+        rows = self.train_rows
+        if event_repeat > 1:
+            extra = np.repeat(self.event_rows(rows), event_repeat - 1)
+            rows = np.concatenate([rows, extra])
+        return BatchSampler(rows, batch_size, seed)

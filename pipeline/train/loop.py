@@ -152,7 +152,7 @@ def train(
         weight_decay=settings.weight_decay,
     )
     scheduler = make_scheduler(optimizer, settings.schedule())
-    sampler = data.sampler(settings.batch_size, settings.seed)
+    sampler = data.sampler(settings.batch_size, settings.seed, settings.event_repeat)
     history = {"step": [], "loss": [], "lr": [], "grad_norm": []}
     if state is not None:
         ckpt_io.load_optimizer_state(resume_from, policy, optimizer)

@@ -32,6 +32,7 @@ RESUME_KEYS = (
     "grad_clip_norm",
     "holdout_every",
     "mixed_precision",
+    "event_repeat",
 )
 
 
@@ -55,6 +56,7 @@ class TrainSettings:
     mixed_precision: str = "auto"  # "auto": bf16 on a CUDA device that has it, else fp32
     log_every: int = 10
     ckpt_every: int | None = None  # None: only the final step and the run's last step
+    event_repeat: int = 1  # windows before a grip event per epoch (data.TrainData.sampler)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
@@ -77,6 +79,8 @@ class TrainSettings:
             raise ValueError(f"grad_clip_norm must be > 0 or None, got {self.grad_clip_norm}")
         if self.log_every < 1 or (self.ckpt_every is not None and self.ckpt_every < 1):
             raise ValueError("log_every and ckpt_every must be >= 1")
+        if not isinstance(self.event_repeat, int) or self.event_repeat < 1:
+            raise ValueError(f"event_repeat must be an int >= 1, got {self.event_repeat!r}")
 
     @property
     def final_step_index(self) -> int:

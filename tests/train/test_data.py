@@ -107,6 +107,32 @@ def test_the_sampler_is_seeded_covers_each_epoch_and_resumes():
         BatchSampler(rows, 6, seed=9).load_state_dict(state)
 
 
+def test_event_windows_are_repeated_in_each_epoch(train_data):
+    """event_repeat r: a window whose chunk closes or releases the gripper between two kept
+    entries comes r times per epoch, the others once; an event only into padding is none."""
+    c = train_data.cache
+    chunk, pad = c.arrays[C.TARGET_CHUNK].clone(), c.arrays[C.TARGET_CHUNK_PAD].clone()
+    grip = C.ACTION_NAMES.index("gripper")
+    chunk[..., grip], pad[:] = 0.0, False
+    rows = train_data.train_rows
+    chunk[rows[0], 4:, grip] = 1.0  # closes at entry 4
+    chunk[rows[1], :7, grip] = 1.0  # releases at entry 7
+    chunk[rows[2], 9:, grip], pad[rows[2], 9:] = 1.0, True  # "closes" into padding only
+    arrays = {**c.arrays, C.TARGET_CHUNK: chunk, C.TARGET_CHUNK_PAD: pad}
+    data = TrainData(FrameCache(c.images, arrays, c.tasks, c.episode), train_data.split)
+    assert data.event_rows(rows).tolist() == [rows[0], rows[1]]
+    n = len(rows)
+    sampler = data.sampler(4, seed=0, event_repeat=3)
+    epoch = np.concatenate([sampler.next_batch() for _ in range(-(-(n + 4) // 4))])[: n + 4]
+    counts = {int(r): int((epoch == r).sum()) for r in rows}
+    assert counts[rows[0]] == counts[rows[1]] == 3 and counts[rows[2]] == 1
+    assert sum(counts.values()) == n + 4
+    plain = data.sampler(4, seed=0)
+    assert np.array_equal(plain.next_batch(), BatchSampler(rows, 4, seed=0).next_batch())
+    with pytest.raises(ValueError, match="event_repeat"):
+        data.sampler(4, seed=0, event_repeat=0)
+
+
 def test_a_processor_of_another_image_size_is_refused(train_data, processor):
     train_data.check_processor(processor)
     other = ChunkProcessor.from_json({**processor.to_json(), "image_size": [64, 64]})
