@@ -64,7 +64,7 @@ train:
   ckpt_every: null
   device: cpu
   seed: 0
-  event_repeat: 1
+  event_repeat: 3
 aggregate:
   rounds: 1
   episodes_per_skill: 40

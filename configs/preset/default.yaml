@@ -24,6 +24,9 @@ train:  # the compact policy from its pretrained backbones, ~20 min on 2 cores (
   # 64 (1.0M samples, ~27 epochs): held-out error 3.9 cm, 26/60 -> 36/60 local MPAR trials
   # against batch 16 (underfitted: the loss still fell at the end)
   batch_size: 64
+  # each window whose chunk closes or releases the gripper (16 % of them: the last 2.5 s
+  # before a grasp or release, where the policy stopped short) three times per epoch
+  event_repeat: 3
   lr_peak: 1.0e-3
   lr_final: 1.0e-4
   warmup_steps: 50
