@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning import minco as mc
 from pipeline.planning.optimize import Problem, TrajectorySpec
 from pipeline.planning.penalties import SmoothL1, VelocityPenalty
@@ -116,9 +116,9 @@ def _run_reference(exe: Path, head, tail, q, T) -> tuple[float, float, float, fl
 def _first_call_seconds() -> float:
     """Seconds to the first fused evaluation: numba import plus cache load (or a cold compile)."""
     t0 = time.perf_counter()
-    if not _jit.available():
+    if not jitswitch.available():
         return math.nan
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         head, tail, q, T = inputs = _inputs(3, np.random.default_rng(1))
         prob, x = _problem(*inputs)
         prob.cost_and_grad(x)
@@ -161,8 +161,8 @@ def _time_paths(n: int, rng: np.random.Generator) -> tuple[dict, tuple]:
     fixed = np.concatenate([head, q, tail])
     samples = {"base": _samples(lay, fixed, T)}
     out = {}
-    if _jit.available():
-        with _jit.enabled(True):
+    if jitswitch.available():
+        with jitswitch.enabled(True):
             ev = prob.fused_evaluator()
             grad = np.empty(x.size)
             cost = ev.raw(x, grad)
@@ -172,7 +172,7 @@ def _time_paths(n: int, rng: np.random.Generator) -> tuple[dict, tuple]:
             t_pen = _time(lambda: kernel(*args))
             out["jit"] = (t_core, t_prob, t_pen, cost, ev.duration_grad[0], grad[0])
             out["staged"] = _staged_row(lay, fixed, T, pen, samples, math.nan)
-    with _jit.enabled(False):
+    with jitswitch.enabled(False):
         c_prob, g_prob = prob.cost_and_grad(x)
         t_prob = _time(lambda: prob.cost_and_grad(x))
         out["numpy"] = _staged_row(lay, fixed, T, pen, samples, t_prob)

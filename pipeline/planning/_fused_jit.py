@@ -38,7 +38,7 @@ import math
 
 from numba import njit
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning._minco_jit import band_factor, band_solve, energy, powers, propagate
 from pipeline.planning._penalty_jit import ST_NONFINITE_X, ST_OK, ST_SINGULAR, ST_WILD
 
@@ -283,4 +283,4 @@ def _integrate_order(g, x_next, wts, tp, tinv, basis, d, g_t, gc):
 
 
 # these call kernels of (and read constants from) other files, edits numba's cache would miss
-_jit.stamp_caches([forward, backward], ("_minco_jit", "_penalty_jit", "_fused_jit"))
+jitswitch.stamp_caches([forward, backward], ("_minco_jit", "_penalty_jit", "_fused_jit"))

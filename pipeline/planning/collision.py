@@ -22,8 +22,8 @@ from pipeline.planning.bounds import ClearanceBounds
 from pipeline.planning.penalties import DEFAULT_FN, SampledPenalty, SmoothL1, _check_weight
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot import flatness
-from pipeline.robot._linalg import cross
 from pipeline.robot.kinematics import forward_kinematics, sphere_jacobians
+from pipeline.robot.linalg import cross
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 
 

@@ -5,7 +5,7 @@ tables of :mod:`._fused_jit` and evaluates the problem in a few compiled
 calls: the MINCO forward step, one kernel per penalty, the integration and
 adjoint step (penalties without a kernel run their numpy ``evaluate`` on
 views of the buffers before the last).  :meth:`Problem.cost_and_grad` uses
-it whenever the kernels are on (:mod:`._jit`); its numpy code stays the
+it whenever the kernels are on (:mod:`.jitswitch`); its numpy code stays the
 reference that the tests compare against.  :func:`kernel_spec` says which
 penalties of :mod:`.penalties` have a kernel (:mod:`._penalty_jit`):
 exactly those classes whose ``evaluate`` is not overridden, with a

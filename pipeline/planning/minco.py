@@ -20,7 +20,7 @@ because differentiating the row "``p_i^(j)(T_i)``" with respect to ``T_i``
 gives ``p_i^(j+1)(T_i)``.  The private ``_``-functions are the allocation-lean
 fast path the optimiser calls; :class:`Minco` is the validated public face.
 Each of them runs the numba kernels of :mod:`._minco_jit` (a port of the
-same LAPACK banded routines, with the same pivoting) unless :mod:`._jit`
+same LAPACK banded routines, with the same pivoting) unless :mod:`.jitswitch`
 switches them off; the numpy code below each dispatch is the reference.
 """
 
@@ -32,7 +32,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import lapack
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning.poly import PolyTrajectory, check_array, check_durations, deriv_factors
 from pipeline.planning.sampling import power_tables
 
@@ -147,7 +147,7 @@ def _factor(lay: _Layout, tp: np.ndarray):
     Both paths return LAPACK's band storage ((ldab, n), column-major) and
     0-based int32 pivots, so factors from either work with either solve.
     """
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None:
         if _bad_table(tp, lay.n_pieces, 2 * lay.s):
             raise _table_error(lay.n_pieces, 2 * lay.s, tp)
@@ -172,7 +172,7 @@ def _solve(lay: _Layout, lu, piv, fixed: np.ndarray) -> np.ndarray:
     m = fixed.shape[1]
     if fixed.shape[0] != lay.fixed_rows.size:
         raise ValueError(f"fixed rows must be ({lay.fixed_rows.size}, m), got {fixed.shape}")
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None:
         ab, piv = _band(lay, lu, piv)
         out = np.empty((m, lay.n_pieces, 2 * lay.s))
@@ -195,7 +195,7 @@ def _propagate(lay: _Layout, lu, piv, chat, tinv, grad_c, grad_t):
     one selection table serves every piece.
     """
     s, n_c, m = lay.s, 2 * lay.s, chat.shape[0]
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None:
         n_p = lay.n_pieces
         if chat.shape != (m, n_p, n_c) or grad_c.shape != chat.shape:
@@ -255,7 +255,7 @@ def _energy(chat: np.ndarray, tp: np.ndarray, tinv: np.ndarray, s: int):
     ``tp``/``tinv`` need at least 2s columns.  Returns (J, dJ/dc
     (m, N, 2s), dJ/dT (N,)).
     """
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None:
         if chat.ndim != 3 or chat.shape[2] != 2 * s:
             raise ValueError(f"chat must be (m, N, {2 * s}), got {chat.shape}")

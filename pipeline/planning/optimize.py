@@ -10,7 +10,7 @@ for several named MINCO trajectories that share one set of durations
 Sec. V-C).  The variables are the free intermediate waypoints of every
 trajectory and tau; the gradient is exact (energy and sampled penalties
 chained through :func:`pipeline.planning.minco._propagate`).  With the numba
-kernels on (:mod:`._jit`), :meth:`Problem.cost_and_grad` runs the compiled
+kernels on (:mod:`.jitswitch`), :meth:`Problem.cost_and_grad` runs the compiled
 evaluation of :mod:`.fused` instead of the numpy code here, its reference.
 """
 
@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning import minco as mc
 from pipeline.planning.penalties import SampledPenalty
 from pipeline.planning.poly import check_array, check_durations
@@ -334,7 +334,7 @@ class Problem:
 
     def fused_evaluator(self):
         """The :class:`~.fused.FusedEvaluator` of this problem, or None on the numpy path."""
-        if _jit.fused() is None:
+        if jitswitch.fused() is None:
             return None
         if self._fused is None:
             from pipeline.planning.fused import FusedEvaluator

@@ -17,7 +17,7 @@ constant table for all pieces, orders and nodes; likewise
 ``dC/dc_k = T^k sum_d sum_j (T w_j T^-d df/dx_d) F[d, k] alpha_j^(k-d)``.
 
 :func:`power_tables`, :func:`sample_hat` and :func:`integrate` run the
-numba kernels of :mod:`._minco_jit` unless :mod:`._jit` switches them off;
+numba kernels of :mod:`._minco_jit` unless :mod:`.jitswitch` switches them off;
 the numpy code below each dispatch is the reference.
 """
 
@@ -29,7 +29,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning.poly import _shift_index, deriv_factors
 
 
@@ -85,7 +85,7 @@ def power_tables(durations: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]
     The kernel multiplies up the powers where numpy calls ``pow``: the
     two agree to a few ulp.
     """
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None and durations.ndim == 1:
         out = np.empty((2, durations.shape[0], n))
         k.powers(np.ascontiguousarray(durations, dtype=np.float64), out)
@@ -104,7 +104,7 @@ def sample_hat(chat: np.ndarray, tinv: np.ndarray, k_int: int, n_orders: int) ->
     (N, >= n_orders) the inverse powers T^-d of the durations.
     """
     m, n, n_coef = chat.shape
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None:
         if tinv.shape[0] != n or tinv.shape[1] < n_orders:
             raise ValueError(f"tinv must be ({n}, >= {n_orders}), got {tinv.shape}")
@@ -151,7 +151,7 @@ def integrate(
     Returns the cost, dC/dc (m, N, n_coef) per trajectory of ``grads`` and
     dC/dT with the coefficients held.
     """
-    k = _jit.kernels()
+    k = jitswitch.kernels()
     if k is not None:
         out = _integrate_jit(k, values, grads, samples, durations, tp, tinv, k_int, n_coef)
         if out is not None:

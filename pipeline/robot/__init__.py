@@ -2,9 +2,10 @@
 
 ``params`` holds every mass, length and limit; ``model`` builds the MJCF from them;
 ``state`` has the state, reference and command records; ``kinematics`` and ``flatness``
-are the batched numpy math (with Jacobians and gradients) the planners use, ``_scalar`` and
-``_linalg`` the same math in plain floats and small 3-D helpers for the 500 Hz
-``controller`` (SE(3) geometric base control, rate-limited arm and gripper servos);
+are the batched numpy math (with Jacobians and gradients) the planners use, ``_scalar``
+the same math in plain floats for the 500 Hz ``controller`` (SE(3) geometric base
+control, rate-limited arm and gripper servos), ``linalg`` small 3-D helpers faster than
+numpy's on tiny arrays (the controller's, and the planners' collision model's);
 ``mjio`` reads the state from, and writes the commands to, a MuJoCo model; ``references``
 are analytic references for tests and demos.
 

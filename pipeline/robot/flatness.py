@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.constants import GRAVITY
-from pipeline.robot._linalg import cross
+from pipeline.robot.linalg import cross
 
 E3 = np.array([0.0, 0.0, 1.0])
 _MIN_THRUST = 1e-6  # m/s^2; below this the attitude is undefined (free fall)

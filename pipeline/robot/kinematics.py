@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.robot._linalg import cross, rot_y_neg, rot_z
+from pipeline.robot.linalg import cross, rot_y_neg, rot_z
 from pipeline.robot.params import UAMParams
 
 # Inertial layout that model.py writes (and test_kinematics verifies):

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning import minco as mc
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
 from pipeline.planning.collision import CollisionPenalty, clearances, sphere_centers
@@ -214,7 +214,7 @@ class PathTracking(SampledPenalty):
         return s, dq, ddq, np.where(mask, e, 0.0)
 
     def evaluate(self, samples):
-        if _jit.kernels() is not None:
+        if jitswitch.kernels() is not None:
             return self._evaluate_jit(samples)
         _, dq, ddq, e = self._terms(samples)
         ep, dp, ddp = e[..., POS], dq[..., POS], ddq[..., POS]
@@ -407,7 +407,7 @@ class ProgressProblem:
         g_track = self.tracking.grad_phases[2 : 2 + m]
         out = np.empty(x.size)
         out[: g.size] = g
-        if _jit.kernels() is not None:
+        if jitswitch.kernels() is not None:
             from pipeline.runtime._tracking_jit import progress_eval
 
             w = self.w

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning import penalties as P
 from pipeline.planning.bounds import ArmBounds
 from pipeline.planning.fused import kernel_spec
@@ -25,7 +25,7 @@ from pipeline.planning.timemap import tau_map
 from tests.planning.helpers import assert_grad_close, central_diff
 from tests.planning.test_optimize import _whole_body_problem
 
-pytestmark = pytest.mark.skipif(not _jit.available(), reason="numba unavailable")
+pytestmark = pytest.mark.skipif(not jitswitch.available(), reason="numba unavailable")
 
 TOL = 1e-10
 ARM = ArmBounds((-0.3, -0.2, -0.4), (0.3, 0.4, 0.2), (0.5, 0.6, 0.4))
@@ -62,9 +62,9 @@ PENALTIES = {
 
 
 def _both(fn):
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         fast = fn()
-    with _jit.enabled(False):
+    with jitswitch.enabled(False):
         ref = fn()
     return fast, ref
 
@@ -117,7 +117,7 @@ def test_penalties_without_a_kernel_stay_on_numpy():
     )
     x = prob.initial_guess()
     (c_j, g_j), (c_n, g_n) = _both(lambda: prob.cost_and_grad(x))
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         assert len(prob.fused_evaluator()._py) == 1
     _close(c_j, c_n, "cost")
     _close(g_j, g_n, "gradient")
@@ -154,7 +154,7 @@ def test_penalty_kernels_match_their_numpy_evaluate(key):
 def test_fused_gradient_of_every_penalty_matches_finite_differences(key):
     prob = _one_traj_problem(key, seed=7)
     x = prob.initial_guess()
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         _, grad = prob.cost_and_grad(x)
         assert _penalty_part(prob, x) > 1e-3, "choose inputs that activate the penalty"
         fd = central_diff(lambda y: prob.cost_and_grad(y)[0], x)
@@ -177,7 +177,7 @@ def test_whole_body_problem_matches_the_numpy_path(n, durations):
     (c_j, g_j), (c_n, g_n) = _both(lambda: prob.cost_and_grad(x))
     _close(c_j, c_n, "cost")
     _close(g_j, g_n, "gradient")
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         ev = prob.fused_evaluator()
     assert [type(p).__name__ for p in ev._py] == ["CollisionPenalty"]  # the rest compiled
     np.testing.assert_allclose(ev.durations, prob.unpack(x)[1], rtol=1e-15)
@@ -196,7 +196,7 @@ def test_fixed_waypoints_energy_weights_and_no_penalties():
         (c_j, g_j), (c_n, g_n) = _both(lambda prob=prob, x=x: prob.cost_and_grad(x))
         _close(c_j, c_n, "cost")
         _close(g_j, g_n, "gradient")
-        with _jit.enabled(True):
+        with jitswitch.enabled(True):
             fd = central_diff(lambda y, prob=prob: prob.cost_and_grad(y)[0], x)
         assert_grad_close(g_j, fd, 1e-6, "dC/dx")
 
@@ -205,7 +205,7 @@ def test_fixed_waypoints_energy_weights_and_no_penalties():
 def test_errors_are_the_numpy_paths(on):
     prob = _whole_body_problem(np.random.default_rng(5))
     x = prob.initial_guess()
-    with _jit.enabled(on):
+    with jitswitch.enabled(on):
         far = x.copy()
         far[-1] = -1e6
         cost, grad = prob.cost_and_grad(far)
@@ -248,7 +248,7 @@ def test_pickled_and_copied_problems_rebuild_their_buffers():
 
     prob = _whole_body_problem(np.random.default_rng(0))
     x = prob.initial_guess()
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         want = prob.cost_and_grad(x)
         for other in (pickle.loads(pickle.dumps(prob)), copy.deepcopy(prob)):
             cost, grad = other.cost_and_grad(x)

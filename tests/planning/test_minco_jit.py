@@ -1,6 +1,6 @@
 """The numba kernels of the MINCO hot path against the numpy reference path (issue 3).
 
-Every fast-path function runs twice, kernels on and off (``_jit.enabled``),
+Every fast-path function runs twice, kernels on and off (``jitswitch.enabled``),
 on random problems for s = 2, 3, 4, dimensions 1-4 and N = 1, 2, 10, 100,
 with well-scaled and with ill-scaled durations; the results must agree to
 1e-10 relative to each array's largest entry.  Gradients through the
@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.planning import minco as mc
 from pipeline.planning.optimize import Problem, TrajectorySpec
 from pipeline.planning.penalties import AccelerationPenalty, VelocityPenalty
@@ -27,7 +27,7 @@ from pipeline.planning.sampling import power_tables, sample_hat
 from tests.planning.helpers import assert_grad_close, central_diff
 from tests.planning.test_optimize import _whole_body_problem
 
-pytestmark = pytest.mark.skipif(not _jit.available(), reason="numba unavailable")
+pytestmark = pytest.mark.skipif(not jitswitch.available(), reason="numba unavailable")
 
 # Relative agreement per duration range.  Over [0.05, 20] the MINCO system's condition
 # number reaches 1e11-1e15, and rounding differences (T^k by multiplication instead of pow,
@@ -53,9 +53,9 @@ def _problem(rng, s: int, n: int, dim: int, lo: float, hi: float):
 
 def _both(fn):
     """fn() with the kernels on, then on the numpy path."""
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         fast = fn()
-    with _jit.enabled(False):
+    with jitswitch.enabled(False):
         ref = fn()
     return fast, ref
 
@@ -200,7 +200,7 @@ def test_problem_gradient_through_the_kernels_matches_finite_differences(s):
     pens = [VelocityPenalty(0.3, weight=20.0), AccelerationPenalty(0.5, weight=5.0)]
     prob = Problem(specs, T, pens, time_weight=2.0, n_intervals=7)
     x = prob.initial_guess()
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         cost, grad = prob.cost_and_grad(x)
         assert cost > 0
         assert_grad_close(grad, central_diff(lambda v: prob.cost_and_grad(v)[0], x), 1e-6, "x")
@@ -211,7 +211,7 @@ def test_energy_gradient_through_the_kernels_matches_finite_differences(s):
     rng = np.random.default_rng(30 + s)
     sol = mc.Minco.solve(s, *_problem(rng, s, 3, 2, 0.6, 1.6))
     c, T = sol.coeffs, sol.durations
-    with _jit.enabled(True):
+    with jitswitch.enabled(True):
         _, g_c, g_t = mc.energy_and_grad(c, T, s)
         fd_c = central_diff(lambda v: mc.energy_and_grad(v, T, s)[0], c)
         fd_t = central_diff(lambda v: mc.energy_and_grad(c, v, s)[0], T)
@@ -242,13 +242,13 @@ def test_bad_inputs_raise_the_same_errors_on_both_paths(on, kwargs, match):
         "waypoints": np.zeros((2, 3)),
     }
     args["durations"] = [1.0, 1.0, 1.0]
-    with _jit.enabled(on), pytest.raises(ValueError, match=match):
+    with jitswitch.enabled(on), pytest.raises(ValueError, match=match):
         mc.Minco.solve(**{**args, **kwargs})
 
 
 @pytest.mark.parametrize("on", (True, False))
 def test_bad_arrays_for_the_fast_path_raise(on):
-    with _jit.enabled(on):
+    with jitswitch.enabled(on):
         with pytest.raises(ValueError, match="durations must be positive"):
             PolyTrajectory(np.zeros((2, 4, 1)), [1.0, -1.0])
         sol = mc.Minco.solve(2, np.zeros((2, 1)), np.ones((2, 1)), np.zeros((1, 1)), [1.0, 1.0])
@@ -260,20 +260,20 @@ def test_bad_arrays_for_the_fast_path_raise(on):
 
 
 def test_environment_variable_forces_the_numpy_path():
-    code = "from pipeline.planning import _jit; print(_jit.is_enabled())"
-    env = {**os.environ, _jit.ENV_VAR: "1"}
+    code = "from pipeline.planning import jitswitch; print(jitswitch.is_enabled())"
+    env = {**os.environ, jitswitch.ENV_VAR: "1"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "False", out.stderr
 
 
 def test_switch_restores_the_previous_setting():
-    before = _jit.is_enabled()
-    with _jit.enabled(False):
-        assert not _jit.is_enabled()
-        with _jit.enabled(True):
-            assert _jit.is_enabled() == (_jit.kernels() is not None)
-        assert not _jit.is_enabled()
-    assert _jit.is_enabled() == before
+    before = jitswitch.is_enabled()
+    with jitswitch.enabled(False):
+        assert not jitswitch.is_enabled()
+        with jitswitch.enabled(True):
+            assert jitswitch.is_enabled() == (jitswitch.kernels() is not None)
+        assert not jitswitch.is_enabled()
+    assert jitswitch.is_enabled() == before
 
 
 def test_integrate_without_gradients_and_with_a_broadcast_gradient():

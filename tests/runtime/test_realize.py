@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pipeline.planning import _jit
+from pipeline.planning import jitswitch
 from pipeline.runtime import realize as R
 from tests.runtime.support import limits, make_path, state_on, table_below, wall_beside
 
@@ -33,7 +33,7 @@ def _fd(fun, x, h=1e-6):
 @pytest.mark.parametrize("jit", [True, False])
 @pytest.mark.parametrize("scene", ["none", "wall", "table"])
 def test_cost_gradient_matches_finite_differences(jit, scene):
-    with _jit.enabled(jit):
+    with jitswitch.enabled(jit):
         wall = wall_beside(make_path(), 0.05) if scene == "wall" else None
         # the table cuts 1 cm into the gripper's path: the whole-body term is active
         env = table_below(make_path(), -0.01) if scene == "table" else None
@@ -50,7 +50,7 @@ def test_cost_gradient_matches_finite_differences(jit, scene):
 def test_compiled_tracking_term_equals_the_numpy_reference():
     out = {}
     for jit in (True, False):
-        with _jit.enabled(jit):
+        with jitswitch.enabled(jit):
             pp = _problem()
             x = pp.x0 + 0.05 * np.random.default_rng(4).standard_normal(pp.x0.size)
             out[jit] = pp.cost_and_grad(x)
