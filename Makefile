@@ -48,7 +48,7 @@ repro: setup
 
 # The foundation demo on its own, outside the DAG (writes outputs/demo).
 demo: setup
-	$(BIN)/python -m pipeline.demo --out outputs/demo
+	$(BIN)/python -m pipeline.cli.demo --out outputs/demo
 
 # Regenerate params.yaml from configs/ (the default preset); commit it with configs/.
 params: setup

@@ -1,27 +1,19 @@
-"""Compare chosen metrics across MLflow runs: a table on stdout and a bar-chart PNG.
+"""Compare chosen metrics across MLflow runs: a plain-text table and a bar-chart PNG.
 
-    python -m pipeline.compare --metrics demo.tracking_rms_m,scenes.n_scenes
-    python -m pipeline.compare --stage scenes --metrics n_scenes,seconds --params scene.n_per_skill
-    python -m pipeline.compare --metrics ... --experiment uam-pipeline --last 10 --plot out.png
-
-Without ``--stage`` the rows are pipeline (parent) runs, whose metrics are
-named ``<stage>.<metric>``; with it, that stage's child runs and their plain
-metric names.  The backend is the project's (``MLFLOW_TRACKING_URI`` or the
-sqlite database of ``tracking.db``); MLflow is reached only through
-:mod:`pipeline.infra.tracking`.
+:func:`table` and :func:`plot` lay out :class:`~pipeline.infra.tracking.RunRecord` s, one
+row (bar) per run; ``uam-compare`` (:mod:`pipeline.cli.compare`) is their command line.
+Pipeline (parent) runs have metrics named ``<stage>.<metric>``, a stage's child runs
+their plain metric names.  MLflow is reached only through :mod:`pipeline.infra.tracking`.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from pipeline.config import load_config
 from pipeline.infra.atomic import write_with
-from pipeline.infra.tracking import RunRecord, TrackingError, find_runs, tracking_uri
+from pipeline.infra.tracking import RunRecord
 
 DEFAULT_PLOT = Path("reports/compare.png")
 
@@ -71,36 +63,3 @@ def plot(runs: Sequence[RunRecord], metrics: Sequence[str], path: Path) -> Path:
     write_with(path, lambda p: fig.savefig(p, format="png", dpi=90))
     plt.close(fig)
     return path
-
-
-def _split(text: str | None) -> list[str]:
-    return [x.strip() for x in (text or "").split(",") if x.strip()]
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pipeline.compare", description=__doc__)
-    parser.add_argument("--metrics", required=True, help="comma-separated metric names")
-    parser.add_argument("--params", help="comma-separated param names to show as columns")
-    parser.add_argument("--experiment", help="MLflow experiment (default: tracking.experiment)")
-    parser.add_argument("--stage", help="compare this stage's child runs instead of pipeline runs")
-    parser.add_argument("--last", type=int, default=20, help="at most this many recent runs")
-    parser.add_argument("--plot", type=Path, default=DEFAULT_PLOT, help="PNG to write")
-    args = parser.parse_args(argv)
-    cfg = load_config()
-    metrics = _split(args.metrics)
-    try:
-        uri = tracking_uri(cfg, Path.cwd())
-        runs = find_runs(uri, args.experiment or cfg.tracking.experiment, args.stage, args.last)
-    except TrackingError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    if not runs:
-        print("no runs found", file=sys.stderr)
-        return 1
-    print(table(runs, metrics, _split(args.params)))
-    print(f"\nplot: {plot(runs, metrics, args.plot)}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -8,24 +8,21 @@ wrist images are rendered from one physics state at each milestone; a top-down
 plot of the flight and ``summary.json`` (tracking error, collisions, grasp
 predicate) are written beside them.
 
-    python -m pipeline.demo --out data/demo [demo.seed=7 demo.task=grasp_bottle ...]
+    uam-demo --out data/demo [demo.seed=7 demo.task=grasp_bottle ...]
 
-Settings: the ``demo`` and ``render`` groups of the typed configuration
-(``configs/``, :mod:`pipeline.config`); the DVC stage ``demo`` runs it from
-``params.yaml`` (``stages/demo.py``).
+(:mod:`pipeline.cli.demo`, also ``python -m pipeline.cli.demo``).  Settings: the ``demo``
+and ``render`` groups of the typed configuration (``configs/``, :mod:`pipeline.config`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-from pipeline.config import Config, load_config
+from pipeline.config import Config
 from pipeline.infra.atomic import write_json, write_with
 from pipeline.infra.progress import progress_bar
 from pipeline.scene.checks import approach_base
@@ -165,18 +162,3 @@ def run_demo(cfg: Config, out: Path) -> dict:
     }
     write_json(out / "summary.json", summary)
     return summary
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("outputs/demo"), help="output folder")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. demo.seed=3")
-    args = parser.parse_args(argv)
-    cfg = load_config(args.overrides)
-    summary = run_demo(cfg, args.out)
-    print(json.dumps(summary, indent=2))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -6,24 +6,27 @@ MuJoCo (:func:`pipeline.sim.expert.execute_plan`) and render the base and
 wrist cameras at about six moments (the start and the ends of the main
 phases), written as one PNG strip per skill (top row base, bottom row
 wrist) plus ``summary.json`` (kept or the rejection reason, planning and
-execution wall time, simulated time, phases).
+execution wall time, simulated time, phases): :func:`run_expert_demo`.
 
-    python -m pipeline.expert_demo --out data/expert_demo [--seed 0] [--skills grasp_bottle ...]
+    uam-expert-demo --out data/expert_demo [--seed 0] [--skills grasp_bottle ...]
+
+(:mod:`pipeline.cli.expert_demo`, also ``python -m pipeline.cli.expert_demo``).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from pipeline import constants as C
+from pipeline.infra.atomic import write_text
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.expert import classify, execute_plan
@@ -95,27 +98,24 @@ def demo_skill(skill: str, seed: int, out: Path, size: int) -> dict:
             "frames": labels, "strip": path.name}  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--skills", nargs="+", default=list(C.SKILLS), choices=C.SKILLS)
-    parser.add_argument("--size", type=int, default=224, help="camera image size (pixels)")
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"seed": args.seed, "skills": {}}
-    for skill in args.skills:
-        entry = demo_skill(skill, args.seed, args.out, args.size)
+def run_expert_demo(
+    out: Path,
+    seed: int = 0,
+    skills: Sequence[str] = C.SKILLS,
+    size: int = 224,
+    on_skill: Callable[[str, dict], None] | None = None,
+) -> dict:
+    """One episode of each of ``skills`` on the scenes of ``seed`` into ``out``, cameras of
+    ``size`` pixels (:func:`demo_skill`), and ``out/summary.json``; returns the summary.
+
+    ``on_skill(skill, entry)`` is called after each skill with its summary entry.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"seed": seed, "skills": {}}
+    for skill in skills:
+        entry = demo_skill(skill, seed, out, size)
         summary["skills"][skill] = entry
-        times = f"plan {entry['planning_s']:.2f}s exec {entry['execution_s']:.2f}s"
-        print(f"{skill:<18} {entry['reason']:<40} {times}", flush=True)
-    text = json.dumps(summary, indent=2)
-    fd, tmp = tempfile.mkstemp(dir=args.out, prefix=".summary.", suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, args.out / "summary.json")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+        if on_skill is not None:
+            on_skill(skill, entry)
+    write_text(out / "summary.json", json.dumps(summary, indent=2))
+    return summary

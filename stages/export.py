@@ -6,7 +6,7 @@ with LeRobot's own API (``LeRobotDataset.create`` / ``add_frame`` /
 replaces the numeric entries of ``meta/stats.json`` with exact global
 statistics over exactly what the policy trains on.  The dataset is built in a
 temporary folder and renamed into place, so it is either whole or absent.
-Publishing is separate: ``python -m pipeline.data.publish``.
+Publishing is separate: ``uam-publish`` (``python -m pipeline.cli.publish``).
 
     python -m stages.export                      # reads params.yaml (what dvc repro runs)
     python -m stages.export preset=smoke

@@ -6,15 +6,17 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from pipeline.config import ConfigError
-from pipeline.demo import main
+from pipeline.config import load_config
+from pipeline.demo import run_demo
 
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    assert main(["--out", str(out), "render.width=64", "render.height=64"]) == 0
-    return out, json.loads((out / "summary.json").read_text())
+    summary = run_demo(load_config(["render.width=64", "render.height=64"]), out)
+    written = json.loads((out / "summary.json").read_text())
+    assert written == json.loads(json.dumps(summary))  # the returned summary is the written one
+    return out, written
 
 
 def test_the_demo_grasps_the_bottle_and_flies_to_the_other_site_without_collision(demo):
@@ -39,8 +41,3 @@ def test_the_demo_writes_the_scene_and_both_camera_images_at_every_milestone(dem
     assert len(summary["images"]) == 10
     assert (out / "flight.png").stat().st_size > 10_000
     assert not list(out.glob(".*"))  # no temporary files left behind
-
-
-def test_a_misspelt_demo_setting_is_refused_with_a_suggestion(tmp_path):
-    with pytest.raises(ConfigError, match=r"demo.cruise_sped.*did you mean 'cruise_speed'"):
-        main(["--out", str(tmp_path), "demo.cruise_sped=1.0"])

@@ -10,21 +10,20 @@
 The Hub endpoint is huggingface_hub's, which reads ``HF_ENDPOINT`` (and
 ``HF_HUB_OFFLINE``) once, at import; LeRobot's ``push_to_hub`` builds its own
 ``HfApi()`` and offers no endpoint argument, so set those variables before the process
-starts (the CLI below is such a process).  A token given here is passed to
+starts (the CLI, ``uam-publish``, is such a process).  A token given here is passed to
 huggingface_hub through ``HF_TOKEN`` for the duration of the push only.
 
-CLI: ``python -m pipeline.data.publish ROOT (--to DIR | --hf-dataset DIR | --hub REPO_ID
-[--token TOKEN]) [--overwrite]``; exit status 2 and a one-line error on failure.
+CLI (:mod:`pipeline.cli.publish`): ``uam-publish ROOT (--to DIR | --hf-dataset DIR | --hub
+REPO_ID [--token TOKEN]) [--overwrite]``, or ``python -m pipeline.cli.publish``; exit status
+2 and a one-line error on failure.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import hashlib
 import os
 import shutil
-import sys
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -173,31 +172,3 @@ def _sha256(path: Path) -> str:
             h.update(block)
     return h.hexdigest()
 
-
-def main(argv: list[str] | None = None) -> int:
-    """The CLI (module doc); returns the exit status."""
-    p = argparse.ArgumentParser(prog="python -m pipeline.data.publish", description=__doc__)
-    p.add_argument("root", type=Path, help="the exported LeRobot dataset folder")
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--to", type=Path, metavar="DIR", help="copy the dataset folder to DIR")
-    where.add_argument("--hf-dataset", type=Path, metavar="DIR", help="save the frame table")
-    where.add_argument("--hub", metavar="REPO_ID", help="push to the Hugging Face Hub")
-    p.add_argument("--token", default=os.environ.get("HF_TOKEN"), help="default: env HF_TOKEN")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing DIR")
-    args = p.parse_args(argv)
-    try:
-        if args.to is not None:
-            out = publish_local(args.root, args.to, overwrite=args.overwrite)
-        elif args.hf_dataset is not None:
-            out = export_hf_dataset(args.root, args.hf_dataset, overwrite=args.overwrite)
-        else:
-            out = push_to_hub(args.root, args.hub, args.token)
-    except (PublishError, OSError, ValueError) as exc:
-        print(f"publish: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    print(out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -4,17 +4,18 @@ the deployable bundle.
 Realization (paper, Sec. V; ``docs/architecture.md``, "The runtime"): ``path``, ``mpar``,
 ``realize`` (+ ``_tracking_jit``), ``clearance``, ``envelope``, ``trajectory``,
 ``rtc_direct``, ``latency``, ``sources``, ``policy_source``, ``episode``, ``metrics``,
-``settings``, ``local``, ``skill`` and ``run_skill`` (``uam-run-skill``).  Serving:
-``protocol`` (OpenPI's msgpack-numpy wire format), ``inference``, ``lerobot_stock``,
-``server`` and ``client``.  The bundle: ``bundle``, ``bundle_manifest``, ``bundle_tar``
-and ``cli`` (``uam-serve``).
+``settings``, ``local`` and ``skill`` (one local-skill episode; ``uam-run-skill``).
+Serving: ``protocol`` (OpenPI's msgpack-numpy wire format), ``inference``,
+``lerobot_stock``, ``server``, ``client`` and ``serving`` (what a server serves: a bundle's
+policy for ``uam-serve``, or a bare checkpoint folder).  The bundle: ``bundle``,
+``bundle_manifest`` and ``bundle_tar``.  The command lines are :mod:`pipeline.cli`'s.
 
 It builds on planning, sim, data, robot, scene, tasks, :mod:`pipeline.config.schema`
 (``settings``) and :mod:`pipeline.policy` (the interface in ``inference``, the registry
 lazily; ``sources`` also reads the compact policy's RTC weights, lazily), and must not
-import the packages built on it: scenegraph, eval and aggregate.  ``protocol`` and
-``client`` must load neither torch, mujoco, lerobot, :mod:`pipeline.policy` nor
-:mod:`pipeline.data` (a test checks).  torch is imported eagerly only by ``inference`` and
+import the packages built on it: scenegraph, eval, aggregate and :mod:`pipeline.cli`.
+``protocol`` and ``client`` must load neither torch, mujoco, lerobot, :mod:`pipeline.policy`
+nor :mod:`pipeline.data` (a test checks).  torch is imported eagerly only by ``inference`` and
 ``lerobot_stock``, lerobot lazily in ``lerobot_stock``, :mod:`pipeline.train` only lazily
 (``bundle`` leaves a checkpoint's training-only files out) and mlflow only through
 :mod:`pipeline.infra.tracking`, lazily.

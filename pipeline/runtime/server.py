@@ -23,24 +23,21 @@ connections are served one at a time in arrival order while the event loop keeps
 answering pings and other connections.
 
 The server binds 127.0.0.1 by default (no authentication: expose it deliberately).
-``python -m pipeline.runtime.server --policy DIR`` serves a checkpoint folder,
-``--lerobot-policy DIR`` a stock LeRobot ``pretrained_model`` folder
-(:mod:`pipeline.runtime.lerobot_stock`).
+``uam-serve`` serves a verified bundle's policy with it; ``python -m
+pipeline.cli.serve_checkpoint --policy DIR`` a checkpoint folder, ``--lerobot-policy DIR`` a
+stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.serving`).
 """
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import http
 import logging
 import signal
-import sys
 import threading
 import time
 import traceback
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 from typing import Any
 
 import websockets
@@ -212,59 +209,3 @@ class PolicyServer:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
-
-
-def _inference(args):
-    """The inference object of ``--policy`` or ``--lerobot-policy``; ValueError if it fails."""
-    if args.lerobot_policy:
-        from pipeline.runtime.lerobot_stock import LeRobotInference
-
-        return LeRobotInference.from_pretrained(args.lerobot_policy, args.device, seed=args.seed)
-    from pipeline.policy.base import CONFIG_FILE
-    from pipeline.runtime.inference import PolicyInference
-
-    directory = Path(args.policy)
-    if not (directory / CONFIG_FILE).is_file():
-        raise ValueError(f"{directory} is not a policy checkpoint folder (no {CONFIG_FILE})")
-    return PolicyInference.from_checkpoint(
-        directory, device=args.device, seed=args.seed, num_steps=args.num_steps
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m pipeline.runtime.server --policy DIR``: serve a checkpoint folder."""
-    parser = argparse.ArgumentParser(
-        prog="python -m pipeline.runtime.server",
-        description="Serve a policy checkpoint over OpenPI's websocket protocol.",
-    )
-    which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--policy", help="checkpoint folder (config.json, ...)")
-    which.add_argument("--lerobot-policy", help="a stock LeRobot pretrained_model folder")
-    parser.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8000, help="port (0: a free one)")
-    parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the flow noise")
-    parser.add_argument("--num-steps", type=int, default=None, help="flow steps (default: config)")
-    parser.add_argument("--log-level", default="INFO")
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
-    )
-    try:
-        inference = _inference(args)
-    except (OSError, ValueError, ImportError, TypeError) as exc:
-        logger.error("cannot load the policy in %s: %s", args.policy or args.lerobot_policy, exc)
-        return 2
-    server = PolicyServer(inference, host=args.host, port=args.port)
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        logger.info("interrupted")
-    except OSError as exc:
-        logger.error("cannot serve on %s:%d: %s", args.host, args.port, exc)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

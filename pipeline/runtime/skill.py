@@ -1,8 +1,9 @@
 """One local-skill episode: its policy client, its run (oracle or policy), record and plot.
 
-Library side of ``uam-run-skill`` (:mod:`pipeline.runtime.run_skill`), also used by the
-evaluation's trials (:mod:`pipeline.eval.local_skills`, :func:`result_dict`) and by
-``uam-run-mission`` (:func:`policy_client`).
+:func:`run_skill` is one episode from a verified bundle into a folder, what ``uam-run-skill``
+(:mod:`pipeline.cli.run_skill`) runs; the pieces are also used by the evaluation's trials
+(:mod:`pipeline.eval.local_skills`, :func:`result_dict`) and by ``uam-run-mission``
+(:func:`policy_client`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,10 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+
+from pipeline.infra.atomic import write_json
+
+INSTRUCTION_STREAM = 0x1A57  # seed stream of the instruction draw, beside the scene seed
 
 
 def policy_client(bundle, *, server: str | None = None, lerobot_policy: str | None = None,
@@ -105,3 +110,43 @@ def policy_skill_episode(client, layout, out_dir: Path, method: str, condition: 
         return run_episode(scene, PolicySource(client, seed=seed), method, condition, settings,
                            seed, instruction=instruction, episode=episode,
                            renderer=renderer)  # fmt: skip
+
+
+def run_skill(
+    bundle,
+    task: str,
+    seed: int,
+    out_dir: Path,
+    *,
+    method: str | None = None,
+    condition: str = "C0",
+    client=None,
+    slack: float = 6.0,
+    timeout: float = 30.0,
+):
+    """One episode of ``task`` on the scene of ``seed`` with ``bundle``'s runtime settings.
+
+    The chunk source is the expert oracle (``client`` None; ``slack`` s beyond its plan) or
+    ``client`` (:func:`policy_client`; ``timeout`` simulated s), the realization ``method``
+    (default: the bundle's) under latency ``condition``.  Writes ``result.json``
+    (:func:`result_dict`) and ``trajectory.png`` (:func:`plot_episode`) to ``out_dir`` and
+    returns the :class:`~pipeline.runtime.episode.AsyncEpisodeResult`.
+    """
+    from pipeline.runtime.settings import runtime_settings
+    from pipeline.scene.randomiser import layout_for_seed
+    from pipeline.tasks.skills import instruction
+
+    settings = runtime_settings(bundle.runtime)
+    method = method or settings.realization
+    out_dir.mkdir(parents=True, exist_ok=True)
+    layout = layout_for_seed(task, seed)
+    text = instruction(layout, np.random.default_rng([seed, INSTRUCTION_STREAM]))
+    if client is None:
+        out = oracle_skill_episode(layout, out_dir, method, condition, settings, seed,
+                                   slack=slack, instruction=text)  # fmt: skip
+    else:
+        out = policy_skill_episode(client, layout, out_dir, method, condition, settings, seed,
+                                   timeout=timeout, instruction=text)  # fmt: skip
+    write_json(out_dir / "result.json", result_dict(out))
+    plot_episode(layout, out, out_dir / "trajectory.png")
+    return out

@@ -16,12 +16,14 @@
 Beside the graph it holds the missions of Sec. VI: interaction regions and routing,
 mission plans and their rule and LLM composers, the mission scenes of the missions stage,
 the executor of Algorithm 1 with its transfer and outcome records, the whole-task
-demonstrations of the monolithic baseline, and ``uam-run-mission``.  It builds on scene,
-tasks, planning, robot, sim and runtime, and must not import eval or aggregate, which run
-it; a trained policy reaches it only through the runtime (``bundle``, ``policy_source``),
-never from :mod:`pipeline.policy` or :mod:`pipeline.train` directly.  This ``__init__``
-loads the graph modules above, and with them numpy, scipy, planning, scene and tasks, but
-neither MuJoCo nor torch; the mission modules, which run MuJoCo, are not imported here.
+demonstrations of the monolithic baseline, and one standalone mission
+(``standalone_mission``, what ``uam-run-mission`` runs).  It builds on scene, tasks,
+planning, robot, sim and runtime, and must not import eval or aggregate, which run it (nor
+:mod:`pipeline.cli`, which runs it from the command line); a trained policy reaches it
+only through the runtime (``bundle``, ``policy_source``), never from
+:mod:`pipeline.policy` or :mod:`pipeline.train` directly.  This ``__init__`` loads the
+graph modules above, and with them numpy, scipy, planning, scene and tasks, but neither
+MuJoCo nor torch; the mission modules, which run MuJoCo, are not imported here.
 """
 
 from pipeline.scenegraph.builder import build_scene_graph, from_stage

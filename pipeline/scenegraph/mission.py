@@ -6,8 +6,9 @@ from the family's phrasings naming the object by colour (:func:`mission_instruct
 composed into a plan (:func:`compose`: rules, or the fixed YAML plan of the family) and
 executed (:func:`run_mission`, :class:`~.executor.MissionExecutor`) with the expert oracle
 or a trained policy (:class:`PolicySkills`) for the local skills.  Used by
-``uam-run-mission`` (:mod:`.run_mission`), the whole-task rollouts (:mod:`.whole_task`) and
-the mission evaluation (:mod:`pipeline.eval.missions`, :mod:`pipeline.eval.monolithic`).
+``uam-run-mission`` (:mod:`.standalone_mission`), the whole-task rollouts
+(:mod:`.whole_task`) and the mission evaluation (:mod:`pipeline.eval.missions`,
+:mod:`pipeline.eval.monolithic`).
 """
 
 from __future__ import annotations

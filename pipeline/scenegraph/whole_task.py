@@ -71,8 +71,9 @@ MISSION_FILE = "mission.json"
 SCENE_DIR = "scene"  # prepare() writes the stage here, inside the shard
 # The code a whole-task rollout depends on (for dvc.yaml deps, like ROLLOUT_CODE): every
 # pipeline module this one imports, transitively (the rule of tests/test_dvc.py). The policy
-# package, sim/render.py and train/checkpoint.py came in through run_mission's policy path,
-# which mission.py no longer carries; they stay listed (more deps than imports is safe).
+# package, sim/render.py and train/checkpoint.py came in through the standalone mission's
+# policy path, which mission.py no longer carries (standalone_mission.py has it); they stay
+# listed (more deps than imports is safe).
 WHOLE_TASK_CODE = (
     "pipeline/constants.py",
     "pipeline/mj.py",

@@ -195,7 +195,7 @@ def test_the_policy_server_serves_it_unchanged(inference):
     np.testing.assert_array_equal(remote[I.ACTIONS], inference.infer(obs)[I.ACTIONS])
 
 
-# -- the command lines -------------------------------------------------------------------------
+# -- serving it beside a bundle (the command lines: tests/cli) -----------------------------------
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory):
     from tests.runtime.bundle_support import smoke_bundle
@@ -203,43 +203,14 @@ def bundle(tmp_path_factory):
     return smoke_bundle(tmp_path_factory.mktemp("stock_bundle"))
 
 
-def test_run_skill_runs_an_episode_with_the_stock_policy(bundle, ckpt, tmp_path):
-    from pipeline.runtime import run_skill
-
-    out = tmp_path / "out"
-    code = run_skill.main(["--bundle", str(bundle), "--lerobot-policy", str(ckpt), "--task",
-                           "grasp_rect_block", "--timeout", "1.0", "--out", str(out)])  # fmt: skip
-    assert code == 1  # an untrained policy does not grasp in 1 s
-    rec = json.loads((out / "result.json").read_text())
-    assert rec["method"] == "mpar" and not rec["success"]
-    assert rec["metrics"]["chunks"] >= 2 and len(rec["chunks"]) == rec["metrics"]["chunks"]
-
-
-def test_run_skill_refuses_a_bad_stock_checkpoint_or_a_conflict(bundle, tmp_path, capsys):
-    from pipeline.runtime import run_skill
-
-    argv = ["--bundle", str(bundle), "--task", "grasp_rect_block", "--out", str(tmp_path)]
-    assert run_skill.main([*argv, "--lerobot-policy", str(tmp_path / "none")]) == 2
-    assert "uam-run-skill: error:" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        run_skill.main([*argv, "--lerobot-policy", str(tmp_path), "--source", "oracle"])
-    assert exc.value.code == 2 and "--lerobot-policy" in capsys.readouterr().err
-
-
-def test_the_serve_commands_take_a_stock_checkpoint(bundle, ckpt, monkeypatch, tmp_path):
-    from pipeline.runtime import cli
-    from pipeline.runtime import server as S
+def test_the_serving_library_takes_a_stock_checkpoint(bundle, ckpt, tmp_path):
     from pipeline.runtime.bundle import load_bundle
+    from pipeline.runtime.serving import checkpoint_inference, make_server
 
-    served = []
-    monkeypatch.setattr(S.PolicyServer, "serve_forever", lambda self: served.append(self))
-    assert S.main(["--lerobot-policy", str(ckpt), "--port", "0"]) == 0
-    assert served[0].metadata["policy_type"] == "lerobot.act"
-    assert S.main(["--lerobot-policy", str(tmp_path), "--port", "0"]) == 2
+    assert checkpoint_inference(lerobot_policy=ckpt).metadata["policy_type"] == "lerobot.act"
     with load_bundle(bundle) as b:
-        server = cli.make_server(b, port=0, lerobot_policy=str(ckpt))
+        server = make_server(b, port=0, lerobot_policy=str(ckpt))
     assert server.metadata["policy_type"] == "lerobot.act" and "bundle" in server.metadata
-    assert cli.parser().parse_args(["--bundle", "b", "--lerobot-policy", "p"]).lerobot_policy == "p"
 
 
 # -- lerobot-train on our dataset, then the runtime ----------------------------------------------

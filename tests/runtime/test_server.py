@@ -240,22 +240,3 @@ def test_fuzz_malformed_messages_get_error_replies_or_a_clean_close(policy_serve
         ws.close()
     with PolicyClient(port=policy_server.port) as client:  # and so do new ones
         assert client.infer(observation(6, seed=1))[I.ACTIONS].shape == (10, 8)
-
-
-def test_main_refuses_a_folder_that_is_not_a_checkpoint(tmp_path, caplog):
-    assert S.main(["--policy", str(tmp_path), "--port", "0"]) == 2
-    assert "not a policy checkpoint folder" in caplog.text
-
-
-def test_main_loads_a_checkpoint_and_serves(tmp_path, monkeypatch):
-    from tests.policy.compact_support import shared_policy
-    from tests.runtime.test_inference import tiny_processor
-
-    shared_policy().save_pretrained(tmp_path)
-    tiny_processor().save(tmp_path)
-    served = []
-    monkeypatch.setattr(S.PolicyServer, "serve_forever", lambda self: served.append(self))
-    assert S.main(["--policy", str(tmp_path), "--port", "0", "--num-steps", "3"]) == 0
-    (server,) = served
-    assert server.host == "127.0.0.1" and server.metadata["policy_type"] == "compact"
-    assert server.inference.num_steps == 3

@@ -1,4 +1,4 @@
-"""The expert demo CLI: one planned and executed episode per skill with an image strip."""
+"""The expert demo: one planned and executed episode per skill with an image strip."""
 
 from __future__ import annotations
 
@@ -7,12 +7,16 @@ import json
 import numpy as np
 from PIL import Image
 
-from pipeline.expert_demo import N_FRAMES, frame_times, main
+from pipeline.expert_demo import N_FRAMES, frame_times, run_expert_demo
 
 
 def test_the_demo_writes_a_strip_and_a_summary(tmp_path):
-    assert main(["--out", str(tmp_path), "--skills", "grasp_bottle", "--size", "64"]) == 0
+    seen = []
+    returned = run_expert_demo(
+        tmp_path, 0, ["grasp_bottle"], 64, on_skill=lambda *a: seen.append(a)
+    )
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary == returned and seen == [("grasp_bottle", summary["skills"]["grasp_bottle"])]
     entry = summary["skills"]["grasp_bottle"]
     assert entry["kept"] and entry["reason"] == "kept"
     assert entry["planning_s"] > 0 and entry["execution_s"] > 0

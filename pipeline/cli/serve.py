@@ -8,22 +8,22 @@ versions; :func:`pipeline.runtime.bundle.load_bundle`), so a robot never serves
 a tampered, incomplete or mismatched policy; then its policy is served over
 the websocket protocol of :class:`pipeline.runtime.server.PolicyServer`, with
 the bundle's provenance and runtime parameters added to the metadata a client
-receives on connect.  ``--lerobot-policy`` serves a stock LeRobot ``pretrained_model``
-folder (:mod:`pipeline.runtime.lerobot_stock`) in place of the bundle's policy, with the
-bundle's runtime parameters and provenance beside it in the metadata.  Exit status 2
-with one ``uam-serve: error:`` line when the bundle or the policy cannot be loaded.
+receives on connect (:func:`pipeline.runtime.serving.make_server`).  ``--lerobot-policy``
+serves a stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.lerobot_stock`)
+in place of the bundle's policy, with the bundle's runtime parameters and provenance beside
+it in the metadata.  Exit status 2 with one ``uam-serve: error:`` line when the bundle or
+the policy cannot be loaded.  ``python -m pipeline.cli.serve`` is the same command.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import logging
 import sys
 from collections.abc import Sequence
 
-from pipeline.runtime.bundle import Bundle, BundleError, load_bundle
-from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+from pipeline.runtime.bundle import BundleError, load_bundle
+from pipeline.runtime.serving import make_server
 
 PROG = "uam-serve"
 log = logging.getLogger(__name__)
@@ -72,45 +72,6 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
-
-
-def bundle_metadata(bundle: Bundle) -> dict:
-    """The bundle's provenance and runtime parameters, for the server's metadata."""
-    manifest = bundle.manifest
-    return {
-        "manifest_sha256": hashlib.sha256((bundle.root / MANIFEST_FILE).read_bytes()).hexdigest(),
-        "format_version": manifest.format_version,
-        "created": manifest.created,
-        "versions": manifest.versions,
-        "runtime": bundle.runtime,
-    }
-
-
-def make_server(
-    bundle: Bundle,
-    *,
-    host: str = "127.0.0.1",
-    port: int = 8000,
-    device: str = "cpu",
-    seed: int = 0,
-    num_steps: int | None = None,
-    lerobot_policy: str | None = None,
-):
-    """A :class:`~pipeline.runtime.server.PolicyServer` of the bundle's policy (not started),
-    or of the stock LeRobot checkpoint ``lerobot_policy``."""
-    from pipeline.runtime.server import PolicyServer
-
-    if lerobot_policy:
-        from pipeline.runtime.lerobot_stock import LeRobotInference
-
-        inference = LeRobotInference.from_pretrained(lerobot_policy, device, seed=seed)
-    else:
-        from pipeline.runtime.inference import PolicyInference
-
-        policy, processor = bundle.load_policy(device=device)
-        inference = PolicyInference(policy, processor, seed=seed, num_steps=num_steps)
-    metadata = {**inference.metadata, "bundle": bundle_metadata(bundle)}
-    return PolicyServer(inference, host=host, port=port, metadata=metadata)
 
 
 def _fail(message: str) -> int:

@@ -1,4 +1,4 @@
-"""`python -m pipeline.compare`: a metrics table across MLflow runs and a PNG plot."""
+"""``uam-compare``: a metrics table across MLflow runs and a PNG plot."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import uuid
 
 from PIL import Image
 
-from pipeline.compare import main
+from pipeline.cli.compare import main
 from pipeline.config import load_config
 from pipeline.infra import tracking
 

@@ -1,8 +1,8 @@
-"""``uam-serve``: arguments, refused bundles, the wiring to the server, and one real serve.
+"""``uam-serve``: arguments, refused bundles and the wiring to the server.
 
 The wiring tests replace the server and inference modules by recording stand-ins in
-``sys.modules`` (the CLI imports them lazily), so no socket is opened; the last test
-serves the bundle for real on a free port and reads its metadata with the client.
+``sys.modules`` (:mod:`pipeline.runtime.serving` imports them lazily), so no socket is
+opened; one real serve of a bundle is ``tests/runtime/test_serving.py``'s.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import pytest
 
-from pipeline.runtime import cli
+from pipeline.cli import serve
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
 from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 from tests.runtime.bundle_support import (  # noqa: F401 (fixtures)
@@ -39,25 +39,28 @@ pytestmark = pytest.mark.usefixtures("single_thread")
 )
 def test_bad_arguments_exit_2_saying_why(capsys, argv, message):
     with pytest.raises(SystemExit) as exc:
-        cli.main(argv)
+        serve.main(argv)
     assert exc.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_defaults():
-    args = cli.parser().parse_args(["--bundle", "x.tar"])
+    args = serve.parser().parse_args(["--bundle", "x.tar"])
     assert (args.host, args.port, args.device, args.seed, args.num_steps) == (
         "127.0.0.1", 8000, "cpu", 0, None,
     )  # fmt: skip
     assert not args.no_strict_versions
+    assert (
+        serve.parser().parse_args(["--bundle", "b", "--lerobot-policy", "p"]).lerobot_policy == "p"
+    )
 
 
 def test_a_missing_or_tampered_bundle_is_refused_before_serving(tmp_path, capsys, built):
-    assert cli.main(["--bundle", str(tmp_path / "absent.tar")]) == 2
+    assert serve.main(["--bundle", str(tmp_path / "absent.tar")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("uam-serve: error: invalid bundle:") and "no such bundle" in err
     root = copy_bundle(built, tmp_path / "b")
     (root / "runtime.json").write_text(json.dumps({**RUNTIME, "chunk_len": 5}))
-    assert cli.main(["--bundle", str(root)]) == 2
+    assert serve.main(["--bundle", str(root)]) == 2
     err = capsys.readouterr().err
     assert "b/runtime.json: size" in err and "(tampered)" in err
 
@@ -101,7 +104,7 @@ def stand_ins(monkeypatch):
 
 def test_serve_loads_the_verified_bundle_and_serves_its_policy(built, stand_ins):
     argv = ["--bundle", str(built.tar), "--host", "0.0.0.0", "--port", "0", "--seed", "7"]
-    assert cli.main([*argv, "--num-steps", "3"]) == 0
+    assert serve.main([*argv, "--num-steps", "3"]) == 0
     [inference], [server] = _Inference.made, _Server.made
     assert server.served and server.inference is inference
     assert (server.host, server.port) == ("0.0.0.0", 0)
@@ -115,24 +118,6 @@ def test_serve_loads_the_verified_bundle_and_serves_its_policy(built, stand_ins)
 
 
 def test_a_policy_that_cannot_load_exits_2(tmp_path, built, stand_ins, capsys):
-    assert cli.main(["--bundle", str(built.dir), "--device", "no-such-device"]) == 2
+    assert serve.main(["--bundle", str(built.dir), "--device", "no-such-device"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("uam-serve: error: cannot load the policy of") and not _Server.made
-
-
-def test_the_bundle_is_really_served_and_its_metadata_reaches_a_client(built):
-    from pipeline.runtime.client import PolicyClient
-
-    with cli.load_bundle(built.tar) as bundle:
-        server = cli.make_server(bundle, port=0, seed=1).start()
-        try:
-            with PolicyClient("127.0.0.1", server.port, timeout=30) as client:
-                meta = client.get_server_metadata()
-        finally:
-            server.stop()
-    assert meta["policy_type"] == "compact" and meta["image_size"] == [64, 64]
-    assert meta["bundle"]["runtime"] == RUNTIME
-    assert (
-        meta["bundle"]["manifest_sha256"]
-        == cli.bundle_metadata(cli.load_bundle(built.dir))["manifest_sha256"]
-    )

@@ -6,11 +6,12 @@
 
 The mission scene of ``(--mission, --seed)`` is prepared, its instruction drawn (or
 ``--instruction``), composed into a plan and executed with the expert oracle or the
-bundle's trained policy for the local skills, all by :mod:`.mission`.  The runtime
+bundle's trained policy for the local skills
+(:func:`pipeline.scenegraph.standalone_mission.run_standalone_mission`).  The runtime
 settings come from the bundle's ``runtime.json`` or, without a bundle, the config.  Writes
-``result.json`` (:meth:`~.outcome.MissionResult.to_json`), ``scene_graph.json``,
-``plan.json`` and ``mission.png`` (:func:`~.mission.write_mission_outputs`).
+``result.json``, ``scene_graph.json``, ``plan.json`` and ``mission.png`` to ``--out``.
 Exit status 0 on mission success, 1 on failure, 2 on bad input.
+``python -m pipeline.cli.run_mission`` is the same command.
 """
 
 from __future__ import annotations
@@ -20,19 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from pipeline import constants as C
-from pipeline.scenegraph.mission import (
-    MISSION_TEXT_STREAM,
-    PolicySkills,
-    compose,
-    mission_instruction,
-    mission_runtime,
-    prepare,
-    run_mission,
-    write_mission_outputs,
-)
 
 PROG = "uam-run-mission"
 
@@ -53,60 +42,41 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _fail(message: object) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the mission and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     args = parser().parse_args(argv)
     from pipeline.runtime.bundle import BundleError, load_bundle
     from pipeline.scenegraph.composer import CompositionError
-    from pipeline.scenegraph.executor import OracleSkills
+    from pipeline.scenegraph.standalone_mission import run_standalone_mission
 
     if args.source == "policy" and not args.bundle:
-        print(f"{PROG}: error: --source policy needs --bundle", file=sys.stderr)
-        return 2
+        return _fail("--source policy needs --bundle")
     try:
         bundle = load_bundle(args.bundle) if args.bundle else None
     except (BundleError, FileNotFoundError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(exc)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    runtime = mission_runtime(bundle)
-    method = args.method or runtime.realization
-    client = renderer = None
     try:
-        if args.source == "policy":
-            from pipeline.runtime.skill import policy_client
-            from pipeline.sim.render import MultiViewRenderer
-
-            client = policy_client(bundle, seed=args.seed)
-            h, w = client.metadata["image_size"]
-            ms = prepare(args.mission, args.seed, out, offscreen=(w, h))
-            renderer = MultiViewRenderer(ms.scene.model, w, h, "fast")
-            skills = PolicySkills(client, renderer, args.seed, args.timeout)
-        else:
-            ms = prepare(args.mission, args.seed, out)
-            skills = OracleSkills(runtime)
-        text = args.instruction or mission_instruction(
-            ms.layout, np.random.default_rng([args.seed, MISSION_TEXT_STREAM])
-        )
-        try:
-            plan = compose(ms, text, args.composer)
-        except CompositionError as exc:
-            print(f"{PROG}: error: cannot compose {text!r}: {exc}", file=sys.stderr)
-            return 2
-        res = run_mission(ms, plan, runtime, skills, args.seed, ablation=args.ablation,
-                          method=method, condition=args.condition)  # fmt: skip
+        run = run_standalone_mission(
+            args.mission, args.seed, out, bundle, source=args.source, method=args.method,
+            condition=args.condition, composer=args.composer, instruction=args.instruction,
+            timeout=args.timeout, ablation=args.ablation,
+        )  # fmt: skip
+    except CompositionError as exc:
+        return _fail(exc)
     finally:
-        if renderer is not None:
-            renderer.close()
-        if client is not None:
-            client.close()
         if bundle is not None:
             bundle.close()
-    write_mission_outputs(out, ms, plan, res)
+    res = run.result
     counts = ", ".join(f"{k} {a}/{n}" for k, (a, n) in res.counts().items() if n)
     verdict = "success" if res.success else f"failure at {res.failure[0]}: {res.failure[1]}"
     print(
-        f"{args.mission}/{args.seed} {args.ablation or 'full'} ({text!r}): {verdict}; "
+        f"{args.mission}/{args.seed} {args.ablation or 'full'} ({run.instruction!r}): {verdict}; "
         f"{counts}; {res.duration:.1f} s simulated, {res.wall_s:.1f} s wall -> {out}"
     )
     return 0 if res.success else 1

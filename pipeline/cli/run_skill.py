@@ -12,10 +12,11 @@ compiled with cameras at the policy's image size, and the episode runs on the
 simulated clock (:mod:`pipeline.runtime.episode`) with the bundle's policy in
 process, a stock LeRobot checkpoint in process (``--lerobot-policy``, a
 ``pretrained_model`` folder of lerobot-train: :mod:`pipeline.runtime.lerobot_stock`),
-a policy server at ``--server``, or the expert oracle.  Writes
-``result.json`` (outcome, metrics, every chunk and handoff) and
+a policy server at ``--server``, or the expert oracle (:func:`pipeline.runtime.skill.run_skill`).
+Writes ``result.json`` (outcome, metrics, every chunk and handoff) and
 ``trajectory.png`` (the base path over the scene from above) to ``--out``.
 Exit status 0 on success of the task, 1 on failure, 2 on bad input.
+``python -m pipeline.cli.run_skill`` is the same command.
 """
 
 from __future__ import annotations
@@ -25,17 +26,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from pipeline import constants as C
-from pipeline.infra.atomic import write_json
-from pipeline.runtime.skill import (
-    oracle_skill_episode,
-    plot_episode,
-    policy_client,
-    policy_skill_episode,
-    result_dict,
-)
+from pipeline.runtime.skill import policy_client, run_skill
 
 PROG = "uam-run-skill"
 
@@ -59,32 +51,27 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _fail(exc: Exception) -> int:
+    print(f"{PROG}: error: {exc}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the episode and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     p = parser()
     args = p.parse_args(argv)
     if args.lerobot_policy and (args.server or args.source == "oracle"):
         p.error("--lerobot-policy is the in-process policy: not with --server or --source oracle")
     from pipeline.runtime.bundle import BundleError, load_bundle
-    from pipeline.runtime.settings import runtime_settings
-    from pipeline.scene.randomiser import layout_for_seed
-    from pipeline.tasks.skills import instruction
 
     try:
         bundle = load_bundle(args.bundle)
     except (BundleError, FileNotFoundError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(exc)
+    out_dir = Path(args.out)
     with bundle:
-        settings = runtime_settings(bundle.runtime)
-        method = args.method or settings.realization
-        out_dir = Path(args.out)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        layout = layout_for_seed(args.task, args.seed)
-        text = instruction(layout, np.random.default_rng([args.seed, 0x1A57]))
-        if args.source == "oracle":
-            out = oracle_skill_episode(layout, out_dir, method, args.condition, settings,
-                                       args.seed, slack=args.slack, instruction=text)  # fmt: skip
-        else:
+        client = None
+        if args.source == "policy":
             try:
                 client = policy_client(
                     bundle,
@@ -94,16 +81,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                     seed=args.seed,
                 )
             except ValueError as exc:
-                print(f"{PROG}: error: {exc}", file=sys.stderr)
-                return 2
-            out = policy_skill_episode(client, layout, out_dir, method, args.condition, settings,
-                                       args.seed, timeout=args.timeout,
-                                       instruction=text)  # fmt: skip
-            client.close()
-    write_json(out_dir / "result.json", result_dict(out))
-    plot_episode(layout, out, out_dir / "trajectory.png")
+                return _fail(exc)
+        try:
+            out = run_skill(bundle, args.task, args.seed, out_dir, method=args.method,
+                            condition=args.condition, client=client, slack=args.slack,
+                            timeout=args.timeout)  # fmt: skip
+        finally:
+            if client is not None:
+                client.close()
     m = out.metrics
-    print(f"{args.task}/{args.seed} {method} {args.condition}: "
+    print(f"{args.task}/{args.seed} {out.method} {args.condition}: "
           f"{'success' if out.success else 'failure: ' + out.result.reason}; chunks {m.chunks}, "
           f"rejected {m.rejected}, phase P50 {m.phase_p50:.3f} s, realization P95 "
           f"{m.realize_p95_ms:.1f} ms -> {out_dir}")  # fmt: skip

@@ -1,0 +1,68 @@
+"""``uam-run-skill`` from a bundle: the bundle's policy in process, the oracle, a stock LeRobot
+checkpoint in process, and the refusals of bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pipeline.cli import run_skill
+from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
+from tests.runtime.bundle_support import smoke_bundle
+from tests.runtime.lerobot_support import save_tiny_act
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    return smoke_bundle(tmp_path_factory.mktemp("run_skill"))
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    return save_tiny_act(tmp_path_factory.mktemp("act") / "pretrained_model")
+
+
+def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):
+    out = tmp_path / "out"
+    code = run_skill.main(["--bundle", str(bundle), "--task", "grasp_rect_block", "--seed", "0",
+                           "--condition", "C1", "--timeout", "1.5", "--out", str(out)])  # fmt: skip
+    assert code == 1  # an untrained policy does not grasp in 1.5 s
+    rec = json.loads((out / "result.json").read_text())
+    assert rec["method"] == "mpar" and rec["condition"] == "C1" and not rec["success"]
+    assert rec["metrics"]["chunks"] >= 2 and len(rec["chunks"]) == rec["metrics"]["chunks"]
+    assert (out / "trajectory.png").stat().st_size > 1000
+
+
+def test_oracle_episode_from_the_bundle_succeeds(bundle, tmp_path):
+    out = tmp_path / "oracle"
+    code = run_skill.main(["--bundle", str(bundle), "--task", "grasp_rect_block", "--source",
+                           "oracle", "--condition", "C2", "--out", str(out)])  # fmt: skip
+    rec = json.loads((out / "result.json").read_text())
+    assert code == 0 and rec["success"] and rec["metrics"]["handoffs"] > 3
+
+
+def test_bad_bundle_is_a_clear_error(tmp_path, capsys):
+    assert run_skill.main(["--bundle", str(tmp_path / "none"), "--task", "grasp_rect_block"]) == 2
+    assert "uam-run-skill: error" in capsys.readouterr().err
+
+
+def test_an_episode_runs_with_the_stock_policy(bundle, ckpt, tmp_path):
+    out = tmp_path / "out"
+    code = run_skill.main(["--bundle", str(bundle), "--lerobot-policy", str(ckpt), "--task",
+                           "grasp_rect_block", "--timeout", "1.0", "--out", str(out)])  # fmt: skip
+    assert code == 1  # an untrained policy does not grasp in 1 s
+    rec = json.loads((out / "result.json").read_text())
+    assert rec["method"] == "mpar" and not rec["success"]
+    assert rec["metrics"]["chunks"] >= 2 and len(rec["chunks"]) == rec["metrics"]["chunks"]
+
+
+def test_a_bad_stock_checkpoint_or_a_conflict_is_refused(bundle, tmp_path, capsys):
+    argv = ["--bundle", str(bundle), "--task", "grasp_rect_block", "--out", str(tmp_path)]
+    assert run_skill.main([*argv, "--lerobot-policy", str(tmp_path / "none")]) == 2
+    assert "uam-run-skill: error:" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        run_skill.main([*argv, "--lerobot-policy", str(tmp_path), "--source", "oracle"])
+    assert exc.value.code == 2 and "--lerobot-policy" in capsys.readouterr().err
