@@ -34,6 +34,7 @@ RESUME_KEYS = (
     "mixed_precision",
     "event_repeat",
 )
+_ADDED_LATER = ("event_repeat",)  # resume keys older checkpoints lack: they had the default
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,9 @@ class TrainSettings:
         return cls(**values)
 
     def resume_mismatch(self, other: dict) -> dict[str, tuple]:
-        """{key: (checkpoint's, this run's)} for the :data:`RESUME_KEYS` that differ."""
+        """{key: (checkpoint's, this run's)} for the :data:`RESUME_KEYS` that differ; a key the
+        checkpoint predates (``event_repeat``) counts as its default."""
         mine = self.to_json()
-        return {k: (other.get(k), mine[k]) for k in RESUME_KEYS if other.get(k) != mine[k]}
+        old = {f.name: f.default for f in fields(self) if f.name in _ADDED_LATER}
+        theirs = {k: other.get(k, old.get(k)) for k in RESUME_KEYS}
+        return {k: (theirs[k], mine[k]) for k in RESUME_KEYS if theirs[k] != mine[k]}
