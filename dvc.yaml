@@ -147,6 +147,7 @@ stages:
       - policy.vision_grid
       - policy.vision_layer
       - policy.sample_noise_scale
+      - policy.keypoints
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -285,6 +286,7 @@ stages:
       - policy.vision_grid
       - policy.vision_layer
       - policy.sample_noise_scale
+      - policy.keypoints
       - train.steps
       - train.batch_size
       - train.lr_peak
@@ -347,6 +349,7 @@ stages:
       - policy.vision_grid
       - policy.vision_layer
       - policy.sample_noise_scale
+      - policy.keypoints
       - train.steps
       - train.batch_size
       - train.lr_peak

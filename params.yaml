@@ -49,6 +49,7 @@ policy:
   vision_grid: 8
   vision_layer: mid
   sample_noise_scale: 0.0
+  keypoints: 0
 train:
   steps: 16000
   batch_size: 64

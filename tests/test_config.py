@@ -76,6 +76,11 @@ def test_skills_get_disjoint_seeds_that_do_not_depend_on_the_skill_subset():
         ("policy.velocity_dropout=1.5", r"policy.velocity_dropout must be in \[0, 1\], got 1.5"),
         ("policy.lora_rank_language=-1", r"policy.lora_rank_language must be >= 0 for compact"),
         ("policy.vision_grid=0", r"policy.vision_grid must be > 0, got 0"),
+        ("policy.keypoints=-2", r"policy.keypoints must be >= 0 \(0: none\), got -2"),
+        ("train.lr_peak=nan", r"train.lr_peak: expected a finite number, got nan"),
+        ("train.lr_peak=inf", r"train.lr_peak: expected a finite number, got inf"),
+        ("train.lr_final=-inf", r"train.lr_final: expected a finite number, got -inf"),
+        ("render.width=1000000", r"render.width must be <= 4096 px, got 1000000"),
     ],
 )
 def test_a_bad_override_is_an_error_naming_the_key_with_a_suggestion(override, message):

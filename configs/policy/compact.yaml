@@ -15,3 +15,4 @@ velocity_dropout: 0.0  # share of training samples with v^B hidden (1.0: never s
 vision_grid: 2  # EfficientNet's last feature map average-pooled to 2 x 2 tokens per camera
 vision_layer: head  # the final 1280-channel map; mid: block 10's 112 channels at 1/16; early: block 4's 40 at 1/8
 sample_noise_scale: 1.0  # sampling starts from noise x this (0: one deterministic chunk per call)
+keypoints: 0  # instruction-conditioned spatial-softmax keypoints per camera (0: none)

@@ -15,3 +15,4 @@ velocity_dropout: 0.0  # compact only
 vision_grid: 2  # compact only
 vision_layer: head  # compact only
 sample_noise_scale: 1.0  # compact only
+keypoints: 0  # compact only

@@ -19,6 +19,9 @@ from pipeline.config.errors import ConfigError, suggest
 from pipeline.config.seeds import check_disjoint
 
 
+MAX_IMAGE_SIDE = 4096  # px: MuJoCo's offscreen buffer and the 2-core CPU's sane limit
+
+
 def _positive(owner: str, **values: float) -> None:
     for name, value in values.items():
         if value <= 0:
@@ -136,6 +139,11 @@ class RenderConfig:
 
     def __post_init__(self) -> None:
         _positive("render", width=self.width, height=self.height)
+        for name in ("width", "height"):
+            if getattr(self, name) > MAX_IMAGE_SIDE:
+                raise ConfigError(
+                    f"render.{name} must be <= {MAX_IMAGE_SIDE} px, got {getattr(self, name)}"
+                )
 
 
 @dataclass(frozen=True)
@@ -184,6 +192,7 @@ class PolicyConfig:
     vision_grid: int  # compact: EfficientNet's map pooled to grid x grid tokens per camera
     vision_layer: Literal["head", "mid", "early"]  # compact: the final map, block 10's or 4's
     sample_noise_scale: float  # compact: sampling's initial noise scale (0: deterministic)
+    keypoints: int  # compact: instruction-conditioned spatial-softmax keypoints per camera
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.velocity_dropout <= 1.0:
@@ -202,6 +211,8 @@ class PolicyConfig:
         )  # fmt: skip
         if self.context_layers < 0:
             raise ConfigError(f"policy.context_layers must be >= 0, got {self.context_layers}")
+        if self.keypoints < 0:
+            raise ConfigError(f"policy.keypoints must be >= 0 (0: none), got {self.keypoints}")
         if not 0.0 <= self.sample_noise_scale <= 1.0:
             raise ConfigError(
                 f"policy.sample_noise_scale must be in [0, 1], got {self.sample_noise_scale}"

@@ -4,12 +4,14 @@
 an unknown key is refused with the closest known key as a suggestion, a
 missing key is named, and every leaf is checked against its annotation
 (``int``, ``float``, ``str``, ``bool``, ``Literal[...]``, ``tuple[T, ...]``,
-``T | None`` and nested dataclasses).  No coercion beyond int -> float.
+``T | None`` and nested dataclasses).  No coercion beyond int -> float; a float must be
+finite (``nan`` and ``inf`` are refused: NaN passes every ``<=`` check after it).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from collections.abc import Iterable, Mapping
@@ -83,6 +85,8 @@ def _check_scalar(hint: Any, value: Any, path: str) -> Any:
         raise ConfigError(f"{path}: expected {hint.__name__}, got {_describe(value)}")
     if hint in (int, float, str, bool) and not isinstance(value, hint):
         raise ConfigError(f"{path}: expected {hint.__name__}, got {_describe(value)}")
+    if hint is float and not math.isfinite(value):  # nan passes every comparison check
+        raise ConfigError(f"{path}: expected a finite number, got {value!r}")
     return value
 
 

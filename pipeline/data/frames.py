@@ -28,7 +28,7 @@ from safetensors.numpy import save_file
 
 from pipeline import constants as C
 from pipeline.data.windows import EpisodeWindows
-from pipeline.infra.atomic import write_with
+from pipeline.infra.tensorfile import write_safetensors
 from pipeline.infra.shards import read_index
 
 WINDOWS_FILE = "windows.safetensors"
@@ -140,7 +140,7 @@ def write_frames_shard(
             Image.fromarray(img).save(png_path(folder, cam, i), compress_level=1)
     meta["n_windows"] = n
     blob = {"meta_json": json.dumps(meta, sort_keys=True)}
-    write_with(folder / WINDOWS_FILE, lambda p: save_file(arrays, p, metadata=blob))
+    write_safetensors(folder / WINDOWS_FILE, save_file, arrays, blob)
     n_bytes = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     return {"n_windows": n, "instruction": str(meta["instruction"]), "bytes": int(n_bytes)}
 

@@ -24,6 +24,7 @@ def policy_kwargs(policy_cfg) -> tuple[str, dict]:
             "vision_grid": p.vision_grid,
             "vision_layer": p.vision_layer,
             "sample_noise_scale": p.sample_noise_scale,
+            "keypoints": p.keypoints,
         }
     if p.name == "pi05":
         kwargs = {

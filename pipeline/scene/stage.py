@@ -11,12 +11,13 @@ prim path at fault.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdPhysics, Vt
 
 from pipeline import constants as C
 from pipeline.scene import schema as S
@@ -153,6 +154,15 @@ def _author_asset(stage: Usd.Stage, a: AssetPlacement) -> None:
         )
 
 
+def usd_error(exc: Exception) -> str:
+    """The first message of a ``pxr.Tf.ErrorException``, without USD's C++ source location."""
+    parse = re.search(r"([^\s']+:\d+:\d+): parse error", str(exc))
+    if parse:  # the parser's message spells out its whole grammar rule: keep the place
+        return f"parse error at {parse.group(1)}"
+    found = re.findall(r"in file [^\n]*? : '(.*?)'\s*$", str(exc), flags=re.MULTILINE)
+    return (found[0] if found else str(exc).strip().splitlines()[0])[:300]
+
+
 def open_stage(path_or_stage) -> Usd.Stage:
     """A ``Usd.Stage`` from a stage, a ``.usda`` path or a scene folder (freshly reloaded)."""
     if isinstance(path_or_stage, Usd.Stage):
@@ -163,11 +173,20 @@ def open_stage(path_or_stage) -> Usd.Stage:
     if not path.is_file():
         raise SceneError(f"{path}: no such stage file")
     was_open = Sdf.Layer.Find(str(path)) is not None
-    stage = Usd.Stage.Open(str(path))
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Tf.ErrorException as exc:  # empty, truncated, binary or not USD at all
+        raise SceneError(f"{path}: not a readable USD stage: {usd_error(exc)}") from None
     if stage is None:
         raise SceneError(f"{path}: USD could not open the stage")
     if was_open:
         stage.Reload()  # another handle may hold stale layers of this path
+    missing = stage.GetCompositionErrors()  # e.g. a deleted asset layer: USD only warns
+    if missing:
+        raise SceneError(
+            f"{path}: {missing[0]}"
+            + (f" (and {len(missing) - 1} more composition errors)" if len(missing) > 1 else "")
+        )
     return stage
 
 

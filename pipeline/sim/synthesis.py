@@ -28,7 +28,7 @@ import numpy as np
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
-from pipeline.infra.atomic import write_with
+from pipeline.infra.tensorfile import write_safetensors
 from pipeline.planning.wholebody import PlanOptions, plan_skill
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.compiler import CompiledScene, compile_stage
@@ -88,7 +88,7 @@ def save_record(record: EpisodeRecord, path: Path) -> Path:
         else:
             arrays[k] = np.ascontiguousarray(v)
     meta = {META_KEY: json.dumps(record.meta()), STRINGS_KEY: json.dumps(strings)}
-    return write_with(path, lambda tmp: save_file(arrays, tmp, metadata=meta))
+    return write_safetensors(path, save_file, arrays, meta)
 
 
 def load_record(path: Path) -> tuple[dict, dict[str, np.ndarray]]:

@@ -393,6 +393,45 @@ def test_context_layers_mix_the_conditioning_tokens_and_ignore_padded_text():
     assert grad is not None and torch.isfinite(grad).all() and grad.abs().sum() > 0
 
 
+def test_keypoints_locate_the_cell_the_instruction_queries_and_train():
+    """keypoints K: 2K more context tokens; each keypoint is a softmax over one camera's
+    cells whose query the instruction picks, so a cell that matches the query draws the
+    keypoint's expected position onto its centre; padded text does not move it."""
+    from pipeline.policy.compact.expert import LanguageKeypoints, masked_mean
+
+    policy = new_policy(keypoints=3, vision_grid=2).eval()
+    plain = new_policy(vision_grid=2).eval()
+    b, t, d = 2, 4, policy.config.vision_dim
+    g = torch.Generator().manual_seed(5)
+    vision = torch.randn(b, 2, t, d, generator=g)
+    lang, state = torch.randn(b, 5, 384, generator=g), torch.randn(b, C.STATE_DIM, generator=g)
+    mask = torch.tensor([[True] * 5, [True, True, True, False, False]])
+    with torch.no_grad():
+        n_kp = policy.expert.context(vision, lang, mask, state).mask.shape[-1]
+        n_plain = plain.expert.context(vision, lang, mask, state).mask.shape[-1]
+    assert n_kp == n_plain + 2 * 3
+    kp = LanguageKeypoints(1, 8, 2, 16)
+    assert kp.cells.tolist() == [[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]]
+    with torch.no_grad():  # a query that one cell's (normalised) feature matches strongly
+        kp.query.weight.zero_()
+        kp.query.bias.copy_(torch.tensor([0, 0, 0, 0, 0, 0, 0, 60.0] * 2))
+        v = torch.zeros(1, 2, 4, 8)
+        v[0, :, :, 0] = 1.0  # every cell has some feature,
+        v[0, 0, 1, 7], v[0, 1, 2, 7] = 5.0, 5.0  # base: cell 1 matches, wrist: cell 2
+        w = kp.weights(v, torch.zeros(1, 384))
+    assert w[0, 0, 0].argmax() == 1 and w[0, 1, 0].argmax() == 2 and w[0, 0, 0, 1] > 0.99
+    padded = lang.clone()
+    padded[1, 3:] += 100.0
+    assert torch.allclose(masked_mean(lang, mask)[1], masked_mean(padded, mask)[1])
+    policy.train()
+    loss, _ = policy(_fixed_flow(make_batch(2)))
+    loss.backward()
+    grad = policy.expert.keypoints.query.weight.grad
+    assert grad is not None and torch.isfinite(grad).all() and grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="keypoints must be an int >= 0"):
+        new_policy(keypoints=-1)
+
+
 def test_feature_cache_gives_the_same_loss_and_computes_once(tmp_path):
     policy = shared_policy()
     batch = _fixed_flow(make_batch(3))

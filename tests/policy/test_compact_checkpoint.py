@@ -45,6 +45,16 @@ def saved(tmp_path_factory):
     return directory
 
 
+def test_saving_the_same_policy_twice_gives_the_same_bytes(saved, tmp_path):
+    """The weights file's metadata keys come sorted, so a bundle's hashes are repeatable."""
+    for i in range(4):
+        shared_policy().save_pretrained(tmp_path / str(i))
+    files = {(tmp_path / str(i) / WEIGHTS_FILE).read_bytes() for i in range(4)}
+    assert files == {(saved / WEIGHTS_FILE).read_bytes()}
+    for i in range(4):
+        assert (tmp_path / str(i) / CONFIG_FILE).read_bytes() == (saved / CONFIG_FILE).read_bytes()
+
+
 def _expected(policy):
     params = dict(policy.named_parameters())
     return {n: params[n] for n in policy._trainable}

@@ -100,6 +100,23 @@ def test_missing_world_is_reported(tmp_path):
         read_stage(tmp_path / "nope.usda")
 
 
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", r"is not a valid usda layer"),
+        (b'#usda 1.0\n(\n  defaultPrim = "Wor', r"parse error at .*scene\.usda:3:\d+"),
+        (bytes(range(256)) * 2, r"is not a valid usda layer"),
+        (b"hello world\n", r"is not a valid usda layer"),
+    ],
+    ids=["empty", "truncated", "binary", "not-usd"],
+)
+def test_an_unreadable_stage_file_is_a_scene_error_naming_it(tmp_path, content, message):
+    path = tmp_path / "scene.usda"
+    path.write_bytes(content)
+    with pytest.raises(SceneError, match=rf"scene\.usda: not a readable USD stage: .*{message}"):
+        read_stage(path)
+
+
 def test_missing_required_attributes_are_reported(fresh):
     path, _ = fresh
     _mutate(path, lambda s: s.GetPrimAtPath(S.WORLD).RemoveProperty("uam:task"))
@@ -191,11 +208,17 @@ def test_dangling_task_reference_is_reported(fresh):
         read_stage(path)
 
 
-def test_missing_asset_layer_fails_the_compile_naming_the_asset(fresh):
+def test_a_deleted_asset_layer_is_named_when_the_stage_is_opened(fresh):
+    """USD only warns about a reference it cannot open (the asset then has no meshes);
+    reading or compiling the stage names the missing layer file."""
     path, layout = fresh
     iid = layout.assets[1].instance_id
-    (path.parent / S.ASSET_DIR / f"{iid}.usda").unlink()
-    with pytest.raises(SceneError, match=rf"{S.ASSETS}/{iid}: asset has 0 visual meshes"):
+    layer = path.parent / S.ASSET_DIR / f"{iid}.usda"
+    layer.unlink()
+    named = rf"Could not open asset @{re.escape(str(layer))}@ .*<{S.ASSETS}/{iid}>"
+    with pytest.raises(SceneError, match=named):
+        read_stage(path)
+    with pytest.raises(SceneError, match=named):
         compile_stage(path)
 
 

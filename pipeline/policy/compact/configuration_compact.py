@@ -43,7 +43,7 @@ from typing import Any, Literal
 LANGUAGE_POOLING = ("tokens", "mean")
 # keys added after checkpoints were saved without them: their absence means this value,
 # the behaviour those checkpoints were trained with
-ADDED_LATER: dict[str, Any] = {"context_layers": 0, "sample_noise_scale": 1.0}
+ADDED_LATER: dict[str, Any] = {"context_layers": 0, "sample_noise_scale": 1.0, "keypoints": 0}
 
 
 @dataclass(frozen=True)
@@ -60,6 +60,8 @@ class CompactConfig:
     # probability that a training sample's body velocity v^B (z_t[3:6]) is hidden from the
     # expert (set to 0 in normalised units); 1.0 hides it always, in inference too
     velocity_dropout: float = 0.0
+    # instruction-conditioned spatial-softmax keypoints per camera (0: none; see expert)
+    keypoints: int = 0
     # -- LoRA on MiniLM attention (PEFT LoraConfig on query/key/value) ---------------
     lora_rank: int = 16  # 0: no adapter, MiniLM frozen and its text features cached
     lora_alpha: float = 32.0
@@ -111,6 +113,12 @@ class CompactConfig:
             or self.context_layers < 0
         ):
             raise bad(f"context_layers must be an int >= 0, got {self.context_layers!r}")
+        if (
+            not isinstance(self.keypoints, int)
+            or isinstance(self.keypoints, bool)
+            or self.keypoints < 0
+        ):
+            raise bad(f"keypoints must be an int >= 0 (0: none), got {self.keypoints!r}")
         if self.text_max_len < 3:
             raise bad(f"text_max_len must be >= 3 ([CLS] word [SEP]), got {self.text_max_len}")
         if self.d_model % self.expert_heads:

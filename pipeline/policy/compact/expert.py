@@ -7,6 +7,11 @@ Conditioning tokens (built once per observation by :meth:`ActionExpert.context`)
 * language: MiniLM token features (384 -> d) plus a type embedding, padded tokens
   masked out (or one mean-pooled token, ``language_pooling="mean"``);
 * state: z_t (8 -> d), one token;
+* ``keypoints`` K > 0: K instruction-conditioned spatial-softmax keypoints per camera
+  (:class:`LanguageKeypoints`): the instruction's mean MiniLM feature gives K queries per
+  camera, each a softmax over that camera's map cells, whose expected cell position
+  (sub-cell precise) and attended feature become one token (the spatial softmax of
+  visuomotor behaviour cloning, Levine et al. 2016, with a query the instruction picks);
 * ``context_layers`` pre-norm self-attention layers (:class:`ContextLayer`) over all of
   these tokens, so an image token can be read in the light of the instruction and the
   state before the action tokens query it (the role of pi0's VLM prefix and of ACT's
@@ -115,6 +120,49 @@ class ContextLayer(nn.Module):
         return x + self.ff(self.norm_ff(x))
 
 
+class LanguageKeypoints(nn.Module):
+    """K spatial-softmax keypoints per camera whose queries come from the instruction.
+
+    For camera n and keypoint k the query q_nk = W_nk l + b_nk (l: the instruction's
+    masked mean MiniLM feature) scores every normalised map cell v_t by q_nk . v_t /
+    sqrt(C); the softmax over the cells gives the keypoint's expected position (cell
+    centres in [-1, 1], x along the map's columns, y along its rows) and its attended
+    feature, and (x, y, feature) -> d plus a learned (camera, k) embedding is its token.
+    """
+
+    def __init__(self, keypoints: int, channels: int, grid: int, d: int):
+        super().__init__()
+        self.k, self.c = keypoints, channels
+        self.norm = nn.LayerNorm(channels)
+        self.query = nn.Linear(LANGUAGE_DIM, 2 * keypoints * channels)
+        self.out = nn.Linear(2 + channels, d)
+        self.embed = nn.Parameter(torch.randn(2, keypoints, d) * 0.02)
+        centre = (torch.arange(grid, dtype=torch.float32) + 0.5) / grid * 2.0 - 1.0
+        y, x = torch.meshgrid(centre, centre, indexing="ij")  # row-major, as the map's cells
+        self.register_buffer("cells", torch.stack([x, y], -1).view(-1, 2), persistent=False)
+
+    def weights(self, vision: torch.Tensor, lang: torch.Tensor) -> torch.Tensor:
+        """(B, 2, K, T) softmax weights over the cells of ``vision`` (B, 2, T, C)."""
+        b = vision.shape[0]
+        q = self.query(lang).view(b, 2, self.k, self.c)
+        logits = torch.einsum("bnkc,bntc->bnkt", q, self.norm(vision)) / math.sqrt(self.c)
+        return logits.softmax(dim=-1)
+
+    def forward(self, vision: torch.Tensor, lang: torch.Tensor) -> torch.Tensor:
+        """(B, 2K, d) keypoint tokens of ``vision`` (B, 2, T, C) and ``lang`` (B, 384)."""
+        w = self.weights(vision, lang)
+        xy = w @ self.cells.to(w.dtype)  # (B, 2, K, 2)
+        feat = w @ self.norm(vision)  # (B, 2, K, C)
+        tokens = self.out(torch.cat([xy, feat], dim=-1)) + self.embed
+        return tokens.reshape(vision.shape[0], -1, tokens.shape[-1])
+
+
+def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean of ``x`` (B, L, D) over the tokens where ``mask`` (B, L) is True -> (B, D)."""
+    w = mask.to(x.dtype).unsqueeze(-1)
+    return (x * w).sum(1) / w.sum(1).clamp(min=1.0)
+
+
 class ActionExpert(nn.Module):
     """Context encoder + velocity field v(x_tau, tau | context) of the flow (module doc)."""
 
@@ -128,6 +176,11 @@ class ActionExpert(nn.Module):
         self.lang_embed = nn.Parameter(torch.randn(d) * 0.02)
         self.state_proj = nn.Linear(C.STATE_DIM, d)
         self.context_norm = nn.LayerNorm(d)
+        self.keypoints = (
+            LanguageKeypoints(cfg.keypoints, cfg.vision_dim, cfg.vision_grid, d)
+            if cfg.keypoints
+            else None
+        )
         self.encoder = nn.ModuleList(
             ContextLayer(d, cfg.expert_heads, cfg.ff_mult * d) for _ in range(cfg.context_layers)
         )
@@ -156,9 +209,11 @@ class ActionExpert(nn.Module):
         b = state.shape[0]
         vis = self.vision_proj(vision) + self.vision_embed  # (B, 2, T, d)
         vis = vis.reshape(b, -1, self.d_model)
+        if self.keypoints is not None:
+            kp = self.keypoints(vision, masked_mean(lang, lang_mask))
+            vis = torch.cat([vis, kp], dim=1)
         if self.pool_language:
-            w = lang_mask.to(lang.dtype).unsqueeze(-1)
-            lang = (lang * w).sum(1, keepdim=True) / w.sum(1, keepdim=True).clamp(min=1.0)
+            lang = masked_mean(lang, lang_mask).unsqueeze(1)
             lang_mask = lang_mask.any(1, keepdim=True)
         txt = self.lang_proj(lang) + self.lang_embed
         st = self.state_proj(state).unsqueeze(1)

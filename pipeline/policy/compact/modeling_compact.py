@@ -37,7 +37,8 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
-from pipeline.infra.atomic import write_json, write_with
+from pipeline.infra.atomic import write_json
+from pipeline.infra.tensorfile import write_safetensors
 from pipeline.policy.base import CONFIG_FILE, WEIGHTS_FILE, ChunkPolicy
 from pipeline.policy.compact import rtc
 from pipeline.policy.compact.backbones import (
@@ -342,7 +343,7 @@ class CompactPolicy(ChunkPolicy):
         tensors = {n: params[n].detach().cpu().contiguous() for n in self._trainable}
         identity = backbone_identity()
         meta = {"policy_type": self.policy_type, "backbones": json.dumps(identity, sort_keys=True)}
-        write_with(directory / WEIGHTS_FILE, lambda p: save_file(tensors, p, metadata=meta))
+        write_safetensors(directory / WEIGHTS_FILE, save_file, tensors, meta)
         config = {"policy_type": self.policy_type, "backbones": identity, **self.config.to_dict()}
         write_json(directory / CONFIG_FILE, config)
 

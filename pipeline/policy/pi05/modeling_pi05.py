@@ -50,7 +50,8 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from pipeline import constants as C
-from pipeline.infra.atomic import write_json, write_with
+from pipeline.infra.atomic import write_json
+from pipeline.infra.tensorfile import write_safetensors
 from pipeline.policy.base import CONFIG_FILE, WEIGHTS_FILE, ChunkPolicy
 from pipeline.policy.pi05.configuration_pi05 import PI05_BASE, Pi05ChunkConfig, TinyDims
 from pipeline.policy.pi05.lora import apply_lora, lora_config
@@ -501,7 +502,7 @@ class PI05ChunkPolicy(ChunkPolicy):
         directory.mkdir(parents=True, exist_ok=True)
         tensors = {n: p.detach().cpu().contiguous() for n, p in self.trainable_state().items()}
         meta = {"policy_type": self.policy_type, "version": str(_VERSION)}
-        write_with(directory / WEIGHTS_FILE, lambda p: save_file(tensors, p, metadata=meta))
+        write_safetensors(directory / WEIGHTS_FILE, save_file, tensors, meta)
         write_json(
             directory / CONFIG_FILE,
             {"policy_type": self.policy_type, "version": _VERSION, "config": self.config.to_dict()},
