@@ -1,7 +1,7 @@
 """``uam-serve``: serve the policy of a verified runtime bundle.
 
     uam-serve --bundle models/bundle.tar [--host 127.0.0.1] [--port 8000] [--device cpu] \\
-        [--lerobot-policy PATH]
+        [--lerobot-policy PATH] [--token KEY]
 
 The bundle (folder or tar) is loaded and checked first (manifest, hashes,
 versions; :func:`pipeline.runtime.bundle.load_bundle`), so a robot never serves
@@ -11,18 +11,22 @@ the bundle's provenance and runtime parameters added to the metadata a client
 receives on connect (:func:`pipeline.runtime.serving.make_server`).  ``--lerobot-policy``
 serves a stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.lerobot_stock`)
 in place of the bundle's policy, with the bundle's runtime parameters and provenance beside
-it in the metadata.  Exit status 2 with one ``uam-serve: error:`` line when the bundle or
-the policy cannot be loaded.  ``python -m pipeline.cli.serve`` is the same command.
+it in the metadata.  A ``--host`` other than loopback needs ``--token`` (or
+``$UAM_SERVE_TOKEN``), which every client must then send.  Exit status 2 with one
+``uam-serve: error:`` line when the bundle or the policy cannot be loaded.  ``python -m
+pipeline.cli.serve`` is the same command.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
 from pipeline.runtime.bundle import BundleError, load_bundle
+from pipeline.runtime.server import TOKEN_ENV, check_binding
 from pipeline.runtime.serving import make_server
 
 PROG = "uam-serve"
@@ -55,6 +59,11 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--bundle", required=True, help="runtime bundle folder or .tar (stage bundle)")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    p.add_argument(
+        "--token",
+        default=None,
+        help=f"API key every client must send (default ${TOKEN_ENV}); needed beyond loopback",
+    )
     p.add_argument("--port", type=_port, default=8000, help="port (default 8000; 0: a free one)")
     p.add_argument("--device", default="cpu", help="torch device of the policy (default cpu)")
     p.add_argument("--seed", type=int, default=0, help="seed of the flow noise (default 0)")
@@ -85,6 +94,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
+    token = args.token or os.environ.get(TOKEN_ENV) or None
+    try:
+        check_binding(args.host, token)
+    except ValueError as exc:
+        return _fail(str(exc))
     try:
         bundle = load_bundle(args.bundle, strict_versions=not args.no_strict_versions)
     except BundleError as exc:
@@ -93,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             server = make_server(
                 bundle, host=args.host, port=args.port, device=args.device, seed=args.seed,
-                num_steps=args.num_steps, lerobot_policy=args.lerobot_policy,
+                num_steps=args.num_steps, lerobot_policy=args.lerobot_policy, token=token,
             )  # fmt: skip
         except (OSError, ValueError, ImportError, TypeError, RuntimeError) as exc:
             return _fail(f"cannot load the policy of {args.lerobot_policy or args.bundle}: {exc}")

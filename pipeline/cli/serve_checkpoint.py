@@ -6,15 +6,17 @@
 The policy (:func:`pipeline.runtime.serving.checkpoint_inference`) is served by
 :class:`pipeline.runtime.server.PolicyServer` until Ctrl-C or SIGTERM, unverified: a robot
 serves a verified bundle with ``uam-serve`` instead.  Exit status 2 when the policy cannot
-be loaded, 1 when the address cannot be served on (both logged).
+be loaded or a non-loopback ``--host`` has no ``--token``, 1 when the address cannot be
+served on (all logged).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 
-from pipeline.runtime.server import PolicyServer
+from pipeline.runtime.server import TOKEN_ENV, PolicyServer, check_binding
 from pipeline.runtime.serving import checkpoint_inference
 
 PROG = "python -m pipeline.cli.serve_checkpoint"
@@ -30,6 +32,7 @@ def parser() -> argparse.ArgumentParser:
     which.add_argument("--lerobot-policy", help="a stock LeRobot pretrained_model folder")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8000, help="port (0: a free one)")
+    p.add_argument("--token", default=None, help=f"API key (default ${TOKEN_ENV}; beyond loopback)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--seed", type=int, default=0, help="seed of the flow noise")
     p.add_argument("--num-steps", type=int, default=None, help="flow steps (default: config)")
@@ -43,6 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
+    token = args.token or os.environ.get(TOKEN_ENV) or None
+    try:
+        check_binding(args.host, token)
+    except ValueError as exc:
+        log.error("%s", exc)
+        return 2
     try:
         inference = checkpoint_inference(
             args.policy, lerobot_policy=args.lerobot_policy, device=args.device,
@@ -51,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, ImportError, TypeError) as exc:
         log.error("cannot load the policy in %s: %s", args.policy or args.lerobot_policy, exc)
         return 2
-    server = PolicyServer(inference, host=args.host, port=args.port)
+    server = PolicyServer(inference, host=args.host, port=args.port, token=token)
     try:
         server.serve_forever()
     except KeyboardInterrupt:

@@ -18,7 +18,6 @@ from pipeline import constants as C
 from pipeline.config.errors import ConfigError, suggest
 from pipeline.config.seeds import check_disjoint
 
-
 MAX_IMAGE_SIDE = 4096  # px: MuJoCo's offscreen buffer and the 2-core CPU's sane limit
 
 

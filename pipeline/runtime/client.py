@@ -38,7 +38,9 @@ class PolicyClient:
 
     ``timeout`` (s) bounds connecting, the metadata and each reply; a reply that does not
     come in time closes the connection (a late reply would answer the next call) and
-    raises TimeoutError.
+    raises TimeoutError.  ``api_key``: the server's token, sent as ``Authorization: Api-Key
+    <key>`` on the handshake (as openpi-client's ``api_key``); a refused one raises
+    ConnectionError.
     """
 
     def __init__(
@@ -47,6 +49,7 @@ class PolicyClient:
         port: int | None = 8000,
         timeout: float = 30.0,
         max_message_bytes: int = MAX_MESSAGE_BYTES,
+        api_key: str | None = None,
     ):
         self.uri = _uri(host, port)
         self.timeout = timeout
@@ -58,6 +61,7 @@ class PolicyClient:
                 open_timeout=timeout,
                 max_size=max_message_bytes,
                 proxy=None,  # the robot talks to its server directly
+                additional_headers={"Authorization": f"Api-Key {api_key}"} if api_key else None,
                 legacy=True,  # a plain connection object (websockets 17's non-deprecated form)
             )
         except (OSError, websockets.InvalidHandshake, TimeoutError) as exc:

@@ -18,10 +18,14 @@ server, the in-process client and the runtime never touch tensors:
   form (unnormalised), ``policy_timing``.
 
 Every key is validated (a ValueError names the key and what was expected); unknown keys
-are refused so that a misspelt optional key is not silently ignored.  Randomness is
-explicit: ``seed`` in the observation seeds the flow noise; without it the noise comes
-from a generator seeded by (constructor seed, call counter), so the same sequence of
-calls gives the same bytes.
+are refused so that a misspelt optional key is not silently ignored.  Values must be finite
+and within generous physical bounds (:data:`BOUNDS`: an angle beyond 2 pi, a speed beyond
+50 m/s or a position beyond 10 km is a broken sensor or an attack, not a state), and the
+instruction at most :data:`MAX_PROMPT_CHARS` characters (checked before tokenization).
+The metadata sent on connect states each key's shape, dtype, bounds and whether it is
+required (:func:`observation_spec`).  Randomness is explicit: ``seed`` in the observation
+seeds the flow noise; without it the noise comes from a generator seeded by (constructor
+seed, call counter), so the same sequence of calls gives the same bytes.
 """
 
 from __future__ import annotations
@@ -58,6 +62,17 @@ ACTIONS_TRAINED = "actions_trained"  # (10, 8) float32 trained form, unnormalise
 POLICY_TIMING = "policy_timing"  # {"infer_ms": float}
 
 _SEED_LIMIT = 2**63
+MAX_PROMPT_CHARS = 2048  # an instruction is a sentence; MiniLM keeps 32 word pieces anyway
+_ANGLE, _SPEED, _POS, _YAW = 2 * np.pi, 50.0, 1e4, 1e3  # rad, m/s, m, rad (unwrapped yaw)
+# (lo, hi) per component of each float key: physical, generous, for refusing garbage
+BOUNDS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    OBS_STATE: ((-_ANGLE,) * 3 + (-_SPEED,) * 3 + (-np.pi,) * 2,
+                (_ANGLE,) * 3 + (_SPEED,) * 3 + (np.pi,) * 2),
+    OBS_ANCHOR: ((-_POS,) * 3 + (-_YAW,), (_POS,) * 3 + (_YAW,)),
+    # the commanded targets a previous chunk planned: the policy's own outputs, looser
+    RTC_PREFIX: ((-2 * _ANGLE,) * 3 + (-10.0,) + (-_POS,) * 3 + (-_YAW,),
+                 (2 * _ANGLE,) * 3 + (10.0,) + (_POS,) * 3 + (_YAW,)),
+}  # fmt: skip
 
 
 def float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -70,6 +85,16 @@ def float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"{key}: shape {value.shape}, expected {shape}")
     if not np.all(np.isfinite(value)):
         raise ValueError(f"{key}: contains NaN or inf")
+    if key in BOUNDS:
+        lo, hi = (np.asarray(b) for b in BOUNDS[key])
+        bad = np.argwhere((value < lo) | (value > hi))
+        if bad.size:
+            idx = tuple(int(i) for i in bad[0])
+            c = idx[-1]
+            raise ValueError(
+                f"{key}{list(idx)}: {float(value[idx]):.6g} is outside the physical bounds "
+                f"[{lo[c]:.6g}, {hi[c]:.6g}]"
+            )
     return value.astype(np.float64)
 
 
@@ -110,6 +135,8 @@ def prompt_text(obs: Mapping) -> str:
     text = obs[keys[0]]
     if not isinstance(text, str) or not text.strip():
         raise ValueError(f"{keys[0]}: expected a non-empty str, got {text!r:.60}")
+    if len(text) > MAX_PROMPT_CHARS:
+        raise ValueError(f"{keys[0]}: {len(text)} characters, at most {MAX_PROMPT_CHARS}")
     return text
 
 
@@ -178,6 +205,38 @@ def contract_metadata(policy_type: str, image_size) -> dict[str, Any]:
         "state_names": list(C.STATE_NAMES),
         "image_keys": [OBS_IMAGE_BASE, OBS_IMAGE_WRIST],
         "observation_keys": list(OBS_KEYS),
+        "observation_spec": observation_spec(image_size),
+        "max_prompt_chars": MAX_PROMPT_CHARS,
+    }
+
+
+def observation_spec(image_size) -> dict[str, dict[str, Any]]:
+    """Per observation key: required or not, dtype, shape and bounds (or length)."""
+    h, w = (int(v) for v in image_size)
+
+    def image() -> dict[str, Any]:
+        return {"required": True, "dtype": "uint8", "shape": [h, w, 3]}
+
+    def floats(key: str, shape: list[int], required: bool) -> dict[str, Any]:
+        lo, hi = BOUNDS[key]
+        bounds = {"low": [float(v) for v in lo], "high": [float(v) for v in hi]}
+        return {"required": required, "dtype": "float", "shape": shape, **bounds}
+
+    def integer(high: int, **extra: str) -> dict[str, Any]:
+        return {"required": False, "dtype": "int", "shape": [], "low": 0, "high": high, **extra}
+
+    text = {"dtype": "str", "shape": [], "max_chars": MAX_PROMPT_CHARS}
+    return {
+        OBS_IMAGE_BASE: image(),
+        OBS_IMAGE_WRIST: image(),
+        OBS_STATE: floats(OBS_STATE, [C.STATE_DIM], True),
+        OBS_ANCHOR: floats(OBS_ANCHOR, [4], True),
+        OBS_PROMPT: {"required": True, **text, "or": OBS_TASK},
+        OBS_TASK: {"required": False, **text, "alias_of": OBS_PROMPT},
+        RTC_PREFIX: floats(RTC_PREFIX, [C.CHUNK_LEN, C.ACTION_DIM], False),
+        RTC_PREFIX_LEN: integer(C.CHUNK_LEN, needs=RTC_PREFIX),
+        RTC_SOFT_LEN: integer(C.CHUNK_LEN, needs=RTC_PREFIX),
+        OBS_SEED: integer(_SEED_LIMIT - 1),
     }
 
 

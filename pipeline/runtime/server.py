@@ -20,9 +20,19 @@ str reply), and keeps serving that connection and the others.  Frames beyond the
 transport cap (``2 * max_message_bytes``) are not read: websockets closes that
 connection with code 1009.  Inference runs on one worker thread, so calls from all
 connections are served one at a time in arrival order while the event loop keeps
-answering pings and other connections.
+answering pings and other connections; an observation not answered within
+``request_timeout_s`` (its wait in that queue included) gets a "timed out" reply, so one
+slow request cannot stall every client for long (the validation's cap on the prompt's
+length keeps single requests short in the first place).
 
-The server binds 127.0.0.1 by default (no authentication: expose it deliberately).
+An exception inside inference is answered with one line naming its type and a request id
+(``inference failed (request 3f2a9c01): KeyError``); the traceback, which names the
+server's files, goes only to the server's log under the same id.
+
+The server binds 127.0.0.1 by default.  Any other address needs a ``token``: then every
+websocket handshake must carry ``Authorization: Api-Key <token>`` (what
+``openpi_client``'s ``WebsocketClientPolicy(api_key=...)`` and :class:`PolicyClient`'s
+``api_key`` send) or is refused with HTTP 401; ``/healthz`` stays open.
 ``uam-serve`` serves a verified bundle's policy with it; ``python -m
 pipeline.cli.serve_checkpoint --policy DIR`` a checkpoint folder, ``--lerobot-policy DIR`` a
 stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.serving`).
@@ -31,12 +41,14 @@ stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.serving`).
 from __future__ import annotations
 
 import asyncio
+import hmac
 import http
+import ipaddress
 import logging
 import signal
 import threading
 import time
-import traceback
+import uuid
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -50,11 +62,36 @@ logger = logging.getLogger(__name__)
 _START_TIMEOUT_S = 30.0
 
 
-def _health_check(connection: ServerConnection, request: Request) -> Response | None:
-    """``GET /healthz`` -> 200 OK; any other path goes on to the websocket handshake."""
-    if request.path == "/healthz":
-        return connection.respond(http.HTTPStatus.OK, "OK\n")
-    return None
+REQUEST_TIMEOUT_S = 30.0  # an observation's deadline, queueing behind others included
+TOKEN_ENV = "UAM_SERVE_TOKEN"  # where ``uam-serve`` reads the token when --token is not given
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and the loopback addresses (127.0.0.0/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name other than localhost may resolve anywhere
+        return False
+
+
+def check_binding(host: str, token: str | None) -> None:
+    """ValueError unless ``host`` is loopback or a non-empty ``token`` guards it."""
+    if token is not None and not token.strip():
+        raise ValueError("the API token must not be empty")
+    if token is None and not is_loopback(host):
+        raise ValueError(
+            f"binding {host!r} beyond loopback needs a token (--token, or ${TOKEN_ENV}): "
+            "without one anybody who reaches the port can drive the robot"
+        )
+
+
+def _authorized(request: Request, token: str | None) -> bool:
+    if token is None:
+        return True
+    given = request.headers.get("Authorization", "")
+    return hmac.compare_digest(given.encode(), f"Api-Key {token}".encode())
 
 
 class PolicyServer:
@@ -72,9 +109,16 @@ class PolicyServer:
         port: int = 8000,
         metadata: dict | None = None,
         max_message_bytes: int = MAX_MESSAGE_BYTES,
+        token: str | None = None,
+        request_timeout_s: float = REQUEST_TIMEOUT_S,
     ):
         if max_message_bytes < 1:
             raise ValueError(f"max_message_bytes must be >= 1, got {max_message_bytes}")
+        check_binding(host, token)
+        if not request_timeout_s > 0:
+            raise ValueError(f"request_timeout_s must be > 0, got {request_timeout_s}")
+        self._token = token
+        self.request_timeout_s = float(request_timeout_s)
         self.inference = inference
         self.host = host
         self.port = port  # the bound port once listening
@@ -100,15 +144,17 @@ class PolicyServer:
         if not isinstance(obs, dict):
             return f"protocol error: expected an observation map, got {type(obs).__name__}"
         start = time.monotonic()
+        job = asyncio.get_running_loop().run_in_executor(pool, self.inference.infer, obs)
         try:
-            result = await asyncio.get_running_loop().run_in_executor(
-                pool, self.inference.infer, obs
-            )
+            result = await asyncio.wait_for(job, self.request_timeout_s)
+        except TimeoutError:
+            return f"inference timed out: no answer within {self.request_timeout_s:g} s"
         except ValueError as exc:
             return f"invalid observation: {exc}"
-        except Exception:
-            logger.exception("inference failed")
-            return f"inference failed:\n{traceback.format_exc()}"
+        except Exception as exc:
+            request = uuid.uuid4().hex[:8]
+            logger.exception("inference failed (request %s)", request)
+            return f"inference failed (request {request}): {type(exc).__name__}"
         infer_s = time.monotonic() - start
         if not isinstance(result, dict):
             return f"server error: inference returned {type(result).__name__}, not a dict"
@@ -139,6 +185,15 @@ class PolicyServer:
         except websockets.ConnectionClosed as exc:
             logger.info("connection from %s closed (%s)", peer, exc)
 
+    def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
+        """``GET /healthz`` -> 200 OK; a handshake without the token -> 401; else go on."""
+        if request.path == "/healthz":
+            return connection.respond(http.HTTPStatus.OK, "OK\n")
+        if not _authorized(request, self._token):
+            logger.warning("%s: refused, missing or wrong API key", connection.remote_address)
+            return connection.respond(http.HTTPStatus.UNAUTHORIZED, "missing or wrong API key\n")
+        return None
+
     # -- running ----------------------------------------------------------------------------
     async def _serve(self, *, on_sigterm: bool = False) -> None:
         self._loop = asyncio.get_running_loop()
@@ -152,7 +207,7 @@ class PolicyServer:
                 self._requested_port,
                 compression=None,
                 max_size=2 * self.max_message_bytes,
-                process_request=_health_check,
+                process_request=self._process_request,
             ) as server:
                 self.port = server.sockets[0].getsockname()[1]
                 logger.info("serving policy on ws://%s:%d", self.host, self.port)

@@ -42,9 +42,10 @@ def make_server(
     seed: int = 0,
     num_steps: int | None = None,
     lerobot_policy: str | None = None,
+    token: str | None = None,
 ):
     """A :class:`~pipeline.runtime.server.PolicyServer` of the bundle's policy (not started),
-    or of the stock LeRobot checkpoint ``lerobot_policy``."""
+    or of the stock LeRobot checkpoint ``lerobot_policy``; ``token``: the server's API key."""
     from pipeline.runtime.server import PolicyServer
 
     if lerobot_policy:
@@ -57,7 +58,7 @@ def make_server(
         policy, processor = bundle.load_policy(device=device)
         inference = PolicyInference(policy, processor, seed=seed, num_steps=num_steps)
     metadata = {**inference.metadata, "bundle": bundle_metadata(bundle)}
-    return PolicyServer(inference, host=host, port=port, metadata=metadata)
+    return PolicyServer(inference, host=host, port=port, metadata=metadata, token=token)
 
 
 def checkpoint_inference(

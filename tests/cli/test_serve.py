@@ -80,8 +80,9 @@ class _Inference:
 class _Server:
     made: ClassVar[list] = []
 
-    def __init__(self, inference, host="127.0.0.1", port=8000, metadata=None):
+    def __init__(self, inference, host="127.0.0.1", port=8000, metadata=None, token=None):
         self.inference, self.host, self.port, self.metadata = inference, host, port, metadata
+        self.token = token
         self.served = False
         _Server.made.append(self)
 
@@ -104,10 +105,10 @@ def stand_ins(monkeypatch):
 
 def test_serve_loads_the_verified_bundle_and_serves_its_policy(built, stand_ins):
     argv = ["--bundle", str(built.tar), "--host", "0.0.0.0", "--port", "0", "--seed", "7"]
-    assert serve.main([*argv, "--num-steps", "3"]) == 0
+    assert serve.main([*argv, "--num-steps", "3", "--token", "s3cret"]) == 0
     [inference], [server] = _Inference.made, _Server.made
     assert server.served and server.inference is inference
-    assert (server.host, server.port) == ("0.0.0.0", 0)
+    assert (server.host, server.port, server.token) == ("0.0.0.0", 0, "s3cret")
     assert (inference.seed, inference.num_steps) == (7, 3)
     assert inference.policy.policy_type == "compact" and not inference.policy.training
     meta = server.metadata
@@ -115,6 +116,25 @@ def test_serve_loads_the_verified_bundle_and_serves_its_policy(built, stand_ins)
     sha = hashlib.sha256((built.dir / MANIFEST_FILE).read_bytes()).hexdigest()
     assert meta["bundle"]["manifest_sha256"] == sha
     assert meta["bundle"]["created"]["config_hash"] == "abc123"
+
+
+def test_beyond_loopback_a_token_is_required_and_read_from_the_environment(
+    built, stand_ins, capsys, monkeypatch
+):
+    monkeypatch.delenv("UAM_SERVE_TOKEN", raising=False)
+    for host in ("0.0.0.0", "192.168.1.5", "robot.local"):
+        assert serve.main(["--bundle", str(built.tar), "--host", host]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"uam-serve: error: binding '{host}' beyond loopback needs a token")
+    assert not _Server.made  # refused before the bundle was even opened
+    assert serve.main(["--bundle", str(built.tar), "--host", "0.0.0.0", "--token", " "]) == 2
+    assert "the API token must not be empty" in capsys.readouterr().err
+    monkeypatch.setenv("UAM_SERVE_TOKEN", "from-env")
+    assert serve.main(["--bundle", str(built.tar), "--host", "0.0.0.0"]) == 0
+    assert _Server.made[-1].token == "from-env"
+    monkeypatch.delenv("UAM_SERVE_TOKEN")
+    assert serve.main(["--bundle", str(built.tar), "--host", "::1"]) == 0  # loopback: none
+    assert _Server.made[-1].token is None
 
 
 def test_a_policy_that_cannot_load_exits_2(tmp_path, built, stand_ins, capsys):

@@ -511,6 +511,31 @@ def test_language_cache_eviction_never_drops_a_text_the_batch_needs(monkeypatch)
     assert list(policy._lang_cache) == ["store it", "pick the green block"]
 
 
+def test_language_cache_is_bounded_by_bytes_too(monkeypatch):
+    """Long distinct prompts cannot pile up: the cache counts the bytes of each text and its
+    features, evicts the least recently used beyond the bound, and its count stays exact."""
+    import pipeline.policy.compact.modeling_compact as mc
+
+    policy = shared_policy()
+    policy.eval()
+    policy._lang_cache.clear()
+    with torch.no_grad():
+        policy._language(["grasp the red block"])
+    one = policy._lang_cache.nbytes
+    assert one == len(b"grasp the red block") + policy._lang_cache["grasp the red block"].nbytes
+    monkeypatch.setattr(mc, "_LANG_CACHE_BYTES", 3 * one + 2000)
+    texts = [f"grasp the red block {'x' * 400} {i}" for i in range(6)]
+    with torch.no_grad():
+        for t in texts:
+            policy._language([t])
+    cache = policy._lang_cache
+    assert 1 <= len(cache) < 6 and cache.nbytes <= 3 * one + 2000
+    assert list(cache)[-1] == texts[-1]  # the newest stays
+    assert cache.nbytes == sum(len(t.encode()) + f.nbytes for t, f in cache.items())
+    cache.clear()
+    assert cache.nbytes == 0
+
+
 def test_language_cache_follows_weight_changes():
     policy = shared_policy()
     batch = make_batch(2, target=False)

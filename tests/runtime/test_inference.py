@@ -67,6 +67,14 @@ def test_result_shapes_dtypes_and_metadata():
     assert (meta["chunk_len"], meta["action_dim"], meta["chunk_dt"]) == (10, 8, 0.25)
     assert meta["action_names"] == list(C.WORLD_ACTION_NAMES)
     assert meta["state_names"] == list(C.STATE_NAMES)
+    spec = meta["observation_spec"]
+    assert set(spec) == set(I.OBS_KEYS) and meta["max_prompt_chars"] == I.MAX_PROMPT_CHARS
+    required = sorted(k for k, v in spec.items() if v["required"])
+    expected = [C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST, C.OBS_STATE, C.ANCHOR_POSE, I.OBS_PROMPT]
+    assert required == sorted(expected)
+    assert spec[C.ANCHOR_POSE]["shape"] == [4] and spec[C.OBS_IMAGE_BASE]["shape"] == [64, 64, 3]
+    assert len(spec[C.OBS_STATE]["low"]) == C.STATE_DIM
+    assert spec[I.RTC_PREFIX]["required"] is False and spec[I.RTC_PREFIX]["shape"] == [10, 8]
 
 
 def test_actions_decode_the_trained_form_against_the_anchor():
@@ -167,6 +175,24 @@ BAD = {
     "seed bool": (_bad(seed=True), "seed"),
     "seed negative": (_bad(seed=-1), "seed"),
     "seed huge": (_bad(seed=2**64), "seed"),
+    "state 1e30": (
+        _bad(observation__state=np.array([0, 0, 0, 1e30, 0, 0, 0, 0.0])),
+        "observation.state[3]: 1e+30 is outside the physical bounds [-50, 50]",
+    ),
+    "joint beyond 2 pi": (
+        _bad(observation__state=np.array([7.0, 0, 0, 0, 0, 0, 0, 0])),
+        "observation.state[0]: 7 is outside the physical bounds [-6.28319, 6.28319]",
+    ),
+    "anchor 1.7e308": (
+        _bad(anchor__base_pose=np.array([0, 1.7e308, 1.0, 0.0])),
+        "anchor.base_pose[1]: 1.7e+308 is outside the physical bounds [-10000, 10000]",
+    ),
+    "prefix 1e30": (
+        _bad(rtc__prefix=np.full((10, 8), 1e30), rtc__prefix_len=2),
+        "rtc.prefix[0, 0]: 1e+30 is outside the physical bounds",
+    ),
+    "prompt too long": (_bad(prompt="x" * 2049), "prompt: 2049 characters, at most 2048"),
+    "task too long": (_bad(prompt=..., task="y" * 16_000_000), "task: 16000000 characters"),
 }
 
 

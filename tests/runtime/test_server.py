@@ -7,6 +7,8 @@ validation.  Every server listens on 127.0.0.1 with ``port=0``.
 
 from __future__ import annotations
 
+import re
+import time
 import urllib.request
 
 import numpy as np
@@ -43,6 +45,8 @@ class StubInference:
             raise RuntimeError("stub exploded")
         if "unpackable" in obs:
             return {"actions": object()}
+        if "sleep" in obs:
+            time.sleep(float(obs["sleep"]))
         x = obs.get("x")
         if not isinstance(x, np.ndarray) or x.dtype != np.float32 or x.shape != (3,):
             raise ValueError(f"x: expected a (3,) float32 array, got {x!r:.40}")
@@ -111,16 +115,69 @@ def test_errors_are_text_replies_and_the_connection_survives(stub_server):
             "protocol error": b"\xc1",
             "observation map": pack([1, 2]),
             "invalid observation: x": pack({"x": np.ones(3)}),
-            "inference failed:\nTraceback": pack({"boom": 1}),
+            "inference failed (request ": pack({"boom": 1}),
             "cannot pack the result": pack({"unpackable": 1}),
         }
         for needle, message in cases.items():
             ws.send(message)
             reply = ws.recv(timeout=10)
             assert isinstance(reply, str) and needle in reply, (needle, reply)
-            assert "stub exploded" in reply or "boom" not in str(message)
             ws.send(good)
             assert unpack(ws.recv(timeout=10))["actions"].shape == (10, 8)
+
+
+def test_an_inference_error_is_one_line_with_a_request_id_and_the_traceback_stays_here(
+    stub_server, caplog
+):
+    with _raw(stub_server.port) as ws, caplog.at_level("ERROR", logger=S.__name__):
+        ws.send(pack({"boom": 1}))
+        reply = ws.recv(timeout=10)
+    assert re.fullmatch(r"inference failed \(request [0-9a-f]{8}\): RuntimeError", reply), reply
+    request = reply.split("request ")[1][:8]
+    [record] = [r for r in caplog.records if request in r.getMessage()]
+    assert record.exc_info and "stub exploded" in str(record.exc_info[1])  # logged, not sent
+
+
+@pytest.mark.filterwarnings("ignore:connect\\(\\) must be used as a context manager")
+def test_a_token_guards_every_handshake_but_the_health_check():
+    """With a token, OpenPI's client (api_key) and ours connect; a missing or wrong key is
+    refused with 401 before any metadata is sent; beyond loopback the token is required."""
+    token = "correct horse"
+    with S.PolicyServer(StubInference(), port=0, token=token) as server:
+        port = server.port
+        with PolicyClient(port=port, api_key=token) as client:
+            assert client.infer({"x": np.ones(3, np.float32)})["actions"][0, 0] == 3.0
+        openpi = WebsocketClientPolicy("127.0.0.1", port, api_key=token)
+        assert openpi.get_server_metadata()["policy_type"] == "stub"
+        openpi._ws.close()
+        for key in (None, "wrong", token + "x"):
+            with pytest.raises(ConnectionError, match="401"):
+                PolicyClient(port=port, api_key=key, timeout=5)
+        with pytest.raises(websockets.InvalidStatus, match="401"):
+            WebsocketClientPolicy("127.0.0.1", port, api_key="wrong")
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz", timeout=10) as response:
+            assert response.status == 200
+    for host in ("0.0.0.0", "10.0.0.2", "example.org"):
+        with pytest.raises(ValueError, match="beyond loopback needs a token"):
+            S.PolicyServer(StubInference(), host=host, port=0)
+    with pytest.raises(ValueError, match="must not be empty"):
+        S.PolicyServer(StubInference(), port=0, token="")
+    assert S.is_loopback("127.0.0.1") and S.is_loopback("::1") and S.is_loopback("localhost")
+    assert not S.is_loopback("0.0.0.0") and not S.is_loopback("127.example.org")
+
+
+def test_a_request_past_its_deadline_gets_an_error_and_the_server_goes_on():
+    with S.PolicyServer(StubInference(), port=0, request_timeout_s=0.3) as server:
+        with PolicyClient(port=server.port) as slow, PolicyClient(port=server.port) as other:
+            start = time.monotonic()
+            with pytest.raises(RemoteError, match=r"inference timed out: no answer within 0.3 s"):
+                slow.infer({"sleep": 1.0})
+            assert time.monotonic() - start < 0.9  # answered at the deadline, not at the end
+            time.sleep(0.8)  # the worker finishes the late call; the queue is free again
+            assert other.infer({"x": np.ones(3, np.float32)})["actions"][0, 0] == 3.0
+            assert slow.infer({"x": np.ones(3, np.float32)})["actions"][0, 0] == 3.0
+    with pytest.raises(ValueError, match="request_timeout_s must be > 0"):
+        S.PolicyServer(StubInference(), port=0, request_timeout_s=0)
 
 
 def test_oversized_messages(stub_server):

@@ -56,6 +56,7 @@ from pipeline.policy.processor import ChunkProcessor
 FLOW_NOISE = "flow.noise"  # optional (B, 10, 8) training noise
 FLOW_TIME = "flow.time"  # optional (B,) training flow times in (0, 1]
 _LANG_CACHE_SIZE = 4096  # instructions kept (the default preset has 438 distinct ones)
+_LANG_CACHE_BYTES = 64 * 2**20  # and at most this much of them (texts and features)
 VELOCITY_DIMS = slice(3, 6)  # v^B in z_t = [theta_1..3, v^B, roll, pitch]
 
 
@@ -66,6 +67,41 @@ def hold_padded(target: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
     last = torch.where(pad, torch.full_like(k, -1), k).cummax(dim=1).values  # (B, K)
     held = target.gather(1, last.clamp(min=0).unsqueeze(-1).expand_as(target))
     return torch.where((last >= 0).unsqueeze(-1), held, torch.zeros_like(held))
+
+
+class TextCache(OrderedDict):
+    """text -> token features, least recently used first, that counts the bytes it holds
+    (each text's UTF-8 and its features), so it can be bounded by size as well as count."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.nbytes = 0
+
+    @staticmethod
+    def _size(text: str, feats: torch.Tensor) -> int:
+        return len(text.encode()) + feats.numel() * feats.element_size()
+
+    def __setitem__(self, text: str, feats: torch.Tensor) -> None:
+        if text in self:
+            self.nbytes -= self._size(text, self[text])
+        super().__setitem__(text, feats)
+        self.nbytes += self._size(text, feats)
+
+    def __delitem__(self, text: str) -> None:
+        self.nbytes -= self._size(text, self[text])
+        super().__delitem__(text)
+
+    def popitem(self, last: bool = True) -> tuple[str, torch.Tensor]:
+        text, feats = super().popitem(last=last)
+        self.nbytes -= self._size(text, feats)
+        return text, feats
+
+    def clear(self) -> None:
+        super().clear()
+        self.nbytes = 0
+
+    def over(self, max_items: int, max_bytes: int) -> bool:
+        return len(self) > max_items or self.nbytes > max_bytes
 
 
 class CompactPolicy(ChunkPolicy):
@@ -91,7 +127,7 @@ class CompactPolicy(ChunkPolicy):
         self._trainable = [n for n, p in self.named_parameters() if p.requires_grad]
         self.train_generator = torch.Generator().manual_seed(cfg.seed)
         self.sample_generator = torch.Generator().manual_seed(cfg.seed + 1)
-        self._lang_cache: OrderedDict[str, torch.Tensor] = OrderedDict()
+        self._lang_cache = TextCache()
         self._lang_cache_tag: tuple = ()
 
     @classmethod
@@ -189,8 +225,8 @@ class CompactPolicy(ChunkPolicy):
                     f, m = self.language(todo)
                 for i, t in enumerate(todo):
                     got[t] = cache[t] = f[i, m[i]].detach()
-            while len(cache) > _LANG_CACHE_SIZE:  # evicted after this batch has its rows
-                cache.popitem(last=False)
+            while cache.over(_LANG_CACHE_SIZE, _LANG_CACHE_BYTES):
+                cache.popitem(last=False)  # evicted after this batch has its rows
             rows = [got[t] for t in uniq]
             length = max(r.shape[0] for r in rows)
             feats = rows[0].new_zeros(len(rows), length, rows[0].shape[1])
