@@ -1,4 +1,5 @@
-"""Fixtures shared by the workflow tests (tracking, stages, DVC, compare): none is autouse."""
+"""Fixtures shared by the workflow tests (tracking, stages, DVC, compare); only the bundle
+cache's location is autouse (a session folder, not the user's ``~/.cache``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,21 @@ from types import SimpleNamespace
 import pytest
 
 from tests import smoke_dag
+
+
+@pytest.fixture(scope="session", autouse=True)
+def bundle_cache(tmp_path_factory):
+    """Bundle tars are extracted into a folder of this test session."""
+    import os
+
+    folder = tmp_path_factory.mktemp("bundle_cache")
+    old = os.environ.get("UAM_BUNDLE_CACHE")
+    os.environ["UAM_BUNDLE_CACHE"] = str(folder)
+    yield folder
+    if old is None:
+        os.environ.pop("UAM_BUNDLE_CACHE", None)
+    else:
+        os.environ["UAM_BUNDLE_CACHE"] = old
 
 
 @pytest.fixture(scope="session")

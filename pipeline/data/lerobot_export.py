@@ -25,7 +25,6 @@ import importlib
 import json
 import shutil
 import time
-import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +35,7 @@ from tqdm.auto import tqdm
 from pipeline import constants as C
 from pipeline.data.frames import FramesShard, read_frames_shard
 from pipeline.data.stats import exact_stats, write_stats
-from pipeline.infra.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir, temp_sibling
 from pipeline.infra.progress import quiet
 
 IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
@@ -164,7 +163,7 @@ def export_dataset(
     stats = exact_feature_stats(chosen)
     n_windows = sum(len(s) for s in chosen)
     root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = root.parent / f".{root.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp = temp_sibling(root)
     try:
         _write_lerobot(
             chosen,

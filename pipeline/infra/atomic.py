@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import tempfile
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 
 def write_with(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
@@ -45,3 +49,19 @@ def replace_dir(src: Path, dst: Path) -> None:
     os.replace(dst, old)
     os.replace(src, dst)
     shutil.rmtree(old)
+
+
+def temp_sibling(final: Path) -> Path:
+    """A fresh path ``.<name>.tmp-<random>`` beside ``final`` (not created), once the stale
+    temporaries of ``final`` are removed: those a killed earlier writer left behind
+    (``.<name>.tmp-*``, and ``.<name>.old-*`` of :func:`replace_dir`).  One writer per
+    ``final`` at a time, as for every stage output."""
+    final = Path(final)
+    for pattern in (f".{final.name}.tmp-*", f".{final.name}.old-*"):
+        for stale in final.parent.glob(pattern):
+            log.warning("removing %s, left by an interrupted earlier run", stale)
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+            else:
+                stale.unlink(missing_ok=True)
+    return final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")

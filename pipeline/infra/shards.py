@@ -18,13 +18,12 @@ import hashlib
 import json
 import os
 import shutil
-import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.infra.atomic import replace_dir, write_json
+from pipeline.infra.atomic import replace_dir, temp_sibling, write_json
 
 MARKER = "shard.json"
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -92,7 +91,7 @@ def build_shard(job: ShardJob) -> dict:
     """Build one shard in a temporary sibling, add its marker, rename it into place."""
     final = Path(job.root) / job.key
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")
+    tmp = temp_sibling(final)
     tmp.mkdir()
     try:
         record = dict(job.build(tmp, job.inputs))

@@ -18,6 +18,10 @@ The only module that imports ``mlflow`` (lazily, inside functions).
   prefixes, expanding to the same keys as its ``params:`` in dvc.yaml); the
   parent's are the whole flattened config.  Stage metrics are also logged on
   the parent as ``<stage>.<metric>``.
+- Each stage run also records its process (``process.host``, ``process.pid``,
+  ``process.start``: the start time from ``/proc``).  A killed stage cannot end its run, so
+  at the start of every stage the RUNNING stage runs of this host whose process is gone are
+  set KILLED, and so are their RUNNING parents.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from pipeline.config import Config, config_hash, flatten, select, to_dict
 ENV_DEFAULTS = {"MLFLOW_DISABLE_TELEMETRY": "true", "DVC_NO_ANALYTICS": "1"}
 RUN_KEY_TAG = "pipeline.run_key"
 ROLE_TAG = "pipeline.role"  # "pipeline" on parent runs, "stage" on child runs
+HOST_TAG, PID_TAG, START_TAG = "process.host", "process.pid", "process.start"
 
 
 class TrackingError(RuntimeError):
@@ -167,9 +172,11 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
     uri = tracking_uri(cfg, root)
     client = MlflowClient(tracking_uri=uri)
     exp_id = _experiment(client, cfg, uri)
+    reap_stale_runs(client, exp_id)
     tags = _common_tags(cfg)
     parent = _parent(client, exp_id, cfg, tags)
     child_tags = {**tags, ROLE_TAG: "stage", "dvc.stage": stage, "mlflow.parentRunId": parent}
+    child_tags.update(process_tags())
     stage_params = select(flatten(to_dict(cfg)), params)
     child_tags["stage.config_hash"] = config_hash(stage_params)
     run = client.create_run(exp_id, tags=child_tags, run_name=stage).info.run_id
@@ -183,6 +190,53 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
         raise
     client.set_terminated(run, "FINISHED")
     client.set_terminated(parent, "FINISHED")
+
+
+def _start_time(pid: int) -> str | None:
+    """The process's start time in clock ticks (``/proc/<pid>/stat`` field 22), or None."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def process_tags() -> dict[str, str]:
+    """This process's host, pid and start time (pids are reused; the pair is not)."""
+    import socket
+
+    pid = os.getpid()
+    return {HOST_TAG: socket.gethostname(), PID_TAG: str(pid), START_TAG: _start_time(pid) or ""}
+
+
+def _alive(tags: Mapping[str, str]) -> bool:
+    try:
+        pid = int(tags[PID_TAG])
+    except (KeyError, ValueError):
+        return True  # a run that does not say: leave it alone
+    return _start_time(pid) == tags.get(START_TAG)
+
+
+def reap_stale_runs(client, exp_id: str) -> list[str]:
+    """Set KILLED the RUNNING stage runs of this host whose process is gone, and their
+    RUNNING parents; the ids set KILLED."""
+    import socket
+
+    host = socket.gethostname().replace("'", "")
+    query = (
+        f"attributes.status = 'RUNNING' and tags.`{ROLE_TAG}` = 'stage' "
+        f"and tags.`{HOST_TAG}` = '{host}'"
+    )
+    killed = []
+    for run in client.search_runs([exp_id], query, max_results=1000):
+        if _alive(run.data.tags):
+            continue
+        client.set_terminated(run.info.run_id, "KILLED")
+        killed.append(run.info.run_id)
+        parent = run.data.tags.get("mlflow.parentRunId")
+        if parent and client.get_run(parent).info.status == "RUNNING":
+            client.set_terminated(parent, "KILLED")
+            killed.append(parent)
+    return killed
 
 
 @dataclass(frozen=True)

@@ -15,21 +15,25 @@ training run, only this folder::
 :func:`build_bundle` writes it into a temporary sibling renamed into place, so
 the folder is whole or absent; :func:`write_tar` packs it deterministically;
 :func:`load_bundle` accepts either and trusts nothing it has not checked
-(:mod:`.bundle_manifest`, :mod:`.bundle_tar`).  Every failure is a
-:class:`BundleError` (a ``ValueError``) naming the file and the problem.
+(:mod:`.bundle_manifest`, :mod:`.bundle_tar`).  A tar is extracted once into a cache folder
+named by the tar's sha256 (:func:`cache_root`: ``$UAM_BUNDLE_CACHE``, else
+``$XDG_CACHE_HOME/uam/bundles`` or ``~/.cache/uam/bundles``), renamed into place whole, and
+verified on every load like a folder; a copy that fails is extracted again.  So a killed
+server leaves nothing in the system's temporary folder, and restarts do not re-extract.
+Every failure is a :class:`BundleError` (a ``ValueError``) naming the file and the problem.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shutil
-import tempfile
 import typing
 from collections.abc import Sequence
 from pathlib import Path
 
-from pipeline.infra.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir, temp_sibling
 from pipeline.robot.model import uam_xml
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.runtime.bundle_manifest import (
@@ -40,6 +44,7 @@ from pipeline.runtime.bundle_manifest import (
     check_versions,
     current_versions,
     entries,
+    sha256_file,
     verify_tree,
 )
 from pipeline.runtime.bundle_tar import extract_tar, write_tar_files
@@ -106,7 +111,8 @@ def build_bundle(
     texts = {RUNTIME_FILE: _json_text(runtime, "runtime"), ROBOT_XML: uam_xml(params)}
     _json_text(created, "extra_info")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.", suffix=".tmp"))
+    tmp = temp_sibling(out_dir)
+    tmp.mkdir()
     try:
         tmp.chmod(0o755)
         _copy_policy(policy_dir, tmp / POLICY_DIR)
@@ -224,11 +230,10 @@ def _typed(tp, value):
 
 @dataclasses.dataclass
 class Bundle:
-    """A verified bundle; for a tar, ``root`` is a private extraction removed by :meth:`close`."""
+    """A verified bundle; for a tar, ``root`` is its cached extraction (module doc)."""
 
     root: Path
     manifest: BundleManifest
-    _tmp: tempfile.TemporaryDirectory | None = dataclasses.field(default=None, repr=False)
 
     def _path(self, role: str) -> Path:
         return self.root / self.manifest.contents[role]
@@ -284,15 +289,49 @@ class Bundle:
         return policy.eval(), processor
 
     def close(self) -> None:
-        if self._tmp is not None:
-            self._tmp.cleanup()
-            self._tmp = None
+        """Nothing to release (a tar's extraction stays cached); kept for ``with``."""
 
     def __enter__(self) -> Bundle:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+CACHE_ENV = "UAM_BUNDLE_CACHE"
+
+
+def cache_root() -> Path:
+    """Where tars are extracted (module doc)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "uam" / "bundles"
+
+
+def _extract_cached(tar: Path, *, fresh: bool = False) -> Path:
+    """The bundle folder of ``tar`` in the cache, extracted whole if absent (or ``fresh``)."""
+    home = cache_root() / sha256_file(tar)[:32]
+    if fresh and home.exists():
+        shutil.rmtree(home)
+    if not home.is_dir():
+        home.parent.mkdir(parents=True, exist_ok=True)
+        tmp = temp_sibling(home)
+        tmp.mkdir()
+        try:
+            extract_tar(tar, tmp)
+            os.replace(tmp, home)
+        except OSError:  # another process renamed its copy first: keep that one
+            shutil.rmtree(tmp, ignore_errors=True)
+            if not home.is_dir():
+                raise
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    tops = [p for p in home.iterdir() if p.is_dir()]
+    if len(tops) != 1:
+        raise BundleError(f"{home}: the cached extraction of {tar} is not one bundle folder")
+    return tops[0]
 
 
 def load_bundle(path: str | Path, *, strict_versions: bool = True) -> Bundle:
@@ -302,31 +341,26 @@ def load_bundle(path: str | Path, *, strict_versions: bool = True) -> Bundle:
     the format and package versions must always match.
     """
     path = Path(path)
-    tmp = None
     if path.is_dir():
-        root, label = path, str(path)
-    elif path.is_file():
-        tmp = tempfile.TemporaryDirectory(prefix="uam-bundle-")
-        try:
-            root = extract_tar(path, Path(tmp.name))
-        except BaseException:
-            tmp.cleanup()
-            raise
-        label = f"{path}:{root.name}"
-    else:
+        return _verified(path, str(path), strict_versions)
+    if not path.is_file():
         raise BundleError(f"{path}: no such bundle folder or tar file")
+    root = _extract_cached(path)
+    label = f"{path}:{root.name}"
     try:
-        manifest = BundleManifest.read(root, f"{label}/{MANIFEST_FILE}")
-        missing = [r for r in REQUIRED if not isinstance(manifest.contents.get(r), str)]
-        if missing:
-            raise BundleError(f"{label}/{MANIFEST_FILE}: contents lack {missing}")
-        policy = manifest.contents["policy_dir"] + "/"
-        if not any(f.path.startswith(policy) for f in manifest.files):
-            raise BundleError(f"{label}/{MANIFEST_FILE}: no files listed under {policy}")
-        verify_tree(root, manifest, label)
-        check_versions(manifest.versions, f"{label}/{MANIFEST_FILE}", strict=strict_versions)
-    except BaseException:
-        if tmp is not None:
-            tmp.cleanup()
-        raise
-    return Bundle(root, manifest, tmp)
+        return _verified(root, label, strict_versions)
+    except BundleError:  # the cached copy may have been altered since: extract it again
+        return _verified(_extract_cached(path, fresh=True), label, strict_versions)
+
+
+def _verified(root: Path, label: str, strict_versions: bool) -> Bundle:
+    manifest = BundleManifest.read(root, f"{label}/{MANIFEST_FILE}")
+    missing = [r for r in REQUIRED if not isinstance(manifest.contents.get(r), str)]
+    if missing:
+        raise BundleError(f"{label}/{MANIFEST_FILE}: contents lack {missing}")
+    policy = manifest.contents["policy_dir"] + "/"
+    if not any(f.path.startswith(policy) for f in manifest.files):
+        raise BundleError(f"{label}/{MANIFEST_FILE}: no files listed under {policy}")
+    verify_tree(root, manifest, label)
+    check_versions(manifest.versions, f"{label}/{MANIFEST_FILE}", strict=strict_versions)
+    return Bundle(root, manifest)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import random
 import shutil
-import uuid
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from pipeline.infra.atomic import replace_dir, write_json
+from pipeline.infra.atomic import replace_dir, temp_sibling, write_json
 from pipeline.policy.base import CONFIG_FILE, PROCESSOR_FILE, WEIGHTS_FILE
 from pipeline.policy.processor import ChunkProcessor
 
@@ -168,7 +167,7 @@ def save_checkpoint(
     """
     final = checkpoint_dir(run_dir, step)
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.parent / f".{final.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp = temp_sibling(final)
     tmp.mkdir()
     try:
         policy.save_pretrained(tmp)

@@ -29,14 +29,13 @@ import json
 import os
 import shutil
 import time
-import uuid
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from pipeline.infra.atomic import replace_dir
+from pipeline.infra.atomic import replace_dir, temp_sibling
 
 FORMAT = "uam-feature-store/1"
 ARRAY_FILE = "features.npy"
@@ -248,7 +247,7 @@ def build_feature_store(
     t0 = time.perf_counter()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp = temp_sibling(out)
     tmp.mkdir()
     try:
         before = [read_meta(f) for f in extends]

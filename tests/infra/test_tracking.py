@@ -126,3 +126,42 @@ def test_telemetry_and_analytics_are_off_once_tracking_starts(monkeypatch):
     assert (
         os.environ["MLFLOW_DISABLE_TELEMETRY"] == "true" and os.environ["DVC_NO_ANALYTICS"] == "1"
     )
+
+
+def test_runs_of_a_killed_stage_are_set_killed_when_the_next_stage_starts(tracked, mlflow_db):
+    """A stage killed with SIGKILL cannot end its run; the next stage on this host finds it
+    RUNNING with a dead process and sets it and its pipeline run KILLED, no other run."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from mlflow import MlflowClient
+
+    script = (
+        "import time\n"
+        "from pipeline.config import load_config\n"
+        "from pipeline.infra import tracking\n"
+        "with tracking.stage_run('plan', load_config(['preset=smoke']), ()):\n"
+        "    print('started', flush=True)\n"
+        "    time.sleep(600)\n"
+    )
+    env = {**os.environ, "PIPELINE_RUN_ID": f"{tracked}-killed"}
+    proc = subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE)
+    try:
+        assert proc.stdout.readline().strip() == b"started"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    time.sleep(0.1)
+    killed = runs_of(mlflow_db, f"run:{tracked}-killed")
+    assert {r.info.status for r in killed.values()} == {"RUNNING"}
+    assert killed["plan"].data.tags[tracking.PID_TAG] == str(proc.pid)
+    with tracking.stage_run("scenes", CFG, ()):
+        pass
+    client = MlflowClient(mlflow_db)
+    for run in killed.values():
+        assert client.get_run(run.info.run_id).info.status == "KILLED"
+    mine = runs_of(mlflow_db, f"run:{tracked}")
+    assert {r.info.status for r in mine.values()} == {"FINISHED"}
+    assert mine["scenes"].data.tags[tracking.PID_TAG] == str(os.getpid())

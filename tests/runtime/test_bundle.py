@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import shutil
 import tarfile
 from pathlib import Path
 
@@ -104,7 +105,7 @@ def test_scene_graphs_are_copied_and_listed(tmp_path, inputs):
 # -- the tar -----------------------------------------------------------------------------------
 
 
-def test_the_tar_round_trips_and_its_extraction_is_removed_on_close(built):
+def test_the_tar_round_trips_through_a_cached_extraction(built):
     with tarfile.open(built.tar) as tar:
         names = tar.getnames()
         assert names == sorted(names) and names[0] == "bundle"
@@ -117,7 +118,33 @@ def test_the_tar_round_trips_and_its_extraction_is_removed_on_close(built):
     assert policy.policy_type == "compact"
     root = bundle.root
     bundle.close()
-    assert not root.exists()
+    assert root.is_dir()  # kept: a restarted server reads it, nothing is left in /tmp
+
+
+def test_the_cache_is_keyed_by_the_tars_sha_reused_and_repaired(built, tmp_path, monkeypatch):
+    from pipeline.runtime.bundle import cache_root
+    from pipeline.runtime.bundle_manifest import sha256_file
+
+    monkeypatch.setenv("UAM_BUNDLE_CACHE", str(tmp_path / "cache"))
+    assert cache_root() == tmp_path / "cache"
+    first = load_bundle(built.tar).root
+    assert first.parent == tmp_path / "cache" / sha256_file(built.tar)[:32]
+    assert [p.name for p in (tmp_path / "cache").iterdir()] == [first.parent.name]  # no temps
+    weights = next(f for f in built.manifest.files if f.path.endswith(".safetensors"))
+    marker = (first / weights.path).stat().st_mtime_ns
+    assert load_bundle(built.tar).root == first  # reused, not extracted again
+    assert (first / weights.path).stat().st_mtime_ns == marker
+    (first / weights.path).write_bytes(b"tampered in the cache")
+    again = load_bundle(built.tar)  # verification fails, so the tar is extracted afresh
+    assert (again.root / weights.path).read_bytes() == (built.dir / weights.path).read_bytes()
+    stale = tmp_path / "cache" / f".{first.parent.name}.tmp-0badc0de"
+    stale.mkdir()  # a killed extraction's leftover
+    shutil.rmtree(first.parent)
+    load_bundle(built.tar)
+    assert not stale.exists()  # an extraction of the same tar removes its own leftovers
+    monkeypatch.delenv("UAM_BUNDLE_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "uam" / "bundles"
 
 
 def test_the_same_inputs_give_the_same_tar_bytes(tmp_path, built, inputs):

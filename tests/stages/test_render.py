@@ -138,8 +138,11 @@ def test_a_render_setting_rebuilds_and_an_unchanged_one_reuses(smoke_run, tmp_pa
     assert (report.built, report.cached, report.pruned) == (1, 0, len(keys) - 1)
     shard = frames / report.index[0]["key"]
     assert read_frames_shard(shard).size == (32, 48)
-    # the export takes the rendered size: the dataset's videos are 32 x 48
+    # the export takes the rendered size: the dataset's videos are 32 x 48; and it removes
+    # what a killed earlier export left beside its output
+    (work / ".dataset.tmp-deadbeef" / "meta").mkdir(parents=True)
     export_dataset([shard], work / "dataset", repo_id=SMOKE.dataset.repo_id, progress=False)
+    assert not (work / ".dataset.tmp-deadbeef").exists()
     info = json.loads((work / "dataset/meta/info.json").read_text())
     for key in (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST):
         assert info["features"][key]["shape"][:2] == [32, 48]
