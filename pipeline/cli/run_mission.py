@@ -17,11 +17,11 @@ Exit status 0 on mission success, 1 on failure, 2 on bad input.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline import constants as C
+from pipeline.cli import fail
 
 PROG = "uam-run-mission"
 
@@ -42,11 +42,6 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(message: object) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return 2
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mission and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     args = parser().parse_args(argv)
@@ -55,11 +50,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pipeline.scenegraph.standalone_mission import run_standalone_mission
 
     if args.source == "policy" and not args.bundle:
-        return _fail("--source policy needs --bundle")
+        return fail(PROG, "--source policy needs --bundle")
     try:
         bundle = load_bundle(args.bundle) if args.bundle else None
     except (BundleError, FileNotFoundError) as exc:
-        return _fail(exc)
+        return fail(PROG, exc)
     out = Path(args.out)
     try:
         run = run_standalone_mission(
@@ -68,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             timeout=args.timeout, ablation=args.ablation,
         )  # fmt: skip
     except CompositionError as exc:
-        return _fail(exc)
+        return fail(PROG, exc)
     finally:
         if bundle is not None:
             bundle.close()

@@ -22,11 +22,11 @@ Exit status 0 on success of the task, 1 on failure, 2 on bad input.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline import constants as C
+from pipeline.cli import fail
 from pipeline.runtime.skill import policy_client, run_skill
 
 PROG = "uam-run-skill"
@@ -51,11 +51,6 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(exc: Exception) -> int:
-    print(f"{PROG}: error: {exc}", file=sys.stderr)
-    return 2
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the episode and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     p = parser()
@@ -67,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         bundle = load_bundle(args.bundle)
     except (BundleError, FileNotFoundError) as exc:
-        return _fail(exc)
+        return fail(PROG, exc)
     out_dir = Path(args.out)
     with bundle:
         client = None
@@ -81,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     seed=args.seed,
                 )
             except ValueError as exc:
-                return _fail(exc)
+                return fail(PROG, exc)
         try:
             out = run_skill(bundle, args.task, args.seed, out_dir, method=args.method,
                             condition=args.condition, client=client, slack=args.slack,

@@ -1,7 +1,7 @@
 """``uam-serve``: serve the policy of a verified runtime bundle.
 
     uam-serve --bundle models/bundle.tar [--host 127.0.0.1] [--port 8000] [--device cpu] \\
-        [--lerobot-policy PATH] [--token KEY]
+        [--lerobot-policy PATH] [--token KEY] [--require-signature --pubkey PEM]
 
 The bundle (folder or tar) is loaded and checked first (manifest, hashes,
 versions; :func:`pipeline.runtime.bundle.load_bundle`), so a robot never serves
@@ -12,7 +12,9 @@ receives on connect (:func:`pipeline.runtime.serving.make_server`).  ``--lerobot
 serves a stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.lerobot_stock`)
 in place of the bundle's policy, with the bundle's runtime parameters and provenance beside
 it in the metadata.  A ``--host`` other than loopback needs ``--token`` (or
-``$UAM_SERVE_TOKEN``), which every client must then send.  Exit status 2 with one
+``$UAM_SERVE_TOKEN``), which every client must then send.  ``--require-signature
+--pubkey PEM`` serves only a bundle whose manifest that key signed (``uam-bundle sign``;
+:mod:`pipeline.runtime.bundle_sign`).  Exit status 2 with one
 ``uam-serve: error:`` line when the bundle or the policy cannot be loaded.  ``python -m
 pipeline.cli.serve`` is the same command.
 """
@@ -22,10 +24,11 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import sys
 from collections.abc import Sequence
 
+from pipeline.cli import fail
 from pipeline.runtime.bundle import BundleError, load_bundle
+from pipeline.runtime.bundle_sign import verify_bundle
 from pipeline.runtime.server import TOKEN_ENV, check_binding
 from pipeline.runtime.serving import make_server
 
@@ -79,13 +82,15 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="accept a bundle built with another torch/mujoco/numpy major.minor (logged)",
     )
+    p.add_argument(
+        "--require-signature",
+        action="store_true",
+        help="serve only a bundle signed by --pubkey's key (uam-bundle sign)",
+    )
+    p.add_argument("--pubkey", default=None, help="the Ed25519 public key (PEM) to trust")
+    p.add_argument("--signature", default=None, help="the signature file (default: <bundle>.sig)")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
-
-
-def _fail(message: str) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,15 +99,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
+    if args.require_signature and not args.pubkey:
+        return fail(PROG, "--require-signature needs --pubkey (the key to trust)")
     token = args.token or os.environ.get(TOKEN_ENV) or None
     try:
         check_binding(args.host, token)
     except ValueError as exc:
-        return _fail(str(exc))
+        return fail(PROG, str(exc))
     try:
         bundle = load_bundle(args.bundle, strict_versions=not args.no_strict_versions)
+        if args.require_signature:
+            verify_bundle(bundle, args.pubkey, args.signature)
     except BundleError as exc:
-        return _fail(f"invalid bundle: {exc}")
+        return fail(PROG, f"invalid bundle: {exc}")
     with bundle:
         try:
             server = make_server(
@@ -110,7 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 num_steps=args.num_steps, lerobot_policy=args.lerobot_policy, token=token,
             )  # fmt: skip
         except (OSError, ValueError, ImportError, TypeError, RuntimeError) as exc:
-            return _fail(f"cannot load the policy of {args.lerobot_policy or args.bundle}: {exc}")
+            return fail(
+                PROG, f"cannot load the policy of {args.lerobot_policy or args.bundle}: {exc}"
+            )
         log.info("bundle %s verified (%d files)", args.bundle, len(bundle.manifest.files))
         try:
             server.serve_forever()

@@ -234,6 +234,7 @@ class Bundle:
 
     root: Path
     manifest: BundleManifest
+    source: Path | None = None  # the folder or tar it was loaded from
 
     def _path(self, role: str) -> Path:
         return self.root / self.manifest.contents[role]
@@ -342,15 +343,16 @@ def load_bundle(path: str | Path, *, strict_versions: bool = True) -> Bundle:
     """
     path = Path(path)
     if path.is_dir():
-        return _verified(path, str(path), strict_versions)
+        return dataclasses.replace(_verified(path, str(path), strict_versions), source=path)
     if not path.is_file():
         raise BundleError(f"{path}: no such bundle folder or tar file")
     root = _extract_cached(path)
     label = f"{path}:{root.name}"
     try:
-        return _verified(root, label, strict_versions)
+        bundle = _verified(root, label, strict_versions)
     except BundleError:  # the cached copy may have been altered since: extract it again
-        return _verified(_extract_cached(path, fresh=True), label, strict_versions)
+        bundle = _verified(_extract_cached(path, fresh=True), label, strict_versions)
+    return dataclasses.replace(bundle, source=path)
 
 
 def _verified(root: Path, label: str, strict_versions: bool) -> Bundle:

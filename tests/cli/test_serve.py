@@ -137,6 +137,27 @@ def test_beyond_loopback_a_token_is_required_and_read_from_the_environment(
     assert _Server.made[-1].token is None
 
 
+def test_require_signature_serves_only_a_bundle_the_key_signed(built, stand_ins, capsys, tmp_path):
+    from pipeline.runtime.bundle import load_bundle
+    from pipeline.runtime.bundle_sign import generate_keys, sign_bundle
+
+    generate_keys(tmp_path / "k.pem", tmp_path / "k.pub.pem")
+    generate_keys(tmp_path / "other.pem", tmp_path / "other.pub.pem")
+    root = copy_bundle(built, tmp_path / "b")
+    argv = ["--bundle", str(root), "--require-signature"]
+    assert serve.main(argv) == 2
+    assert "--require-signature needs --pubkey" in capsys.readouterr().err
+    argv += ["--pubkey", str(tmp_path / "k.pub.pem")]
+    assert serve.main(argv) == 2
+    assert "invalid bundle:" in (err := capsys.readouterr().err) and "no signature" in err
+    sign_bundle(load_bundle(root), tmp_path / "other.pem")
+    assert serve.main(argv) == 2
+    assert "does not verify" in capsys.readouterr().err
+    assert not _Server.made
+    sign_bundle(load_bundle(root), tmp_path / "k.pem")
+    assert serve.main(argv) == 0 and _Server.made[-1].served
+
+
 def test_a_policy_that_cannot_load_exits_2(tmp_path, built, stand_ins, capsys):
     assert serve.main(["--bundle", str(built.dir), "--device", "no-such-device"]) == 2
     err = capsys.readouterr().err
