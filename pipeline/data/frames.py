@@ -28,8 +28,8 @@ from safetensors.numpy import save_file
 
 from pipeline import constants as C
 from pipeline.data.windows import EpisodeWindows
-from pipeline.infra.tensorfile import write_safetensors
 from pipeline.infra.shards import read_index
+from pipeline.infra.tensorfile import write_safetensors
 
 WINDOWS_FILE = "windows.safetensors"
 FRAME_INDEX = "index.json"  # the render stage's list of episodes, beside the shards

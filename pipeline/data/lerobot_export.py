@@ -23,6 +23,8 @@ from __future__ import annotations
 import contextlib
 import importlib
 import json
+import logging
+import os
 import shutil
 import time
 from collections.abc import Sequence
@@ -208,24 +210,55 @@ def _check_consistent(shards: Sequence[FramesShard], fps: int) -> None:
             raise ValueError(f"{s.name}: field 'times' is not i / fps for fps={fps}")
 
 
+class _CodecLogFilter(logging.Filter):
+    """Drops LeRobot's "Using video codec: X" for any X but the videos' own: it also checks
+    its default depth-camera encoder (HEVC), which this dataset (no depth camera) never uses."""
+
+    def __init__(self, vcodec: str):
+        super().__init__()
+        self.vcodec = vcodec
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        return not text.startswith("Using video codec:") or text.endswith(f": {self.vcodec}")
+
+
+@contextlib.contextmanager
+def _only_codec_logged(vcodec: str):
+    logger = logging.getLogger("lerobot.configs.video")
+    keep = _CodecLogFilter(vcodec)
+    logger.addFilter(keep)
+    try:
+        yield
+    finally:
+        logger.removeFilter(keep)
+
+
+SVT_LOG_LEVEL = "1"  # SVT-AV1's levels: 0 fatal, 1 error, 2 warning, 3 info (its default)
+
+
 def _write_lerobot(shards, tmp: Path, *, repo_id, fps, vcodec, progress, streaming) -> None:
     """Create, fill and finalize the LeRobot dataset in ``tmp`` (a path that must not exist)."""
+    # SVT-AV1 reads SVT_LOG at each encoder's start: errors only, not an info line per
+    # setting and a warning per video (a user's own SVT_LOG wins)
+    os.environ.setdefault("SVT_LOG", SVT_LOG_LEVEL)
     from lerobot.configs import RGBEncoderConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.utils import SuppressProgressBars
 
     height, width = shards[0].size
-    ds = LeRobotDataset.create(
-        repo_id,
-        fps,
-        dataset_features(width, height),
-        root=tmp,
-        robot_type=C.ROBOT_TYPE,
-        use_videos=True,
-        video_backend="pyav",
-        rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
-        streaming_encoding=streaming,
-    )
+    with _only_codec_logged(vcodec):
+        ds = LeRobotDataset.create(
+            repo_id,
+            fps,
+            dataset_features(width, height),
+            root=tmp,
+            robot_type=C.ROBOT_TYPE,
+            use_videos=True,
+            video_backend="pyav",
+            rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
+            streaming_encoding=streaming,
+        )
     total = sum(len(s) for s in shards)
     bar = tqdm(total=total, unit="window", desc="export", disable=not progress or quiet())
     try:

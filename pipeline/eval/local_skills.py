@@ -140,6 +140,14 @@ def classify_failure(out) -> str:
     return "timeout"
 
 
+def failure_reason(failure: str | None, reason: str, chunks: int) -> str:
+    """The reason a trial record states: a failure classed ``rejected_handoffs`` says so
+    first, before what the task's predicate found at the end."""
+    if failure == "rejected_handoffs":
+        return f"every one of the {chunks} chunks was rejected at its handoff; then {reason}"
+    return reason
+
+
 def run_trial(folder: Path, inputs: Mapping) -> dict:
     """Run one trial into ``folder`` (``trial.json``) and return its summary.
 
@@ -196,8 +204,9 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     if inputs["source"] != "oracle":
         goal = interaction_goal(layout).tcp_pos
         record["shadow"] = shadow_bins(shadow_errors(source.records, out.trajectory, goal))
-    record.update(task=task, seed=seed, instruction=text,
-                  failure=None if out.success else classify_failure(out),
+    failure = None if out.success else classify_failure(out)
+    record["reason"] = failure_reason(failure, record["reason"], out.metrics.chunks)
+    record.update(task=task, seed=seed, instruction=text, failure=failure,
                   approach=approach(interaction_goal(layout).tcp_pos, out.trajectory,
                                     out.chunks))  # fmt: skip
     record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}

@@ -72,18 +72,23 @@ def mechanism_markdown(mech: Mapping) -> list[str]:
         vals = [mech[c][name] for c in conds]
         nom = "/".join(_f(v["nominal_time"], 3) for v in vals)
         ours = "/".join(_f(v["mpar"], 3) for v in vals)
-        red = "/".join(_f(v["reduction_pct"], 1) + "%" for v in vals)
+        red = "/".join(_pct(v["reduction_pct"]) for v in vals)
         p = PAPER_MECHANISM[name]
         lines.append(f"| {label} ({'/'.join(conds)}) | {nom} | {ours} | {red} | {p[0]} | {p[1]} |")
     r = mech["rejection_pct"]
     p = PAPER_MECHANISM["rejection_pct"]
     lines.append(f"| Rejection [%] (pooled) | {_f(r['nominal_time'], 2)} | {_f(r['mpar'], 2)} | "
-                 f"{_f(r['reduction_pct'], 1)}% | {p[0]} | {p[1]} |")  # fmt: skip
+                 f"{_pct(r['reduction_pct'])} | {p[0]} | {p[1]} |")  # fmt: skip
     lines += ["", "Paired differences nominal-time - MPAR over C2+C3 episodes "
               "(phase in s, arcs in cm; mean, 95% bootstrap CI): "
               + "; ".join(f"{k} {_f(v['mean'])} [{_f(v['low'])}, {_f(v['high'])}] (n={v['n']})"
                           for k, v in mech["paired"].items())]  # fmt: skip
     return lines
+
+
+def _pct(x) -> str:
+    """A percentage with its sign, or ``n/a`` (no ``n/a%``) where it is undefined."""
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.1f}%"
 
 
 def _cm(x) -> str:

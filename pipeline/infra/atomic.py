@@ -15,14 +15,34 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 
-def write_with(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp_path)`` then rename the temporary file to ``path``."""
+def default_mode() -> int:
+    """The mode ``open()`` gives a new file here: 0o666 less the process's umask."""
+    try:  # Linux states it without changing it
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: read it by setting it, and put it back at once
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def write_with(
+    path: str | os.PathLike, write: Callable[[str], None], mode: int | None = None
+) -> Path:
+    """Call ``write(tmp_path)`` then rename the temporary file to ``path``.
+
+    The file gets ``mode``, by default the one a plain ``open()`` would give (the
+    temporary file is created private, 0600, as ``mkstemp`` does, until it is whole).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, default_mode() if mode is None else mode)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
-import os
 from pathlib import Path
 
 from pipeline.infra.atomic import write_json, write_with
@@ -56,11 +55,7 @@ def generate_keys(private_path: str | Path, public_path: str | Path) -> None:
         serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo
     )
 
-    def private_file(tmp: str) -> None:
-        os.chmod(tmp, 0o600)
-        Path(tmp).write_bytes(private)
-
-    write_with(private_path, private_file)
+    write_with(private_path, lambda tmp: Path(tmp).write_bytes(private), mode=0o600)
     write_with(public_path, lambda tmp: Path(tmp).write_bytes(public))
 
 

@@ -268,3 +268,18 @@ def test_round_robin_interleaves_skills_so_a_budget_thins_each_alike(tmp_path):
     ]  # fmt: skip
     kept = select_episodes(round_robin(shards), 8)
     assert [s.name for s in kept] == ["grasp_bottle/0", "water_plant/10"]
+
+
+def test_the_encoder_prints_no_info_lines_and_the_logged_codec_is_the_files(
+    source, tmp_path, capfd, caplog
+):
+    """SVT-AV1 writes an info line per setting to the process's stderr (C stdio); the export
+    keeps it to warnings, and what LeRobot logs as the codec is the one in the videos."""
+    with caplog.at_level("INFO"):
+        export_dataset([s[0] for s in source], tmp_path / "d", repo_id=REPO, progress=False)
+    err = capfd.readouterr().err
+    assert "Svt[info]" not in err, err[:500]
+    codecs = [r.getMessage() for r in caplog.records if "video codec" in r.getMessage()]
+    info = json.loads((tmp_path / "d" / "meta" / "info.json").read_text())
+    video = info["features"][C.OBS_IMAGE_BASE]["info"]["video.codec"]
+    assert video == "av1" and all("libsvtav1" in c for c in codecs), codecs

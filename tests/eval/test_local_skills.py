@@ -116,3 +116,17 @@ def test_the_stock_source_checks_its_checkpoint_and_keys_trials_by_its_digest(tm
     with pytest.raises(ValueError, match="needs the checkpoint"):
         trial_jobs(["grasp_bottle"], [7000], ["C0"], ["mpar"], tmp_path, source="lerobot",
                    runtime={}, bundle=None, bundle_sha=None, timeout=1.0)  # fmt: skip
+
+
+def test_a_rejected_handoffs_failure_says_so_before_the_tasks_own_reason():
+    from pipeline.eval.local_skills import failure_reason
+
+    said = failure_reason("rejected_handoffs", "gripper not commanded closed (g=0.00)", 7)
+    assert said == (
+        "every one of the 7 chunks was rejected at its handoff; "
+        "then gripper not commanded closed (g=0.00)"
+    )
+    assert failure_reason("collision", "collision ('pad', 'table')", 3) == (
+        "collision ('pad', 'table')"
+    )
+    assert failure_reason(None, "success", 3) == "success"

@@ -95,3 +95,19 @@ def test_realization_times_are_pooled_with_each_episodes_first_chunk_apart(entri
     text = "\n".join(diagnostic.realization_markdown(timed, METHODS))
     assert "| MPAR | 3 | 20.0 | 29.0 | 30.0 | 275.0 | 300.0 |" in text
     assert "| Nominal-time | 0 | - | - | - | 5.0 | 5.0 |" in text
+
+
+def test_an_undefined_reduction_reads_n_a_without_a_percent_sign():
+    from pipeline.eval.report import _pct, mechanism_markdown
+
+    assert _pct(float("nan")) == "n/a" and _pct(None) == "n/a" and _pct(-2.94) == "-2.9%"
+    cell = {"nominal_time": 0.0, "mpar": 0.0, "reduction_pct": float("nan")}
+    mech = {
+        "C2": {
+            name: dict(cell) for name in ("phase_p50", "phase_p95", "skipped_arc", "repeated_arc")
+        },
+        "rejection_pct": dict(cell),
+        "paired": {},
+    }
+    text = "\n".join(mechanism_markdown(mech))
+    assert "n/a%" not in text and "| n/a |" in text

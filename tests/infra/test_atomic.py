@@ -41,3 +41,19 @@ def test_write_with_and_replace_dir_leave_the_old_content_on_failure(tmp_path):
     replace_dir(new, dst)
     assert (dst / "f").read_text() == "2" and not new.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "dst"]
+
+
+def test_files_written_atomically_get_the_umask_mode_not_mkstemps_0600(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        a = write_json(tmp_path / "a.json", {})
+        assert a.stat().st_mode & 0o777 == 0o644
+        os.umask(0o027)
+        b = write_with(tmp_path / "b.bin", lambda p: open(p, "wb").close())
+        assert b.stat().st_mode & 0o777 == 0o640
+        secret = write_with(tmp_path / "key.pem", lambda p: open(p, "wb").close(), mode=0o600)
+        assert secret.stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(old)
