@@ -134,6 +134,12 @@ def approach_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> lis
     return lines
 
 
+def no_data(ax, message: str) -> None:
+    """Say on the axes that there is nothing to draw, rather than leave them empty."""
+    ax.text(0.5, 0.5, f"no data: {message}", ha="center", va="center", transform=ax.transAxes,
+            fontsize=10, color="0.35", wrap=True)  # fmt: skip
+
+
 def approach_plot(entries: Sequence[Mapping], methods, out: Path) -> Path:
     """``approach.png``: every trial's closest approach by task and method, o success, x not."""
     import matplotlib
@@ -154,11 +160,16 @@ def approach_plot(entries: Sequence[Mapping], methods, out: Path) -> Path:
                     style = {"marker": "o", "facecolors": "none"} if ok else {"marker": "x"}
                     ax.scatter(x, 100 * e["approach"]["closest"], color=f"C{j}", s=22, **style)
     ticks = [i * (len(methods) + 1) + j for i in range(len(tasks)) for j in range(len(methods))]
-    ax.set_xticks(ticks, [f"{TASK_NAMES.get(t, t)}\n{NAMES.get(m, m)}" for t in tasks
-                          for m in methods], fontsize=6)  # fmt: skip
-    ax.axhline(5.0, color="0.6", lw=0.8, ls="--")
+    labels = [f"{TASK_NAMES.get(t, t)}\n{NAMES.get(m, m)}" for t in tasks for m in methods]
+    ax.set_xticks(ticks, labels, fontsize=8, rotation=30, ha="right")
+    ax.axhline(5.0, color="0.6", lw=0.8, ls="--", label="5 cm")
     ax.set_ylabel("closest TCP approach to the goal [cm]")
-    ax.set_title("o succeeded, x failed", fontsize=8)
+    if not any(e.get("approach") for e in entries):
+        no_data(ax, "no trial recorded its approach (oracle or crashed trials only)")
+    else:
+        ax.scatter([], [], marker="o", facecolors="none", color="0.3", label="succeeded")
+        ax.scatter([], [], marker="x", color="0.3", label="failed")
+        ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     path = out / "approach.png"
     fig.savefig(path, dpi=100)
@@ -184,7 +195,10 @@ def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Pa
     ax.set_xticks(np.arange(len(conditions)) + 0.4 - width / 2, conditions)
     ax.set_ylim(0, 1)
     ax.set_ylabel("success rate")
-    ax.legend()
+    if not entries:
+        no_data(ax, "no local-skill trials")
+    else:
+        ax.legend()
     fig.tight_layout()
     paths.append(out / "success.png")
     fig.savefig(paths[-1], dpi=100)
@@ -199,6 +213,8 @@ def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Pa
             labels.append(f"{NAMES[m]}\n{c}")
     ax.boxplot(data, tick_labels=labels)
     ax.set_ylabel("episode P50 phase error [s]")
+    if all(np.isnan(d).all() for d in data):
+        no_data(ax, "no nominal-time or MPAR trial measured a phase error")
     fig.tight_layout()
     paths.append(out / "phase_error.png")
     fig.savefig(paths[-1], dpi=100)

@@ -111,3 +111,34 @@ def test_an_undefined_reduction_reads_n_a_without_a_percent_sign():
     }
     text = "\n".join(mechanism_markdown(mech))
     assert "n/a%" not in text and "| n/a |" in text
+
+
+def test_empty_figures_say_no_data_and_full_ones_draw(entries, tmp_path, monkeypatch):
+    import numpy as np
+    from PIL import Image
+
+    from pipeline.eval import report
+
+    said = []
+    real = report.no_data
+    monkeypatch.setattr(report, "no_data", lambda ax, msg: (said.append(msg), real(ax, msg)))
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "full").mkdir()
+    report.plots([], list(METHODS), ["C0"], tmp_path / "empty")
+    report.approach_plot([], list(METHODS), tmp_path / "empty")
+    assert said == [
+        "no local-skill trials",
+        "no nominal-time or MPAR trial measured a phase error",
+        "no trial recorded its approach (oracle or crashed trials only)",
+    ]
+    said.clear()
+    with_phase = [{**e, "metrics": {"phase_p50": 0.1 * k}} for k, e in enumerate(entries)]
+    report.plots(with_phase, list(METHODS), ["C0"], tmp_path / "full")
+    report.approach_plot(entries, list(METHODS), tmp_path / "full")
+    assert said == []
+    for name in ("success.png", "phase_error.png", "approach.png"):
+        empty = np.asarray(Image.open(tmp_path / "empty" / name).convert("L"), float)
+        full = np.asarray(Image.open(tmp_path / "full" / name).convert("L"), float)
+        assert empty.std() > 5 and full.std() > 5, name  # neither is a blank canvas
+        if empty.shape == full.shape:
+            assert np.abs(empty - full).mean() > 0.5, name
