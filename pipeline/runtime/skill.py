@@ -53,16 +53,23 @@ def plot_episode(layout, out, path: Path) -> Path:
             continue
         (x, y, _), (hx, hy, _) = s.pose.pos, s.half_size
         ax.add_patch(plt.Rectangle((x - hx, y - hy), 2 * hx, 2 * hy, color="0.8"))
-    for a in layout.assets:
-        ax.plot(*a.pose.pos[:2], "s" if a.instance_id == layout.target_id else ".", color="C1")
+    ax.add_patch(plt.Rectangle((0, 0), 0, 0, color="0.8", label="walls, tables, furniture"))
+    others = [a.pose.pos[:2] for a in layout.assets if a.instance_id != layout.target_id]
+    if others:
+        ax.plot(*np.asarray(others).T, ".", color="C1", label="other objects")
+    target = layout.asset(layout.target_id).pose.pos[:2]
+    ax.plot(*target, "s", color="C1", label=f"target ({layout.target_id})")
     pos = out.trajectory["pos"]
-    ax.plot(pos[:, 0], pos[:, 1], color="C0", label=f"{out.method} ({out.condition})")
-    for h in out.handoffs:
-        k = int(np.argmin(np.abs(out.trajectory["t"] - h.t_handoff)))
-        ax.plot(*pos[k, :2], "x", color="C3", ms=4)
+    ax.plot(pos[:, 0], pos[:, 1], color="C0", label=f"base path, {out.method} ({out.condition})")
+    ax.plot(*pos[0, :2], "o", color="C0", ms=5, label="start")
+    ks = [int(np.argmin(np.abs(out.trajectory["t"] - h.t_handoff))) for h in out.handoffs]
+    if ks:
+        ax.plot(*pos[ks, :2].T, "x", color="C3", ms=4, ls="none", label="chunk handoffs")
     ax.set_aspect("equal")
+    ax.set_xlabel("world x [m]")
+    ax.set_ylabel("world y [m]")
     ax.set_title(f"{layout.task}: {'success' if out.success else out.result.reason[:50]}")
-    ax.legend(loc="best")
+    ax.legend(loc="best", fontsize=7)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
