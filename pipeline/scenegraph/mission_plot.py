@@ -245,6 +245,7 @@ def _draw_top(ax, graph: SceneGraph, routes, pos, t, norm) -> object:
                 edgecolors="k",
                 linewidths=0.7,
                 zorder=10,
+                label=f"handoff pose (route {i})",
             )
     # the executed path
     mappable = _draw_path(ax, pos[:, :2], t, norm)
@@ -329,6 +330,7 @@ def _draw_side(ax, graph: SceneGraph, routes, pos, t, norm) -> None:
                 edgecolors="k",
                 linewidths=0.7,
                 zorder=10,
+                label=f"handoff pose (route {i})",
             )
     _draw_path(ax, pos[:, [0, 2]], t, norm)
     ax.set_xlim(lo[0] - 0.1, hi[0] + 0.1)
