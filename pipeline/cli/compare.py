@@ -6,9 +6,11 @@
 
 Without ``--stage`` the rows are pipeline (parent) runs, whose metrics are
 named ``<stage>.<metric>``; with it, that stage's child runs and their plain
-metric names.  The backend is the project's (``MLFLOW_TRACKING_URI`` or the
-sqlite database of ``tracking.db``); MLflow is reached only through
-:mod:`pipeline.infra.tracking`.  ``python -m pipeline.cli.compare`` is the same command.
+metric names.  Rows are labelled ``<experiment or workspace>@<commit>(<run id>)``; after
+the table come the params that differ between the runs shown, and a metric that no run has
+is warned about (with the closest known name).  The backend is the project's
+(``MLFLOW_TRACKING_URI`` or the sqlite database of ``tracking.db``); MLflow is reached only
+through :mod:`pipeline.infra.tracking`.  ``python -m pipeline.cli.compare`` is the same command.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pipeline.compare import DEFAULT_PLOT, plot, table
+from pipeline.compare import DEFAULT_PLOT, param_diff, plot, table, unknown_metrics
 from pipeline.config import load_config
 from pipeline.infra.tracking import TrackingError, find_runs, tracking_uri
 
@@ -53,7 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     if not runs:
         print("no runs found", file=sys.stderr)
         return 1
+    for name, hint in unknown_metrics(runs, metrics).items():
+        print(f"warning: no run shown has a metric {name!r}{hint}", file=sys.stderr)
     print(table(runs, metrics, _split(args.params)))
+    print()
+    print(param_diff(runs))
     print(f"\nplot: {plot(runs, metrics, args.plot)}")
     return 0
 

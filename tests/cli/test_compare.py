@@ -44,8 +44,24 @@ def test_compare_tabulates_and_plots_pipeline_runs_and_stage_runs(
         main(["--stage", "scenes", "--metrics", "n_scenes", "--params", "scene.n_per_skill", *args])
         == 0
     )
-    rows = [line.split() for line in capsys.readouterr().out.splitlines()[2:4]]
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines()[2:4]]
     assert [r[-2:] for r in rows] == [["1", "6"], ["3", "18"]]
+    assert all(r[0].startswith("workspace@") for r in rows)  # one label scheme for all rows
+    assert "params that differ (1):" in out and "scene.n_per_skill" in out.split("differ")[1]
+
+
+def test_compare_warns_on_a_metric_no_run_has(tracked, monkeypatch, tmp_path, capsys):
+    experiment = f"compare-{uuid.uuid4().hex[:8]}"
+    _pipeline_run(monkeypatch, experiment, 1, 2.5)
+    args = ["--experiment", experiment, "--plot", str(tmp_path / "c.png")]
+    assert main(["--metrics", "scenes.n_scene,scenes.seconds", *args]) == 0
+    captured = capsys.readouterr()
+    assert (
+        "warning: no run shown has a metric 'scenes.n_scene' (did you mean 'scenes.n_scenes'?)"
+        in captured.err
+    )
+    assert "params: the same in every run shown" in captured.out
 
 
 def test_compare_reports_an_unknown_experiment(tracked, capsys):
