@@ -78,7 +78,8 @@ def demo_skill(skill: str, seed: int, out: Path, size: int) -> dict:
     plan, error, t_plan = plan_for(layout, DEFAULT_PARAMS, None)
     if error is not None:
         outcome = classify(planning_error=error)
-        return {**EpisodeRecord(skill, seed, outcome, t_plan, 0.0, 0.0).meta(), "strip": None}
+        rec = EpisodeRecord(skill, seed, outcome, t_plan, 0.0, 0.0)
+        return {**rec.meta(), **rec.timing(), "strip": None}
     scene = build_scene(layout, out / "scenes" / f"{skill}_{seed}", offscreen=(size, size))
     with MultiViewRenderer(scene.model, size, size, "fast") as renderer:
         t0 = time.perf_counter()
@@ -94,8 +95,8 @@ def demo_skill(skill: str, seed: int, out: Path, size: int) -> dict:
     path = out / f"{skill}_seed{seed}_strip.png"
     _atomic_save(strip(rollout.captures, labels), path)
     phases = [[p.name, round(p.t0, 3), round(p.duration, 3)] for p in plan.phases]
-    return {**record.meta(), "plan_duration": round(plan.duration, 3), "phases": phases,
-            "frames": labels, "strip": path.name}  # fmt: skip
+    extra = {"plan_duration": round(plan.duration, 3), "phases": phases, "frames": labels}
+    return {**record.meta(), **record.timing(), **extra, "strip": path.name}
 
 
 def run_expert_demo(

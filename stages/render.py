@@ -42,14 +42,17 @@ def run(cfg, tracker) -> dict:
         report = build_frame_set(Path(cfg.paths.rollouts), root, cfg.render, executor)
     tracker.log_artifact(root / INDEX_FILE)
     tracker.log_artifact(root / PREVIEW_FILE)  # first, middle, last windows: base | wrist
-    render_s = sum(e["render_s"] for e in report.index)
     n = report.n_windows
+    windows = {e["key"]: e["n_windows"] for e in report.index}
+    timed = sum(windows[k] for k in report.timings)  # the episodes rendered in this run
+    render_s = sum(t["render_s"] for t in report.timings.values())
     return {
         "n_episodes": len(report.index),
         "n_windows": n,
         "n_built": report.built,
         "n_cached": report.cached,
-        "render_ms_per_window": round(1000 * render_s / max(n, 1), 3),
+        "n_repaired": report.repaired,
+        "render_ms_per_window": round(1000 * render_s / timed, 3) if timed else None,
         "bytes_per_window": round(sum(e["bytes"] for e in report.index) / max(n, 1), 1),
         "build_seconds": round(report.seconds, 3),
     }

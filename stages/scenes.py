@@ -43,6 +43,7 @@ def run(cfg, tracker) -> dict:
         "n_scenes": n,
         "n_built": report.built,
         "n_cached": report.cached,
+        "n_repaired": report.repaired,
         "n_pruned": report.pruned,
         "n_skills": len(cfg.task.skills),
         "mean_assets": round(sum(e["n_assets"] for e in report.index) / max(n, 1), 3),

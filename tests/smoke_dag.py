@@ -41,10 +41,20 @@ def dvc(repo: Path, *args: str) -> str:
     return sh(repo, str(DVC), *args)
 
 
+# fixed dates: the same tree and message give the same commit id in every copy, so two
+# copies' outputs that record the commit (the bundle's manifest) can be compared
+GIT_DATES = {
+    "GIT_AUTHOR_DATE": "2026-01-01T00:00:00Z",
+    "GIT_COMMITTER_DATE": "2026-01-01T00:00:00Z",
+}
+
+
 def git_commit(repo: Path, message: str) -> None:
     sh(repo, "git", "add", "-A")
     sh(
         repo,
+        "env",
+        *(f"{k}={v}" for k, v in GIT_DATES.items()),
         "git",
         "-c",
         "user.name=test",

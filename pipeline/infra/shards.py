@@ -10,22 +10,42 @@ place with its marker already inside, so an interrupted stage leaves only
 whole shards behind and the next run resumes where it stopped.  DVC declares
 such outputs ``persist: true`` (otherwise it deletes them before a run);
 :func:`prune` removes what the current plan no longer names.
+
+**Reuse is verified.**  The marker also lists the sha256 of every file the shard holds
+(``files``); a shard is reused only while its marker's hash matches *and* its files are
+exactly those, byte for byte.  Any other shard (a truncated file, an edited one, a marker
+from before ``files`` existed) is rebuilt and counted in ``ShardRun.repaired``.
+``UAM_REBUILD_SHARDS`` (``1``/``all``, or a comma-separated list of stage names, the
+``desc`` of :func:`run_shards`) and ``dvc repro --force`` rebuild every shard of a stage.
+:func:`content_digest` of a marker is what a downstream shard's key should hold: the
+content of what it reads, not the upstream's input hash.
+
+**Nothing wall-clock in the outputs.**  A build may return a ``timing`` mapping in its
+record (seconds of this build); :func:`build_shard` keeps it out of the marker and hands it
+back, and :func:`run_shards` returns it per built shard (``ShardRun.timings``), for the
+stage's metrics only, so identical inputs give identical shard folders.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pipeline.infra.atomic import replace_dir, temp_sibling, write_json
+from pipeline.infra.proc import dvc_ancestor
+
+log = logging.getLogger(__name__)
 
 MARKER = "shard.json"
+TIMING = "timing"  # a build record's wall-clock seconds: returned, never written
+REBUILD_ENV = "UAM_REBUILD_SHARDS"
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -75,33 +95,82 @@ def read_marker(folder: Path) -> dict | None:
         return None
 
 
-def split_cached(jobs: Sequence[ShardJob]) -> tuple[list[ShardJob], dict[str, dict]]:
-    """(jobs still to build, key -> marker of the shards already finished with the same hash)."""
-    todo, cached = [], {}
+def file_digests(folder: Path) -> dict[str, str]:
+    """``{relative posix path: sha256}`` of every file under ``folder`` but the marker."""
+    out = {}
+    for path in sorted(Path(folder).rglob("*")):
+        rel = path.relative_to(folder).as_posix()
+        if rel != MARKER and (path.is_file() or path.is_symlink()):
+            h = hashlib.sha256()
+            with path.open("rb") as f:
+                while block := f.read(1 << 20):
+                    h.update(block)
+            out[rel] = h.hexdigest()
+    return out
+
+
+def content_digest(marker: Mapping) -> str:
+    """One digest of a shard's files (its marker's ``files``): what downstream keys use."""
+    files = marker.get("files")
+    if not isinstance(files, Mapping):
+        raise ValueError(f"shard {marker.get('key')!r}: its marker lists no file digests")
+    blob = "".join(f"{rel}\0{sha}\n" for rel, sha in sorted(files.items()))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def verified(folder: Path, marker: Mapping) -> bool:
+    """True if ``folder`` holds exactly the files its marker lists, byte for byte."""
+    files = marker.get("files")
+    return isinstance(files, Mapping) and file_digests(folder) == dict(files)
+
+
+def forced_rebuild(stage: str) -> bool:
+    """True when ``$UAM_REBUILD_SHARDS`` names ``stage`` (or is ``1``/``all``) or the stage
+    runs under ``dvc repro --force`` / ``-f``."""
+    wanted = {w.strip() for w in os.environ.get(REBUILD_ENV, "").split(",") if w.strip()}
+    if wanted & {"1", "all", "true", stage}:
+        return True
+    dvc = dvc_ancestor()
+    argv = dvc[2] if dvc else []
+    return "repro" in argv and bool({"--force", "-f"} & set(argv))
+
+
+def split_cached(
+    jobs: Sequence[ShardJob], *, force: bool = False
+) -> tuple[list[ShardJob], dict[str, dict], list[str]]:
+    """(jobs still to build, key -> marker of the finished shards reused, keys of shards
+    found with the same hash but files that do not match their marker: rebuilt)."""
+    todo, cached, repaired = [], {}, []
     for job in jobs:
-        marker = read_marker(Path(job.root) / job.key)
+        folder = Path(job.root) / job.key
+        marker = None if force else read_marker(folder)
         if marker is not None and marker.get("hash") == job.hash:
-            cached[job.key] = marker
-        else:
-            todo.append(job)
-    return todo, cached
+            if verified(folder, marker):
+                cached[job.key] = marker
+                continue
+            repaired.append(job.key)
+        todo.append(job)
+    return todo, cached, repaired
 
 
 def build_shard(job: ShardJob) -> dict:
-    """Build one shard in a temporary sibling, add its marker, rename it into place."""
+    """Build one shard in a temporary sibling, add its marker (with the digests of its
+    files), rename it into place; returns the marker plus the build's ``timing``."""
     final = Path(job.root) / job.key
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_sibling(final)
     tmp.mkdir()
     try:
         record = dict(job.build(tmp, job.inputs))
+        timing = dict(record.pop(TIMING, None) or {})
         marker = {"key": job.key, "hash": job.hash, "inputs": dict(job.inputs), "result": record}
+        marker["files"] = file_digests(tmp)
         write_json(tmp / MARKER, marker)
         replace_dir(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return marker
+    return {**marker, TIMING: timing}
 
 
 def prune(root: Path, keys: Iterable[str], keep_files: Iterable[str] = ()) -> list[str]:
@@ -138,6 +207,8 @@ class ShardRun:
     built: int
     cached: int
     pruned: int
+    repaired: int = 0  # reused shards whose files no longer matched: rebuilt
+    timings: dict[str, dict] = field(default_factory=dict)  # key -> a built shard's seconds
 
 
 def run_shards(
@@ -158,11 +229,18 @@ def run_shards(
     for name in keep:
         (root / name).unlink(missing_ok=True)
     removed = prune(root, [j.key for j in jobs], keep_files=keep)
-    todo, cached = split_cached(jobs)
+    todo, cached, repaired = split_cached(jobs, force=forced_rebuild(desc))
+    if repaired:
+        shown = ", ".join(repaired[:5]) + (", ..." if len(repaired) > 5 else "")
+        log.warning(
+            "%s: %d shards differ from their markers; rebuilt: %s", desc, len(repaired), shown
+        )
     tasks = [Task(job.key, (job,)) for job in todo]
     built = dict(zip([j.key for j in todo], executor.run(build_shard, tasks, desc), strict=True))
+    timings = {k: m.pop(TIMING, {}) for k, m in built.items()}
     markers = {**cached, **built}
-    return ShardRun([markers[j.key] for j in jobs], len(built), len(cached), len(removed))
+    ordered = [markers[j.key] for j in jobs]
+    return ShardRun(ordered, len(built), len(cached), len(removed), len(repaired), timings)
 
 
 def collect_shards(jobs: Sequence[ShardJob], root: Path, executor, crashed, *, desc: str,

@@ -36,6 +36,7 @@ from pathlib import Path
 from urllib.parse import urlparse
 
 from pipeline.config import Config, config_hash, flatten, select, to_dict
+from pipeline.infra.proc import dvc_ancestor, start_time
 
 ENV_DEFAULTS = {"MLFLOW_DISABLE_TELEMETRY": "true", "DVC_NO_ANALYTICS": "1"}
 RUN_KEY_TAG = "pipeline.run_key"
@@ -97,25 +98,8 @@ def run_key() -> str:
         return f"run:{os.environ['PIPELINE_RUN_ID']}"
     if os.environ.get("DVC_EXP_NAME"):
         return f"exp:{os.environ['DVC_EXP_NAME']}:{os.environ.get('DVC_EXP_BASELINE_REV', '')}"
-    dvc = _dvc_ancestor()
+    dvc = dvc_ancestor()
     return f"dvc:{os.uname().nodename}:{dvc[0]}:{dvc[1]}" if dvc else f"solo:{uuid.uuid4().hex}"
-
-
-def _dvc_ancestor() -> tuple[int, str] | None:
-    """(pid, start time) of the nearest ancestor process running ``dvc``, via ``/proc``."""
-    pid = os.getppid()
-    for _ in range(8):
-        try:
-            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-            stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            return None
-        if any(Path(part.decode(errors="replace")).name == "dvc" for part in cmd[:2]):
-            return pid, stat[19]  # field 22 of stat: start time in clock ticks
-        pid = int(stat[1])  # field 4: the parent pid
-        if pid <= 1:
-            return None
-    return None
 
 
 @dataclass
@@ -192,20 +176,12 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
     client.set_terminated(parent, "FINISHED")
 
 
-def _start_time(pid: int) -> str | None:
-    """The process's start time in clock ticks (``/proc/<pid>/stat`` field 22), or None."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
-    except (OSError, IndexError):
-        return None
-
-
 def process_tags() -> dict[str, str]:
     """This process's host, pid and start time (pids are reused; the pair is not)."""
     import socket
 
     pid = os.getpid()
-    return {HOST_TAG: socket.gethostname(), PID_TAG: str(pid), START_TAG: _start_time(pid) or ""}
+    return {HOST_TAG: socket.gethostname(), PID_TAG: str(pid), START_TAG: start_time(pid) or ""}
 
 
 def _alive(tags: Mapping[str, str]) -> bool:
@@ -213,7 +189,7 @@ def _alive(tags: Mapping[str, str]) -> bool:
         pid = int(tags[PID_TAG])
     except (KeyError, ValueError):
         return True  # a run that does not say: leave it alone
-    return _start_time(pid) == tags.get(START_TAG)
+    return start_time(pid) == tags.get(START_TAG)
 
 
 def reap_stale_runs(client, exp_id: str) -> list[str]:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pipeline.infra.atomic import write_json
 from pipeline.infra.executor import Executor
-from pipeline.infra.shards import ShardJob, code_fingerprint, run_shards, shard_hash
+from pipeline.infra.shards import ShardJob, code_fingerprint, content_digest, run_shards, shard_hash
 from pipeline.scene import schema as S
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.scene.stage import write_stage
@@ -35,6 +35,7 @@ class SceneSetReport:
     cached: int
     pruned: int
     seconds: float
+    repaired: int = 0  # reused scenes whose files no longer matched their marker: rebuilt
 
 
 def build_scene(folder: Path, inputs: Mapping) -> dict:
@@ -75,7 +76,8 @@ def build_scene_set(
     run = run_shards(scene_jobs(scene_cfg, skills, root), root, executor, "scenes", [INDEX_FILE])
     index = [_index_entry(m) for m in run.markers]
     write_json(root / INDEX_FILE, {"scenes": index})
-    return SceneSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return SceneSetReport(index, run.built, run.cached, run.pruned, seconds, run.repaired)
 
 
 def _index_entry(marker: Mapping) -> dict:
@@ -85,5 +87,6 @@ def _index_entry(marker: Mapping) -> dict:
         "seed": inputs["seed"],
         "stage": f"{marker['key']}/{S.STAGE_FILE}",
         "hash": marker["hash"],
+        "content": content_digest(marker),  # of the scene's files: what the plan stage keys on
         **marker["result"],
     }

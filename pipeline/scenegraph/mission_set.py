@@ -42,7 +42,8 @@ MISSION_CODE = (  # library code the stage depends on (dvc.yaml: the same deps)
 
 
 def build_mission_set(cfg, root: str | Path) -> list[dict]:
-    """Write the mission scenes and graphs of ``cfg`` (a MissionConfig) to ``root``."""
+    """Write the mission scenes and graphs of ``cfg`` (a MissionConfig) to ``root``; the
+    index entries, with each scene's ``stage_seconds`` and ``graph_seconds`` (not written)."""
     root = Path(root)
     tmp = root.with_name(f".{root.name}.tmp")
     if tmp.exists():
@@ -72,9 +73,13 @@ def build_mission_set(cfg, root: str | Path) -> list[dict]:
         })  # fmt: skip
         bar.update(1)
     bar.close()
-    write_json(tmp / INDEX_FILE, {"version": 1, "missions": index})
+    saved = [{k: v for k, v in e.items() if k not in _TIMING_KEYS} for e in index]
+    write_json(tmp / INDEX_FILE, {"version": 1, "missions": saved})  # no wall clock on disk
     replace_dir(tmp, root)
     return index
+
+
+_TIMING_KEYS = ("stage_seconds", "graph_seconds")  # in the returned entries only
 
 
 def read_mission_set(root: str | Path) -> list[dict]:

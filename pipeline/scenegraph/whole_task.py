@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.infra.atomic import write_json
-from pipeline.infra.shards import ShardJob, code_fingerprint, run_shards, shard_hash
+from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.schema import STAGE_FILE
@@ -235,7 +235,9 @@ def record_episode(folder: Path, inputs: Mapping) -> dict:
         record_every=inputs["record_every"], method=inputs["method"],
         condition=inputs["condition"],
     )  # fmt: skip
-    write_json(folder / MISSION_FILE, res.to_json())
+    outcome = res.to_json()
+    outcome.pop("wall_s", None)  # wall clock: the record's timing, not the shard's bytes
+    write_json(folder / MISSION_FILE, outcome)
     if rec.kept:
         save_record(rec, folder / ROLLOUT_FILE)
     else:
@@ -251,6 +253,7 @@ def record_episode(folder: Path, inputs: Mapping) -> dict:
         "file": file,
         "milestones": milestones,
         "mission_file": MISSION_FILE,
+        TIMING: rec.timing(),
     }
 
 
@@ -303,4 +306,6 @@ def build_whole_task_rollouts(
         for j, m in zip(jobs, run.markers, strict=True)
     ]
     write_json(root / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
-    return RolloutSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return RolloutSetReport(index, run.built, run.cached, run.pruned, seconds, run.timings,
+                            run.repaired)  # fmt: skip

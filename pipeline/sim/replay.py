@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,15 @@ from pipeline.data.frames import read_frames_shard, write_frames_shard
 from pipeline.data.windows import build_windows
 from pipeline.infra.atomic import write_json, write_with
 from pipeline.infra.executor import Executor
-from pipeline.infra.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
+from pipeline.infra.shards import (
+    TIMING,
+    ShardJob,
+    code_fingerprint,
+    content_digest,
+    read_index,
+    run_shards,
+    shard_hash,
+)
 from pipeline.mj import mujoco
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.compiler import compile_stage
@@ -58,6 +66,8 @@ class FrameSetReport:
     cached: int
     pruned: int
     seconds: float
+    timings: dict[str, dict] = field(default_factory=dict)  # key -> seconds of a built one
+    repaired: int = 0
 
     @property
     def n_windows(self) -> int:
@@ -101,7 +111,7 @@ def render_episode(folder: Path, inputs: Mapping) -> dict:
         "width": width, "height": height, "preset": inputs["preset"],
     }  # fmt: skip
     record_out = dict(write_frames_shard(folder, windows, base, wrist, shard_meta))
-    return {**record_out, "n_windows": len(windows), "render_s": round(render_s, 4)}
+    return {**record_out, "n_windows": len(windows), TIMING: {"render_s": round(render_s, 4)}}
 
 
 def frame_jobs(
@@ -118,7 +128,7 @@ def frame_jobs(
             "task": entry["task"],
             "seed": int(entry["seed"]),
             "rollout": str(Path(rollouts_root) / entry["key"] / entry["file"]),
-            "rollout_hash": entry["hash"],
+            "rollout_hash": content_digest(marker),  # the rollout's files, not its inputs
             "stage": marker["inputs"]["stage"],
             "width": render.width,
             "height": render.height,
@@ -150,7 +160,9 @@ def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor)
         for j, m in zip(jobs, run.markers, strict=True)
     ]  # fmt: skip
     write_json(root / INDEX_FILE, {"episodes": index})
-    return FrameSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return FrameSetReport(index, run.built, run.cached, run.pruned, seconds, run.timings,
+                          run.repaired)  # fmt: skip
 
 
 def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:

@@ -20,14 +20,21 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.infra.atomic import write_json
 from pipeline.infra.executor import Executor
-from pipeline.infra.shards import ShardJob, code_fingerprint, read_index, run_shards, shard_hash
+from pipeline.infra.shards import (
+    TIMING,
+    ShardJob,
+    code_fingerprint,
+    read_index,
+    run_shards,
+    shard_hash,
+)
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.batch import INDEX_FILE, SCENE_CODE
 from pipeline.scene.compiler import compile_stage
@@ -60,6 +67,8 @@ class RolloutSetReport:
     cached: int
     pruned: int
     seconds: float
+    timings: dict[str, dict] = field(default_factory=dict)  # key -> seconds of a built one
+    repaired: int = 0
 
     @property
     def kept(self) -> list[dict]:
@@ -97,7 +106,8 @@ def _summary(rec: EpisodeRecord, text: str) -> dict:
     meta = rec.meta()
     meta["reason_key"] = meta.pop("key")
     n = int(rec.arrays["t"].size) if rec.kept else 0
-    return {**meta, "instruction": text, "n_records": n, "file": ROLLOUT_FILE if rec.kept else None}
+    file = ROLLOUT_FILE if rec.kept else None
+    return {**meta, "instruction": text, "n_records": n, "file": file, TIMING: rec.timing()}
 
 
 def rollout_jobs(scene_index: list[dict], scenes_root: Path, root: Path, planner) -> list[ShardJob]:
@@ -109,7 +119,7 @@ def rollout_jobs(scene_index: list[dict], scenes_root: Path, root: Path, planner
             "task": entry["skill"],
             "seed": int(entry["seed"]),
             "stage": str(Path(scenes_root) / entry["stage"]),
-            "scene_hash": entry["hash"],
+            "scene_hash": entry["content"],  # the scene files' digest, not their inputs'
             "record_every": planner.record_every,
             "settle": planner.settle,
             "perturb": planner.perturb,
@@ -137,22 +147,32 @@ def build_rollout_set(
         for j, m in zip(jobs, run.markers, strict=True)
     ]
     write_json(Path(root) / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
-    return RolloutSetReport(index, run.built, run.cached, run.pruned, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return RolloutSetReport(index, run.built, run.cached, run.pruned, seconds, run.timings,
+                            run.repaired)  # fmt: skip
 
 
 def rollout_metrics(report: RolloutSetReport, skills) -> dict:
-    """The plan stage's metrics: yield overall and per skill, mean timings, shard counts."""
+    """The plan stage's metrics: yield overall and per skill, mean timings (of the episodes
+    built in this run; None when every one was reused), shard counts."""
     index = report.index
     n = max(len(index), 1)
+    timed = list(report.timings.values())
+
+    def mean(name: str) -> float | None:
+        return round(sum(t[name] for t in timed) / len(timed), 3) if timed else None
+
     metrics = {
         "n_attempted": len(index),
         "n_kept": len(report.kept),
         "yield": round(len(report.kept) / n, 4),
-        "planning_s_mean": round(sum(e["planning_s"] for e in index) / n, 3),
-        "execution_s_mean": round(sum(e["execution_s"] for e in index) / n, 3),
+        "planning_s_mean": mean("planning_s"),
+        "execution_s_mean": mean("execution_s"),
+        "n_timed": len(timed),
         "sim_seconds_kept": round(sum(e["sim_duration"] for e in report.kept), 2),
         "n_built": report.built,
         "n_cached": report.cached,
+        "n_repaired": report.repaired,
     }
     for skill in skills:
         entries = [e for e in index if e["task"] == skill]

@@ -61,7 +61,7 @@ class EpisodeRecord:
         return self.outcome.kept
 
     def meta(self) -> dict:
-        """JSON-friendly summary (no arrays)."""
+        """JSON-friendly summary (no arrays, no wall-clock times: :meth:`timing` has them)."""
         return {
             "task": self.task,
             "seed": self.seed,
@@ -69,12 +69,14 @@ class EpisodeRecord:
             "kind": self.outcome.kind,
             "reason": self.outcome.reason,
             "key": self.outcome.key,
-            "planning_s": round(self.planning_s, 4),
-            "execution_s": round(self.execution_s, 4),
             "sim_duration": round(self.sim_duration, 4),
             "success_time": self.success_time,
             "instruction": self.instruction,
         }
+
+    def timing(self) -> dict[str, float]:
+        """The wall-clock seconds of planning and execution (metrics only, never saved)."""
+        return {"planning_s": round(self.planning_s, 4), "execution_s": round(self.execution_s, 4)}
 
 
 def save_record(record: EpisodeRecord, path: Path) -> Path:

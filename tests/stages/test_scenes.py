@@ -114,3 +114,77 @@ def test_changed_inputs_or_code_rebuild_and_dropped_scenes_are_pruned(tmp_path, 
     assert batch.build_scene_set(retry, ("grasp_bottle",), root, SerialExecutor()).built == 1
     monkeypatch.setattr(batch, "code_fingerprint", lambda paths: "changed-code")
     assert batch.build_scene_set(retry, ("grasp_bottle",), root, SerialExecutor()).built == 1
+
+
+def _one_scene(root: Path):
+    report = batch.build_scene_set(SMOKE.scene, ("store_block",), root, SerialExecutor())
+    shard = root / report.index[0]["stage"]
+    return report, shard
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["truncated", "nan", "extra file", "deleted asset", "old marker"],
+)
+def test_a_damaged_shard_is_rebuilt_not_reused(tmp_path, damage):
+    """The marker lists every file's sha256: any difference rebuilds the shard (and says
+    so), where the hash of its inputs alone had it reused."""
+    root = tmp_path / "scenes"
+    first, stage = _one_scene(root)
+    good = {p: p.read_bytes() for p in stage.parent.rglob("*") if p.is_file()}
+    marker = json.loads((stage.parent / MARKER).read_text())
+    assert set(marker["files"]) == {p.relative_to(stage.parent).as_posix() for p in good} - {MARKER}
+    if damage == "truncated":
+        stage.write_bytes(stage.read_bytes()[:200])
+    elif damage == "nan":
+        text = stage.read_text()
+        stage.write_text(
+            text.replace("double3 xformOp:translate = (", "double3 xformOp:translate = (nan, ", 1)
+        )
+    elif damage == "extra file":
+        (stage.parent / "stray.txt").write_text("x")
+    elif damage == "deleted asset":
+        next((stage.parent / "assets").iterdir()).unlink()
+    else:  # a marker written before the digests existed
+        del marker["files"]
+        (stage.parent / MARKER).write_text(json.dumps(marker))
+    report = batch.build_scene_set(SMOKE.scene, ("store_block",), root, SerialExecutor())
+    assert (report.built, report.cached, report.repaired) == (1, 0, 1)
+    now = {p: p.read_bytes() for p in stage.parent.rglob("*") if p.is_file()}
+    assert now == good  # rebuilt to the same bytes
+    assert report.index == first.index
+    again = batch.build_scene_set(SMOKE.scene, ("store_block",), root, SerialExecutor())
+    assert (again.built, again.cached, again.repaired) == (0, 1, 0)
+
+
+def test_a_forced_run_rebuilds_every_shard_of_its_stage(tmp_path, monkeypatch):
+    from pipeline.infra import shards
+
+    root = tmp_path / "scenes"
+    _one_scene(root)
+    monkeypatch.setenv(shards.REBUILD_ENV, "plan,render")  # other stages: reused here
+    assert batch.build_scene_set(SMOKE.scene, ("store_block",), root, SerialExecutor()).built == 0
+    monkeypatch.setenv(shards.REBUILD_ENV, "render,scenes")
+    assert batch.build_scene_set(SMOKE.scene, ("store_block",), root, SerialExecutor()).built == 1
+    monkeypatch.delenv(shards.REBUILD_ENV)
+    monkeypatch.setattr(shards, "dvc_ancestor", lambda: (1, "0", ["dvc", "repro", "--force"]))
+    assert shards.forced_rebuild("scenes")
+    assert batch.build_scene_set(SMOKE.scene, ("store_block",), root, SerialExecutor()).built == 1
+    monkeypatch.setattr(shards, "dvc_ancestor", lambda: (1, "0", ["dvc", "repro", "plan"]))
+    assert not shards.forced_rebuild("scenes")
+    monkeypatch.setattr(shards, "dvc_ancestor", lambda: None)
+    assert not shards.forced_rebuild("scenes")
+
+
+def test_the_plan_stage_keys_on_the_scene_files_not_on_their_inputs(tmp_path):
+    """Two scene shards with the same inputs but other bytes give other plan keys."""
+    from pipeline.sim.rollouts import rollout_jobs
+
+    root = tmp_path / "scenes"
+    report, _ = _one_scene(root)
+    planner = SMOKE.planner
+    key = rollout_jobs(report.index, root, tmp_path / "r", planner)[0].hash
+    entry = dict(report.index[0])
+    assert rollout_jobs([entry], root, tmp_path / "r", planner)[0].hash == key
+    entry["content"] = "0" * 16  # other scene bytes, same inputs and input hash
+    assert rollout_jobs([entry], root, tmp_path / "r", planner)[0].hash != key
