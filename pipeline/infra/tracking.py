@@ -18,6 +18,12 @@ The only module that imports ``mlflow`` (lazily, inside functions).
   prefixes, expanding to the same keys as its ``params:`` in dvc.yaml); the
   parent's are the whole flattened config.  Stage metrics are also logged on
   the parent as ``<stage>.<metric>``.
+- A stage DVC finds up to date runs no code and logs nothing, so when a stage ends, the
+  metrics files of the stages without a child run in this pipeline run (``<metrics>/*.json``:
+  what DVC kept) are logged on the parent as ``<stage>.<metric>`` and named in its tag
+  ``pipeline.cached_stages``: a ``dvc exp run`` that reruns one stage has every figure.
+  ``params.changed`` tags both runs with the params that differ from the committed
+  ``params.yaml`` (``git show HEAD:params.yaml``; what an experiment changed).
 - Each stage run also records its process (``process.host``, ``process.pid``,
   ``process.start``: the start time from ``/proc``).  A killed stage cannot end its run, so
   at the start of every stage the RUNNING stage runs of this host whose process is gone are
@@ -173,7 +179,59 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
         client.set_terminated(parent, "FAILED")
         raise
     client.set_terminated(run, "FINISHED")
+    log_cached_stages(client, exp_id, parent, Path(cfg.paths.metrics))
     client.set_terminated(parent, "FINISHED")
+
+
+def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[str]:
+    """Log on ``parent`` the metrics files of the stages it has no child run of (module
+    doc); returns those stages."""
+    import json
+
+    from mlflow.entities import Metric
+
+    query = f"tags.`mlflow.parentRunId` = '{parent}'"
+    ran = {
+        r.data.tags.get("dvc.stage") for r in client.search_runs([exp_id], query, max_results=5000)
+    }
+    now, cached, metrics = _now_ms(), [], []
+    for path in sorted(Path(folder).glob("*.json")):
+        if path.stem in ran:
+            continue
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue  # not a metrics file of ours
+        if not isinstance(data, dict):
+            continue
+        cached.append(path.stem)
+        metrics += [Metric(f"{path.stem}.{k}", float(v), now, 0) for k, v in data.items()
+                    if _is_number(v)]  # fmt: skip
+    for i in range(0, len(metrics), 500):
+        client.log_batch(parent, metrics=metrics[i : i + 500])
+    client.set_tag(parent, "pipeline.cached_stages", ",".join(cached))
+    return cached
+
+
+def changed_params(cfg: Config, root: Path) -> str:
+    """``key=value; ...`` of the params that differ from the committed ``params.yaml`` (""
+    outside git, or when none differ); at most 5,000 characters."""
+    import yaml
+
+    try:
+        out = subprocess.run(["git", "show", "HEAD:params.yaml"], cwd=root, capture_output=True,
+                             text=True, timeout=10)  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    if out.returncode != 0:
+        return ""
+    try:
+        committed = flatten(yaml.safe_load(out.stdout) or {})
+    except (yaml.YAMLError, AttributeError):
+        return ""
+    now = flatten(to_dict(cfg))
+    keys = sorted(k for k in set(now) | set(committed) if now.get(k) != committed.get(k))
+    return "; ".join(f"{k}={now.get(k, '-')}" for k in keys)[:5000]
 
 
 def process_tags() -> dict[str, str]:
@@ -292,6 +350,9 @@ def _common_tags(cfg: Config) -> dict[str, str]:
     }
     if os.environ.get("DVC_EXP_NAME"):
         tags["dvc.exp_name"] = os.environ["DVC_EXP_NAME"]
+    changed = changed_params(cfg, Path.cwd())
+    if changed:
+        tags["params.changed"] = changed
     return tags
 
 

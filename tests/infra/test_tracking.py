@@ -39,7 +39,8 @@ def test_one_parent_per_pipeline_run_and_one_tagged_child_per_stage(tracked, mlf
         "task.skills": str(list(CFG.task.skills)),
     }
     assert scenes.data.metrics == {"n_scenes": 6.0, "ok": 1.0}
-    assert parent.data.metrics == {
+    ran = {k: v for k, v in parent.data.metrics.items() if k.startswith(("scenes.", "demo."))}
+    assert ran == {  # the rest: this checkout's metrics files of stages that did not run
         "scenes.n_scenes": 6.0,
         "scenes.ok": 1.0,
         "demo.tracking_rms_m": 0.08,
@@ -165,3 +166,45 @@ def test_runs_of_a_killed_stage_are_set_killed_when_the_next_stage_starts(tracke
     mine = runs_of(mlflow_db, f"run:{tracked}")
     assert {r.info.status for r in mine.values()} == {"FINISHED"}
     assert mine["scenes"].data.tags[tracking.PID_TAG] == str(os.getpid())
+
+
+def test_the_stages_dvc_skipped_have_their_metrics_files_logged_on_the_parent(
+    tracked, mlflow_db, tmp_path, monkeypatch
+):
+    import json
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "metrics").mkdir()
+    (tmp_path / "metrics" / "plan.json").write_text(json.dumps({"yield": 0.9, "note": "x"}))
+    (tmp_path / "metrics" / "render.json").write_text(json.dumps({"n_windows": 40}))
+    (tmp_path / "metrics" / "scenes.json").write_text(json.dumps({"n_scenes": 99}))
+    (tmp_path / "metrics" / "broken.json").write_text("{")
+    with tracking.stage_run("scenes", CFG, ()) as run:
+        run.log_metrics({"n_scenes": 6})
+    runs = runs_of(mlflow_db, f"run:{tracked}")
+    parent = runs["parent"]
+    assert parent.data.tags["pipeline.cached_stages"] == "plan,render"  # scenes ran
+    assert parent.data.metrics == {
+        "plan.yield": 0.9,
+        "render.n_windows": 40.0,
+        "scenes.n_scenes": 6.0,
+    }
+
+
+def test_params_changed_names_what_differs_from_the_committed_params(tmp_path):
+    import subprocess
+
+    import yaml
+
+    from pipeline.config import to_dict
+
+    subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(to_dict(CFG)))
+    env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@x", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@x", "PATH": os.environ["PATH"]}  # fmt: skip
+    subprocess.run(["git", "add", "params.yaml"], cwd=tmp_path, check=True)
+    subprocess.run(["git", "commit", "-qm", "p"], cwd=tmp_path, check=True, env=env)
+    assert tracking.changed_params(CFG, tmp_path) == ""
+    other = load_config(["preset=smoke", "train.steps=7", "scene.n_per_skill=2"])
+    assert tracking.changed_params(other, tmp_path) == "scene.n_per_skill=2; train.steps=7"
+    assert tracking.changed_params(other, tmp_path / "nowhere") == ""
