@@ -7,6 +7,17 @@
 # are `persist: true`: finished shards survive an interrupted run and are reused.
 # params.yaml is generated: `python -m pipeline.config --write-params`.
 stages:
+  check_params:
+    cmd: python -m stages.check_params
+    deps:
+      - stages/check_params.py
+      - pipeline/constants.py
+      - pipeline/config
+    params:
+      - params.yaml:
+    outs:
+      - metrics/check_params.json:
+          cache: false
   scenes:
     cmd: python -m stages.scenes
     deps:
@@ -15,6 +26,7 @@ stages:
       - pipeline/mj.py
       - pipeline/robot
       - pipeline/scene
+      - metrics/check_params.json
     params:
       - scene.n_per_skill
       - scene.first_seed
@@ -43,6 +55,7 @@ stages:
       - pipeline/sim/synthesis.py
       - pipeline/sim/rollouts.py
       - data/scenes
+      - metrics/check_params.json
     params:
       - task.skills
       - planner.name
@@ -76,6 +89,7 @@ stages:
       - pipeline/data/windows.py
       - pipeline/data/frames.py
       - data/rollouts
+      - metrics/check_params.json
     params:
       - render.preset
       - render.width
@@ -92,6 +106,7 @@ stages:
       - pipeline/constants.py
       - pipeline/data
       - data/frames
+      - metrics/check_params.json
     params:
       - dataset.repo_id
       - dataset.target_windows
@@ -111,6 +126,7 @@ stages:
       - pipeline/train/data.py
       - pipeline/train/features.py
       - data/dataset
+      - metrics/check_params.json
     params:
       - dataset.repo_id
       - policy.name
@@ -130,6 +146,7 @@ stages:
       - pipeline/train
       - data/dataset
       - data/features
+      - metrics/check_params.json
     params:
       - dataset.repo_id
       - policy.name
@@ -178,6 +195,7 @@ stages:
       - pipeline/planning
       - pipeline/robot
       - pipeline/scenegraph
+      - metrics/check_params.json
     params:
       - mission.families
       - mission.seeds_per_family
@@ -209,6 +227,7 @@ stages:
       - pipeline/sim/rollouts.py
       - pipeline/sim/replay.py
       - pipeline/data
+      - metrics/check_params.json
     params:
       - render.preset
       - render.width
@@ -270,6 +289,7 @@ stages:
       - pipeline/policy
       - pipeline/train
       - data/whole_task/dataset
+      - metrics/check_params.json
     params:
       - policy.name
       - policy.lora_rank_language
@@ -327,6 +347,7 @@ stages:
       - models/policy/final
       - data/dataset
       - data/features
+      - metrics/check_params.json
     params:
       - task.skills
       - render.preset
@@ -431,6 +452,7 @@ stages:
       - models/deployed_policy/final
       - models/deployed_policy/stats.json
       - data/missions
+      - metrics/check_params.json
     params:
       - robot.name
       - runtime.realization
@@ -496,6 +518,7 @@ stages:
       - data/missions
       - models/whole_task_policy/final
       - data/aggregate/rounds.json
+      - metrics/check_params.json
     params:
       - eval.trials_per_cell
       - eval.conditions
@@ -522,6 +545,7 @@ stages:
       - metrics/evaluate.json:
           cache: false
 metrics:
+  - metrics/check_params.json
   - metrics/scenes.json
   - metrics/plan.json
   - metrics/render.json

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from pipeline.aggregate.stage import aggregate_stage
 from pipeline.infra.executor import make_executor
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.stage import FINAL_DIR
 
 STAGE = "aggregate"
@@ -36,7 +36,7 @@ CODE = ("pipeline/constants.py", "pipeline/mj.py", "pipeline/aggregate", "pipeli
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [f"{cfg.paths.policy}/{FINAL_DIR}", cfg.paths.dataset, cfg.paths.features]
+    return gated(cfg, [f"{cfg.paths.policy}/{FINAL_DIR}", cfg.paths.dataset, cfg.paths.features])
 
 
 def outputs(cfg) -> list[str]:

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from pipeline.config import config_hash, to_dict
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.bundle import build_bundle, indexed_scene_graphs, load_bundle, write_tar
 from pipeline.runtime.bundle_manifest import MANIFEST_FILE
@@ -48,7 +48,9 @@ ROBOTS = {"uam": DEFAULT_PARAMS}  # robot.name -> its parameters
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
     deployed = cfg.paths.deployed_policy  # the aggregate stage's: the last round's policy
-    return [f"{deployed}/{FINAL_DIR}", f"{deployed}/{DEPLOYED_STATS}", cfg.paths.missions]
+    return gated(
+        cfg, [f"{deployed}/{FINAL_DIR}", f"{deployed}/{DEPLOYED_STATS}", cfg.paths.missions]
+    )
 
 
 def outputs(cfg) -> list[str]:

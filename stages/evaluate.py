@@ -25,7 +25,7 @@ from pathlib import Path
 from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.local_skills import EVAL_CODE
 from pipeline.infra.executor import make_executor
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.stage import FINAL_DIR
 
 STAGE = "evaluate"
@@ -37,8 +37,9 @@ CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/scenegr
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.bundle, cfg.paths.missions, f"{cfg.paths.whole_task_policy}/{FINAL_DIR}",
-            f"{cfg.paths.aggregate}/rounds.json"]  # fmt: skip
+    whole_task = f"{cfg.paths.whole_task_policy}/{FINAL_DIR}"
+    data = [cfg.paths.bundle, cfg.paths.missions, whole_task, f"{cfg.paths.aggregate}/rounds.json"]
+    return gated(cfg, data)
 
 
 def outputs(cfg) -> list[str]:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.lerobot_export import export_dataset, round_robin
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 
 STAGE = "export"
 PARAMS = ("dataset",)  # config keys read (dvc.yaml params: their leaf keys)
@@ -27,7 +27,7 @@ CODE = ("pipeline/constants.py", "pipeline/data")  # library code (dvc.yaml: the
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.frames]
+    return gated(cfg, [cfg.paths.frames])
 
 
 def outputs(cfg) -> list[str]:

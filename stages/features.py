@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.features import features_stage
 
 STAGE = "features"
@@ -34,7 +34,7 @@ CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/t
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.dataset]
+    return gated(cfg, [cfg.paths.dataset])
 
 
 def outputs(cfg) -> list[str]:

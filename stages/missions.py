@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.scenegraph.mission_set import INDEX_FILE, MISSION_CODE, build_mission_set
 
 STAGE = "missions"
@@ -23,7 +23,7 @@ CODE = MISSION_CODE  # library code (dvc.yaml: the same deps)
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return []
+    return gated(cfg, [])
 
 
 def outputs(cfg) -> list[str]:

@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.infra.executor import make_executor
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.sim.rollouts import ROLLOUT_CODE, build_rollout_set, rollout_metrics
 
@@ -26,7 +26,7 @@ CODE = ROLLOUT_CODE  # library code this stage depends on (dvc.yaml: the same de
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.scenes]
+    return gated(cfg, [cfg.paths.scenes])
 
 
 def outputs(cfg) -> list[str]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.infra.executor import make_executor
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.sim.replay import FRAMES_CODE, PREVIEW_FILE, build_frame_set
 
@@ -27,7 +27,7 @@ CODE = FRAMES_CODE  # library code this stage depends on (dvc.yaml: the same dep
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.rollouts]
+    return gated(cfg, [cfg.paths.rollouts])
 
 
 def outputs(cfg) -> list[str]:

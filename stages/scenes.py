@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.infra.executor import make_executor
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.scene.batch import INDEX_FILE, SCENE_CODE, build_scene_set
 
 STAGE = "scenes"
@@ -24,7 +24,7 @@ CODE = SCENE_CODE  # library folders this stage depends on (dvc.yaml: the same d
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return []
+    return gated(cfg, [])
 
 
 def outputs(cfg) -> list[str]:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.stage import train_stage
 
 STAGE = "train"
@@ -27,7 +27,7 @@ CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/t
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [cfg.paths.dataset, cfg.paths.features]
+    return gated(cfg, [cfg.paths.dataset, cfg.paths.features])
 
 
 def outputs(cfg) -> list[str]:

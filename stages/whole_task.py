@@ -19,7 +19,7 @@ from pathlib import Path
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.lerobot_export import export_dataset, round_robin
 from pipeline.infra.executor import make_executor
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.scenegraph.whole_task import WHOLE_TASK_CODE, build_whole_task_rollouts
 from pipeline.sim.replay import FRAMES_CODE, build_frame_set
 
@@ -41,7 +41,7 @@ CODE = tuple(c for c in _ALL if not any(c.startswith(f"{d}/") for d in _ALL))  #
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return []
+    return gated(cfg, [])
 
 
 def outputs(cfg) -> list[str]:

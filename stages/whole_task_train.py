@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.infra.workflow import stage_main
+from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.stage import train_stage
 
 STAGE = "whole_task_train"
@@ -31,7 +31,7 @@ CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/t
 
 def inputs(cfg) -> list[str]:
     """Data this stage reads (dvc.yaml deps beyond code)."""
-    return [f"{cfg.paths.whole_task}/dataset"]
+    return gated(cfg, [f"{cfg.paths.whole_task}/dataset"])
 
 
 def outputs(cfg) -> list[str]:

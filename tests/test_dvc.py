@@ -56,7 +56,10 @@ def test_dvc_yaml_agrees_with_the_config_and_the_stage_module(name):
         if not any(d == o or d.startswith(f"{o}/") for o in produced)
     )
     flat = flatten(yaml.safe_load((REPO / "params.yaml").read_text()))
-    assert set(stage["params"]) == set(select(flat, module.PARAMS))
+    if getattr(module, "ALL_PARAMS", False):  # the gate: every parameter of the file
+        assert stage["params"] == [{"params.yaml": None}]
+    else:
+        assert set(stage["params"]) == set(select(flat, module.PARAMS))
     outs = _paths(stage["outs"])
     metrics = cfg.paths.metrics_file(name)
     assert set(outs) == {*module.outputs(cfg), metrics}
@@ -228,7 +231,7 @@ def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(
     before = json.loads((smoke_repo.root / "metrics/evaluate.json").read_text())
     out = dvc(smoke_repo.root, "exp", "run", "--temp", "-S", "preset=smoke",
               "-S", "eval.trials_per_cell=2", "-n", "two")  # fmt: skip
-    assert {s for s in STAGES if f"Running stage '{s}'" in out} == {"evaluate"}
+    assert {s for s in STAGES if f"Running stage '{s}'" in out} == {"check_params", "evaluate"}
     assert load_params(smoke_repo.root / "params.yaml").eval.trials_per_cell == 1
     shown = json.loads(dvc(smoke_repo.root, "exp", "show", "--json"))
     exps = [e for rev in shown for e in (rev.get("experiments") or [])]
@@ -247,3 +250,28 @@ def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(
     assert run.data.params["eval.trials_per_cell"] == "2"
     shards = before["n_built"] + before["n_cached"]  # every committed trial and mission reused
     assert run.data.metrics["n_cached"] == shards and run.data.metrics["n_built"] > 0
+
+
+def test_a_bad_value_stops_dvc_exp_run_at_the_gate_before_any_output_is_deleted(smoke_repo):
+    """DVC deletes a stage's outputs just before running it; the gate runs first (every
+    stage depends on it) and fails on the bad value with its one-line error, so the
+    workspace keeps every output (train's ``metrics/train.json`` is not even cached)."""
+    import subprocess
+
+    from tests import smoke_dag
+
+    root = smoke_repo.root
+    kept = ["models/policy", "metrics/train.json", "data/dataset", "models/bundle.tar"]
+    before = {rel: (root / rel).stat().st_mtime_ns for rel in kept}
+    cmd = [str(smoke_dag.DVC), "exp", "run", "-S", "train.steps=abc"]
+    done = subprocess.run(cmd, cwd=root, env=smoke_dag.env(), capture_output=True, text=True,
+                          timeout=600)  # fmt: skip
+    try:
+        said = done.stdout + done.stderr
+        assert done.returncode != 0, said[-2000:]
+        assert "check_params: error: train.steps: expected int, got str 'abc'" in said
+        assert "Running stage 'train'" not in said
+        assert {rel: (root / rel).stat().st_mtime_ns for rel in kept} == before
+    finally:
+        smoke_dag.sh(root, "git", "checkout", "--", "params.yaml")
+    assert "train" not in dvc(root, "status")  # the restored workspace is as it was

@@ -42,6 +42,16 @@ def stage_config(argv: Sequence[str] | None, prog: str = "stage") -> Config:
     return load_params(args.params or PARAMS_FILE)
 
 
+GATE_STAGE = "check_params"  # the first stage: params.yaml checked before any output goes
+
+
+def gated(cfg: Config, paths: Sequence[str] = ()) -> list[str]:
+    """A stage's data inputs ``paths`` and, last, the gate's metrics file: every stage
+    depends on it, so DVC runs the gate first and stops there on a bad ``params.yaml``,
+    before it deletes any stage's previous outputs (``stages/check_params.py``)."""
+    return [*paths, cfg.paths.metrics_file(GATE_STAGE)]
+
+
 def stage_main(
     stage: str,
     params: Sequence[str],

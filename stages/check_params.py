@@ -1,0 +1,50 @@
+"""DVC stage ``check_params``: ``params.yaml`` checked against the schema, before anything runs.
+
+Every other stage depends on this stage's metrics file, and it depends on every
+parameter (``params: - params.yaml:``), so any parameter change runs it first: DVC
+deletes a stage's previous outputs just before it runs the stage, and a bad value (``dvc
+exp run -S train.steps=abc``) must stop the pipeline here, while those outputs are still
+there.  On a bad value it prints the one line ``python -m pipeline.config`` prints and
+exits 2.  Its metrics file says only ``{"params_valid": 1}``: the same bytes for every
+valid ``params.yaml``, so the stages downstream run again only for their own params.
+
+    python -m stages.check_params                # what dvc repro runs
+"""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline.config import PARAMS_FILE, ConfigError, load_params
+from pipeline.infra.atomic import write_json
+from pipeline.infra.workflow import GATE_STAGE
+
+STAGE = GATE_STAGE
+PARAMS = ()  # dvc.yaml: the whole params.yaml (``- params.yaml:``), not a list of keys
+ALL_PARAMS = True
+CODE = ("pipeline/constants.py", "pipeline/config")  # the schema and what it imports
+
+
+def inputs(cfg) -> list[str]:
+    """Data this stage reads (dvc.yaml deps beyond code): none."""
+    return []
+
+
+def outputs(cfg) -> list[str]:
+    """Data folders this stage writes (dvc.yaml outs), besides its metrics file: none."""
+    return []
+
+
+def main(argv: list[str] | None = None) -> int:
+    prog = f"python -m stages.{STAGE}"
+    try:
+        cfg = load_params(PARAMS_FILE)
+    except (ConfigError, FileNotFoundError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    write_json(cfg.paths.metrics_file(STAGE), {"params_valid": 1})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
