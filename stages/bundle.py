@@ -60,7 +60,7 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Build, pack and verify the bundle; return its figures."""
-    policy, stats, missions = inputs(cfg)
+    policy, stats, missions, _gate = inputs(cfg)
     graphs = indexed_scene_graphs(missions)
     out, tar = (Path(p) for p in outputs(cfg))
     info = {"config_hash": config_hash(cfg), "preset": cfg.preset}
