@@ -269,7 +269,8 @@ def test_a_bad_value_stops_dvc_exp_run_at_the_gate_before_any_output_is_deleted(
     try:
         said = done.stdout + done.stderr
         assert done.returncode != 0, said[-2000:]
-        assert "check_params: error: train.steps: expected int, got str 'abc'" in said
+        error = "stages.check_params: error: params.yaml: train.steps: expected int, got str 'abc'"
+        assert error in said
         assert "Running stage 'train'" not in said
         assert {rel: (root / rel).stat().st_mtime_ns for rel in kept} == before
     finally:
