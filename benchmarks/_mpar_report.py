@@ -47,12 +47,16 @@ def cell_figures(eps: list[dict]) -> dict:
     }
 
 
-def paired_bootstrap(eps: list[dict], key: str, conditions, seed: int = 0,
-                     scale: float = 1.0) -> dict:  # fmt: skip
+def paired_bootstrap(
+    eps: list[dict], key: str, conditions, seed: int = 0, scale: float = 1.0
+) -> dict:
     """Nominal - MPAR of one episode metric over paired episodes, with a 95 % bootstrap CI."""
     by = {(e["task"], e["seed"], e["condition"], e["method"]): e[key] for e in eps}
-    pairs = [(scale * v, scale * by[(t, sd, c, "mpar")]) for (t, sd, c, m), v in by.items()
-             if m == "nominal_time" and c in conditions and (t, sd, c, "mpar") in by]  # fmt: skip
+    pairs = [
+        (scale * v, scale * by[(t, sd, c, "mpar")])
+        for (t, sd, c, m), v in by.items()
+        if m == "nominal_time" and c in conditions and (t, sd, c, "mpar") in by
+    ]
     nom, mp = zip(*pairs, strict=True) if pairs else ((), ())
     d = bootstrap(nom, mp, np.random.default_rng(seed), BOOTSTRAP)
     return {"pairs": d.n, "mean": d.mean, "ci95": [d.low, d.high]}
@@ -72,8 +76,13 @@ def chunk_timing(eps: list[dict], methods, t_lead: float) -> dict:
         ms = [t for e in eps if e["method"] == m for t in e["realize_ms"]]
         pairs = [p for e in eps if e["method"] == m for p in zip(*_ms_acc(e), strict=True)]
         acc = [t for t, a in pairs if a]
-        row = {"chunks": len(ms), "p50": _pct(ms, 50), "p95": _pct(ms, 95),
-               "max": max(ms) if ms else math.nan, "accepted_p95": _pct(acc, 95)}  # fmt: skip
+        row = {
+            "chunks": len(ms),
+            "p50": _pct(ms, 50),
+            "p95": _pct(ms, 95),
+            "max": max(ms) if ms else math.nan,
+            "accepted_p95": _pct(acc, 95),
+        }
         row["p95_over_aim"] = row["p95"] / AIM_MS
         row["p95_over_t_lead"] = row["p95"] / (1e3 * t_lead)
         out[m] = row
@@ -114,25 +123,35 @@ def _f(v: float, fmt: str = ".3f") -> str:
 
 
 def print_timing(timing: dict, iso: dict | None, t_lead: float) -> None:
-    print(f"\n== Realization time per chunk (one core), ms; aim {AIM_MS:.0f} ms, "
-          f"T_lead {1e3 * t_lead:.0f} ms ==")  # fmt: skip
-    print(f"{'method':<14}{'chunks':>8}{'p50':>9}{'p95':>9}{'max':>9}{'acc p95':>9}"
-          f"{'p95/aim':>9}{'p95/Tlead':>10}")  # fmt: skip
+    print(
+        f"\n== Realization time per chunk (one core), ms; aim {AIM_MS:.0f} ms, "
+        f"T_lead {1e3 * t_lead:.0f} ms =="
+    )
+    print(
+        f"{'method':<14}{'chunks':>8}{'p50':>9}{'p95':>9}{'max':>9}{'acc p95':>9}"
+        f"{'p95/aim':>9}{'p95/Tlead':>10}"
+    )
     for m, r in timing.items():
-        print(f"{m:<14}{r['chunks']:>8}{_f(r['p50'], '.2f'):>9}{_f(r['p95'], '.2f'):>9}"
-              f"{_f(r['max'], '.2f'):>9}{_f(r['accepted_p95'], '.2f'):>9}"
-              f"{_f(r['p95_over_aim'], '.2f'):>9}"
-              f"{_f(r['p95_over_t_lead'], '.2f'):>10}")  # fmt: skip
+        print(
+            f"{m:<14}{r['chunks']:>8}{_f(r['p50'], '.2f'):>9}{_f(r['p95'], '.2f'):>9}"
+            f"{_f(r['max'], '.2f'):>9}{_f(r['accepted_p95'], '.2f'):>9}"
+            f"{_f(r['p95_over_aim'], '.2f'):>9}"
+            f"{_f(r['p95_over_t_lead'], '.2f'):>10}"
+        )
     if not iso:
         return
     if "error" in iso:
         print(f"isolated timing: {iso['error']}")
         return
-    print(f"\n== One recorded {iso['method']} takeover (t_o {iso['t_obs']:.2f} s, t_r "
-          f"{iso['t_arrive']:.2f} s, {iso['iterations']} L-BFGS iterations), median of "
-          f"{iso['repeats']} runs ==")  # fmt: skip
-    print(f"recorded in the episode {iso['recorded_ms']:.2f} ms (wall); the re-run matches the "
-          f"record: {iso['rerun_matches_record']}")  # fmt: skip
+    print(
+        f"\n== One recorded {iso['method']} takeover (t_o {iso['t_obs']:.2f} s, t_r "
+        f"{iso['t_arrive']:.2f} s, {iso['iterations']} L-BFGS iterations), median of "
+        f"{iso['repeats']} runs =="
+    )
+    print(
+        f"recorded in the episode {iso['recorded_ms']:.2f} ms (wall); the re-run matches the "
+        f"record: {iso['rerun_matches_record']}"
+    )
     print(f"{'':<48}{'wall ms':>9}{'CPU ms':>9}{'CPU %':>8}")
     inside = iso["inside_ms"]
     total = inside["total"][1]
@@ -143,12 +162,15 @@ def print_timing(timing: dict, iso: dict | None, t_lead: float) -> None:
     row("Takeover.__call__", iso["takeover_ms"])
     row("  instrumented call (parts timed inside)", inside["total"])
     groups = (
-        ("projection + bridge", "projection_bridge", ("predict_handoff", "align_phase",
-                                                      "search_bridge")),
+        (
+            "projection + bridge",
+            "projection_bridge",
+            ("predict_handoff", "align_phase", "search_bridge"),
+        ),
         ("realization", "realization", ("ProgressProblem", "solve")),
         ("dense check", "dense_check", ("check_feasibility", "nearby_scene", "with_clearance")),
         ("rest (path, trajectory, bookkeeping)", "rest", ()),
-    )  # fmt: skip
+    )
     for label, g, names in groups:
         row("    " + label, inside.get(g, [math.nan, math.nan]))
         for n in names:
@@ -160,18 +182,22 @@ def print_timing(timing: dict, iso: dict | None, t_lead: float) -> None:
 
 def print_cells(cells: dict, methods, conditions) -> None:
     print("\n== Per method and condition (task-balanced medians; rejection pooled) ==")
-    head = (f"{'cond':<5}{'method':<14}{'succ':>7}{'P50 s':>8}{'P95 s':>8}{'skip cm':>9}"
-            f"{'rep cm':>8}{'rej %':>7}{'coll':>6}{'unsafe':>7}{'handoffs':>9}"
-            f"{'proj %':>8}")  # fmt: skip
+    head = (
+        f"{'cond':<5}{'method':<14}{'succ':>7}{'P50 s':>8}{'P95 s':>8}{'skip cm':>9}"
+        f"{'rep cm':>8}{'rej %':>7}{'coll':>6}{'unsafe':>7}{'handoffs':>9}"
+        f"{'proj %':>8}"
+    )
     print(head)
     for c in conditions:
         for m in methods:
             r = cells[m][c]
-            print(f"{c:<5}{m:<14}{r['success']:>3}/{r['episodes']:<3}{_f(r['phase_p50_s']):>8}"
-                  f"{_f(r['phase_p95_s']):>8}{_f(r['skipped_arc_cm'], '.1f'):>9}"
-                  f"{_f(r['repeated_arc_cm'], '.1f'):>8}{_f(r['rejection_pct'], '.1f'):>7}"
-                  f"{r['collision_runs']:>6}{r['unsafe_publications']:>7}{r['handoffs']:>9}"
-                  f"{_f(r['projected_pct'], '.0f'):>8}")  # fmt: skip
+            print(
+                f"{c:<5}{m:<14}{r['success']:>3}/{r['episodes']:<3}{_f(r['phase_p50_s']):>8}"
+                f"{_f(r['phase_p95_s']):>8}{_f(r['skipped_arc_cm'], '.1f'):>9}"
+                f"{_f(r['repeated_arc_cm'], '.1f'):>8}{_f(r['rejection_pct'], '.1f'):>7}"
+                f"{r['collision_runs']:>6}{r['unsafe_publications']:>7}{r['handoffs']:>9}"
+                f"{_f(r['projected_pct'], '.0f'):>8}"
+            )
 
 
 def print_reductions(red: dict) -> None:
@@ -193,8 +219,10 @@ def print_table3(table3: dict) -> None:
         red = "/".join(_f(row["reduction_pct"][c], ".1f") for c in conds)
         print(f"{name:<20}{nom:>18}{mp:>18}{red:>18}")
     rp = table3["rejection_pooled"]
-    print(f"{'Rejection [%] pooled':<20}{_f(rp['nominal_time'], '.2f'):>18}"
-          f"{_f(rp['mpar'], '.2f'):>18}{_f(rp['reduction_pct'], '.1f'):>18}")  # fmt: skip
+    print(
+        f"{'Rejection [%] pooled':<20}{_f(rp['nominal_time'], '.2f'):>18}"
+        f"{_f(rp['mpar'], '.2f'):>18}{_f(rp['reduction_pct'], '.1f'):>18}"
+    )
 
 
 def print_table2(table2: dict, methods) -> None:
@@ -215,8 +243,10 @@ def print_paired(paired: dict) -> None:
     if not paired:
         return
     conds = "+".join(paired["conditions"])
-    print(f"\n== Paired nominal - MPAR episode differences over {conds} "
-          f"(mean, 95% bootstrap CI, {BOOTSTRAP} resamples) ==")  # fmt: skip
+    print(
+        f"\n== Paired nominal - MPAR episode differences over {conds} "
+        f"(mean, 95% bootstrap CI, {BOOTSTRAP} resamples) =="
+    )
     for name, r in paired["metrics"].items():
         lo, hi = r["ci95"]
         print(f"{name:<20} n={r['pairs']:<4} mean {_f(r['mean'])}  CI [{_f(lo)}, {_f(hi)}]")

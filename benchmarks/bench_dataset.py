@@ -70,8 +70,14 @@ def measure(eps, size: int, workdir: Path) -> dict[str, float]:
         folder = workdir / f"frames{size}" / name.replace("/", "_")
         folder.mkdir(parents=True)
         task, seed = name.split("/")
-        meta = {"task": task, "seed": int(seed), "instruction": f"do {task}", "width": size,
-                "height": size, "preset": "fast"}  # fmt: skip
+        meta = {
+            "task": task,
+            "seed": int(seed),
+            "instruction": f"do {task}",
+            "width": size,
+            "height": size,
+            "preset": "fast",
+        }
         write_frames_shard(folder, windows, base, wrist, meta)
         render_s += t1 - t0
         shard_s += time.perf_counter() - t0
@@ -81,8 +87,13 @@ def measure(eps, size: int, workdir: Path) -> dict[str, float]:
     shards = [read_frames_shard(f) for f in folders]
     report = export_dataset(shards, workdir / f"ds{size}", repo_id="bench/uam", progress=False)
     export_s = time.perf_counter() - t0
-    return {"n": n, "render": render_s, "shard": shard_s, "export": export_s,
-            "bytes": report.n_bytes}  # fmt: skip
+    return {
+        "n": n,
+        "render": render_s,
+        "shard": shard_s,
+        "export": export_s,
+        "bytes": report.n_bytes,
+    }
 
 
 def main() -> None:
@@ -100,13 +111,17 @@ def main() -> None:
             print(f"  render only         {n / m['render']:8.1f} windows/s")
             print(f"  render stage        {n / m['shard']:8.1f} windows/s (render + PNG shard)")
             print(f"  export stage        {n / m['export']:8.1f} windows/s (LeRobot + AV1 + stats)")
-            print(f"  end to end          {n / end:8.1f} windows/s = "
-                  f"{m['render'] / end:.2f} of the render-only rate")  # fmt: skip
+            print(
+                f"  end to end          {n / end:8.1f} windows/s = "
+                f"{m['render'] / end:.2f} of the render-only rate"
+            )
             print(f"  dataset on disk     {m['bytes'] / 1e6 / n * 1000:8.2f} MB per 1000 windows")
             # the render stage fans out over the cores; the export is one LeRobot writer
             minutes = PAPER_WINDOWS / n * (m["shard"] / cores + m["export"]) / 60
-            print(f"  {PAPER_WINDOWS} windows, render on {cores} cores + export: "
-                  f"{minutes:.1f} min (projected)")  # fmt: skip
+            print(
+                f"  {PAPER_WINDOWS} windows, render on {cores} cores + export: "
+                f"{minutes:.1f} min (projected)"
+            )
     finally:
         shutil.rmtree(workdir, ignore_errors=True)
 

@@ -245,13 +245,15 @@ def isolated_timing(capture: _Capture, repeats: int) -> dict:
     if "ProgressProblem" in last:  # the recorded problem, solved alone
         p_args, p_kw = last["ProgressProblem"]
         problem = ProgressProblem(*p_args, **p_kw)
-        alone["ProgressProblem(...)"] = _median_ms(lambda: ProgressProblem(*p_args, **p_kw),
-                                                   repeats)  # fmt: skip
+        alone["ProgressProblem(...)"] = _median_ms(
+            lambda: ProgressProblem(*p_args, **p_kw), repeats
+        )
         alone["ProgressProblem.solve()"] = _median_ms(problem.solve, repeats)
     if "check_feasibility" in last:
         c_args, c_kw = last["check_feasibility"]
-        alone["check_feasibility(...)"] = _median_ms(lambda: check_feasibility(*c_args, **c_kw),
-                                                     repeats)  # fmt: skip
+        alone["check_feasibility(...)"] = _median_ms(
+            lambda: check_feasibility(*c_args, **c_kw), repeats
+        )
     _, t_o, t_r, _, _ = args
     return {
         "method": tk.name,
@@ -326,9 +328,16 @@ def run_grid(args, settings: _CapturingSettings, workdir: Path):
                     try:
                         out = oracle_episode(scene, plan, method, cond, settings, seed)
                     except Exception as exc:  # recorded: one broken episode must not end the run
-                        errors.append({"task": task, "seed": seed, "condition": cond,
-                                       "method": method, "error": repr(exc),
-                                       "traceback": traceback.format_exc()})  # fmt: skip
+                        errors.append(
+                            {
+                                "task": task,
+                                "seed": seed,
+                                "condition": cond,
+                                "method": method,
+                                "error": repr(exc),
+                                "traceback": traceback.format_exc(),
+                            }
+                        )
                         tqdm.write(f"error {task} seed {seed} {cond} {method}: {exc!r}")
                         bar.update()
                         continue
@@ -344,10 +353,12 @@ def run_grid(args, settings: _CapturingSettings, workdir: Path):
 
 def summarise(eps: list[dict], methods, conditions, tasks, t_lead: float) -> dict:
     cells = {
-        m: {c: cell_figures([e for e in eps if e["method"] == m and e["condition"] == c])
-            for c in conditions}
+        m: {
+            c: cell_figures([e for e in eps if e["method"] == m and e["condition"] == c])
+            for c in conditions
+        }
         for m in methods
-    }  # fmt: skip
+    }
     out: dict = {"cells": cells, "timing": chunk_timing(eps, methods, t_lead)}
     if {"mpar", "nominal_time"} <= set(methods):
         out["reduction_pct"] = {
@@ -372,10 +383,13 @@ def summarise(eps: list[dict], methods, conditions, tasks, t_lead: float) -> dic
     mech = [c for c in MECHANISM if c in conditions]
     if {"mpar", "nominal_time"} <= set(methods) and mech:
         rows = {}
-        for name, key in (("Phase P50 [s]", "phase_p50_s"), ("Phase P95 [s]", "phase_p95_s"),
-                          ("Skipped arc [cm]", "skipped_arc_cm"),
-                          ("Repeated arc [cm]", "repeated_arc_cm"),
-                          ("Rejection [%]", "rejection_pct")):  # fmt: skip
+        for name, key in (
+            ("Phase P50 [s]", "phase_p50_s"),
+            ("Phase P95 [s]", "phase_p95_s"),
+            ("Skipped arc [cm]", "skipped_arc_cm"),
+            ("Repeated arc [cm]", "repeated_arc_cm"),
+            ("Rejection [%]", "rejection_pct"),
+        ):
             nom = {c: cells["nominal_time"][c][key] for c in mech}
             mp = {c: cells["mpar"][c][key] for c in mech}
             red = {c: reduction(nom[c], mp[c]) for c in mech}
@@ -443,15 +457,19 @@ def main(argv: list[str] | None = None) -> dict:
         iso = isolated_timing(capture, args.repeats) if capture is not None else None
     summary = summarise(eps, args.methods, args.conditions, args.tasks, t_lead)
     wall = time.perf_counter() - t0
-    print(f"preset {args.preset}; tasks {' '.join(args.tasks)}; {args.episodes} scenes per task; "
-          f"{len(eps)} episodes in {wall:.0f} s; BLAS threads {blas}; "
-          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; load average "
-          f"{load0[0]:.2f} -> {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
+    print(
+        f"preset {args.preset}; tasks {' '.join(args.tasks)}; {args.episodes} scenes per task; "
+        f"{len(eps)} episodes in {wall:.0f} s; BLAS threads {blas}; "
+        f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; load average "
+        f"{load0[0]:.2f} -> {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs"
+    )
     for s in skipped:
         print(f"skipped scene {s['task']} seed {s['seed']}: {s['reason']}")
     for e in errors:
-        print(f"episode error {e['task']} seed {e['seed']} {e['condition']} {e['method']}: "
-              f"{e['error']}")  # fmt: skip
+        print(
+            f"episode error {e['task']} seed {e['seed']} {e['condition']} {e['method']}: "
+            f"{e['error']}"
+        )
     print_timing(summary["timing"], iso, t_lead)
     print_cells(summary["cells"], args.methods, args.conditions)
     if "reduction_pct" in summary:

@@ -27,11 +27,30 @@ from pipeline.train.stage import FINAL_DIR
 
 STAGE = "aggregate"
 # config keys read (dvc.yaml params: their leaf keys); the rollouts use the runtime group
-PARAMS = ("aggregate", "task.skills", "render", "runtime", "policy", "train", "dataset.repo_id",
-          "dataset.vcodec")  # fmt: skip
-CODE = ("pipeline/constants.py", "pipeline/mj.py", "pipeline/aggregate", "pipeline/runtime",
-        "pipeline/sim", "pipeline/planning", "pipeline/tasks", "pipeline/scene", "pipeline/robot",
-        "pipeline/policy", "pipeline/data", "pipeline/train")  # fmt: skip
+PARAMS = (
+    "aggregate",
+    "task.skills",
+    "render",
+    "runtime",
+    "policy",
+    "train",
+    "dataset.repo_id",
+    "dataset.vcodec",
+)
+CODE = (
+    "pipeline/constants.py",
+    "pipeline/mj.py",
+    "pipeline/aggregate",
+    "pipeline/runtime",
+    "pipeline/sim",
+    "pipeline/planning",
+    "pipeline/tasks",
+    "pipeline/scene",
+    "pipeline/robot",
+    "pipeline/policy",
+    "pipeline/data",
+    "pipeline/train",
+)
 
 
 def inputs(cfg) -> list[str]:

@@ -65,9 +65,14 @@ def run(cfg, tracker) -> dict:
     out, tar = (Path(p) for p in outputs(cfg))
     info = {"config_hash": config_hash(cfg), "preset": cfg.preset}
     manifest = build_bundle(
-        out, policy_dir=policy, stats_path=stats, runtime=to_dict(cfg.runtime),
-        params=ROBOTS[cfg.robot.name], scene_graphs=graphs, extra_info=info,
-    )  # fmt: skip
+        out,
+        policy_dir=policy,
+        stats_path=stats,
+        runtime=to_dict(cfg.runtime),
+        params=ROBOTS[cfg.robot.name],
+        scene_graphs=graphs,
+        extra_info=info,
+    )
     write_tar(out, tar)
     t0 = time.perf_counter()
     with load_bundle(tar) as bundle:

@@ -31,8 +31,13 @@ from pipeline.train.stage import FINAL_DIR
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's
 # the bundle loader reads pipeline/train's checkpoint layout: a dependency of the stage
-CODE = ("pipeline/constants.py", "pipeline/mj.py", *EVAL_CODE, "pipeline/scenegraph",
-        "pipeline/train")  # fmt: skip
+CODE = (
+    "pipeline/constants.py",
+    "pipeline/mj.py",
+    *EVAL_CODE,
+    "pipeline/scenegraph",
+    "pipeline/train",
+)
 
 
 def inputs(cfg) -> list[str]:
@@ -55,11 +60,16 @@ def run(cfg, tracker) -> dict:
     with load_bundle(bundle):  # verified before any trial trusts it
         pass
     with make_executor(cfg.executor) as executor:
-        metrics, report = run_evaluation(cfg, Path(cfg.paths.evaluation),
-                                         Path(cfg.paths.report), executor, bundle,
-                                         Path(cfg.paths.missions),
-                                         Path(inputs(cfg)[2]),
-                                         Path(inputs(cfg)[3]))  # fmt: skip
+        metrics, report = run_evaluation(
+            cfg,
+            Path(cfg.paths.evaluation),
+            Path(cfg.paths.report),
+            executor,
+            bundle,
+            Path(cfg.paths.missions),
+            Path(inputs(cfg)[2]),
+            Path(inputs(cfg)[3]),
+        )
     for path in sorted(report.parent.glob("*")):
         tracker.log_artifact(path, "report")
     return metrics

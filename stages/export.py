@@ -41,9 +41,14 @@ def run(cfg, tracker) -> dict:
     shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
     ds = cfg.dataset
     report = export_dataset(
-        shards, Path(cfg.paths.dataset), repo_id=ds.repo_id, fps=ds.fps, vcodec=ds.vcodec,
-        max_windows=ds.target_windows, progress=True,
-    )  # fmt: skip
+        shards,
+        Path(cfg.paths.dataset),
+        repo_id=ds.repo_id,
+        fps=ds.fps,
+        vcodec=ds.vcodec,
+        max_windows=ds.target_windows,
+        progress=True,
+    )
     tracker.log_artifact(Path(cfg.paths.dataset) / "meta" / "stats.json")
     tracker.log_artifact(Path(cfg.paths.dataset) / "meta" / "info.json")
     return {

@@ -28,8 +28,13 @@ PARAMS = (
 )  # what the features depend on
 # only the store and the decoder of pipeline/train: a change to the training loop or the
 # offline evaluation must not recompute the features (about 14 minutes on the default preset)
-CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train/data.py",
-        "pipeline/train/features.py")  # fmt: skip
+CODE = (
+    "pipeline/constants.py",
+    "pipeline/data",
+    "pipeline/policy",
+    "pipeline/train/data.py",
+    "pipeline/train/features.py",
+)
 
 
 def inputs(cfg) -> list[str]:

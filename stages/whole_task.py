@@ -54,13 +54,15 @@ def run(cfg, tracker) -> dict:
     wt, root = cfg.whole_task, Path(cfg.paths.whole_task)
     rollouts, frames, dataset = root / "rollouts", root / "frames", root / "dataset"
     with make_executor(cfg.executor) as executor:
-        rep = build_whole_task_rollouts(wt.families, wt.seeds_per_family, wt.seed_base,
-                                        rollouts, executor, runtime=cfg.runtime)  # fmt: skip
+        rep = build_whole_task_rollouts(
+            wt.families, wt.seeds_per_family, wt.seed_base, rollouts, executor, runtime=cfg.runtime
+        )
         frep = build_frame_set(rollouts, frames, cfg.render, executor)
     shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
     ds = cfg.dataset
-    out = export_dataset(shards, dataset, repo_id=wt.repo_id, fps=ds.fps, vcodec=ds.vcodec,
-                         progress=True)  # fmt: skip
+    out = export_dataset(
+        shards, dataset, repo_id=wt.repo_id, fps=ds.fps, vcodec=ds.vcodec, progress=True
+    )
     tracker.log_artifact(dataset / "meta" / "stats.json")
     kept = sum(bool(e["kept"]) for e in rep.index)
     return {

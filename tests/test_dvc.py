@@ -229,8 +229,18 @@ def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(
     # --temp: the experiment runs in a copy DVC makes, so the workspace stays as committed;
     # an evaluation-only override keeps it to the one stage it changes
     before = json.loads((smoke_repo.root / "metrics/evaluate.json").read_text())
-    out = dvc(smoke_repo.root, "exp", "run", "--temp", "-S", "preset=smoke",
-              "-S", "eval.trials_per_cell=2", "-n", "two")  # fmt: skip
+    out = dvc(
+        smoke_repo.root,
+        "exp",
+        "run",
+        "--temp",
+        "-S",
+        "preset=smoke",
+        "-S",
+        "eval.trials_per_cell=2",
+        "-n",
+        "two",
+    )
     assert {s for s in STAGES if f"Running stage '{s}'" in out} == {"check_params", "evaluate"}
     assert load_params(smoke_repo.root / "params.yaml").eval.trials_per_cell == 1
     shown = json.loads(dvc(smoke_repo.root, "exp", "show", "--json"))
@@ -264,8 +274,9 @@ def test_a_bad_value_stops_dvc_exp_run_at_the_gate_before_any_output_is_deleted(
     kept = ["models/policy", "metrics/train.json", "data/dataset", "models/bundle.tar"]
     before = {rel: (root / rel).stat().st_mtime_ns for rel in kept}
     cmd = [str(smoke_dag.DVC), "exp", "run", "-S", "train.steps=abc"]
-    done = subprocess.run(cmd, cwd=root, env=smoke_dag.env(), capture_output=True, text=True,
-                          timeout=600)  # fmt: skip
+    done = subprocess.run(
+        cmd, cwd=root, env=smoke_dag.env(), capture_output=True, text=True, timeout=600
+    )
     try:
         said = done.stdout + done.stderr
         assert done.returncode != 0, said[-2000:]

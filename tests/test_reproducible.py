@@ -35,6 +35,12 @@ def test_the_smoke_dag_twice_gives_the_same_outputs(tmp_path):
     assert set(a) == set(b)
     metrics = {p for p in a if p.startswith("metrics/")}
     compared = sorted(set(a) - metrics - WALL_CLOCK)
-    assert {"data/scenes", "data/rollouts", "data/frames", "data/dataset", "models/policy",
-            "models/bundle.tar"} <= set(compared)  # fmt: skip
+    assert {
+        "data/scenes",
+        "data/rollouts",
+        "data/frames",
+        "data/dataset",
+        "models/policy",
+        "models/bundle.tar",
+    } <= set(compared)
     assert [p for p in compared if a[p] != b[p]] == []

@@ -62,13 +62,21 @@ def append_round(
     try:
         with SuppressProgressBars():
             _start_from(Path(previous), tmp, repo_id)
-            ds = LeRobotDataset.resume(repo_id, root=tmp, video_backend="pyav",
-                                       rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
-                                       streaming_encoding=True)  # fmt: skip
+            ds = LeRobotDataset.resume(
+                repo_id,
+                root=tmp,
+                video_backend="pyav",
+                rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
+                streaming_encoding=True,
+            )
             source = {C.SOURCE: np.array([round_index], dtype=np.int64)}
             total = sum(len(s) for s in shards)
-            bar = tqdm(total=total, unit="window", desc=f"aggregate round {round_index}",
-                       disable=not progress or quiet())  # fmt: skip
+            bar = tqdm(
+                total=total,
+                unit="window",
+                desc=f"aggregate round {round_index}",
+                disable=not progress or quiet(),
+            )
             try:
                 add_episodes(ds, shards, bar, extra=source)
             finally:
@@ -129,12 +137,15 @@ def write_union_stats(root: Path, repo_id: str) -> dict:
         return np.stack(np.asarray(cols[key]))
 
     chunk, pad = col(C.TARGET_CHUNK), col(C.TARGET_CHUNK_PAD).astype(bool)
-    write_stats(root, {
-        C.OBS_STATE: exact_stats(col(C.OBS_STATE), C.OBS_STATE),
-        C.ACTION: exact_stats(col(C.ACTION), C.ACTION),
-        C.TARGET_CHUNK: exact_stats(chunk[~pad], C.TARGET_CHUNK),
-        C.ANCHOR_POSE: exact_stats(col(C.ANCHOR_POSE), C.ANCHOR_POSE),
-    })  # fmt: skip
+    write_stats(
+        root,
+        {
+            C.OBS_STATE: exact_stats(col(C.OBS_STATE), C.OBS_STATE),
+            C.ACTION: exact_stats(col(C.ACTION), C.ACTION),
+            C.TARGET_CHUNK: exact_stats(chunk[~pad], C.TARGET_CHUNK),
+            C.ANCHOR_POSE: exact_stats(col(C.ANCHOR_POSE), C.ANCHOR_POSE),
+        },
+    )
     source = col(C.SOURCE).reshape(-1)
     return {
         "episodes": int(ds.meta.total_episodes),

@@ -148,8 +148,9 @@ def replan_error(layout, goal, state, relabel: Relabel, params=None) -> dict[str
 
     pos, theta = (tuple(float(v) for v in a) for a in (state.pos, state.theta))
     start = UAMInitialState(pos, float(state.yaw), theta, layout.uam.grip_closed)
-    plan = plan_skill(dataclasses.replace(layout, uam=start), goal,
-                      DEFAULT_PARAMS if params is None else params)  # fmt: skip
+    plan = plan_skill(
+        dataclasses.replace(layout, uam=start), goal, DEFAULT_PARAMS if params is None else params
+    )
     fresh = OracleSource(plan).targets(0.0)
     ours = relabel.world
     grip = (fresh[:, 3] > C.GRIPPER_CLOSE_THRESHOLD) == (ours[:, 3] > C.GRIPPER_CLOSE_THRESHOLD)

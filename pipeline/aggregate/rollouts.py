@@ -40,9 +40,18 @@ CUT_S = 0.5  # s of windows dropped before a collision or an unrecoverable state
 _CONDITION_STREAM = 0xA66E  # the condition draw's own stream
 _SCENE_STREAM = 0x51DE  # the instruction draw: the evaluation's (eval/local_skills.py)
 _CHECK_STREAM = 0xC8EC  # which window the replan check takes
-ROLLOUT_CODE = ("pipeline/aggregate/relabel.py", "pipeline/aggregate/rollouts.py",
-                "pipeline/runtime", "pipeline/sim", "pipeline/planning", "pipeline/tasks",
-                "pipeline/scene", "pipeline/robot", "pipeline/policy", "pipeline/data")  # fmt: skip
+ROLLOUT_CODE = (
+    "pipeline/aggregate/relabel.py",
+    "pipeline/aggregate/rollouts.py",
+    "pipeline/runtime",
+    "pipeline/sim",
+    "pipeline/planning",
+    "pipeline/tasks",
+    "pipeline/scene",
+    "pipeline/robot",
+    "pipeline/policy",
+    "pipeline/data",
+)
 
 
 class WindowRecorder:
@@ -155,23 +164,41 @@ def _run_rollout(folder: Path, inputs: Mapping) -> dict:
     goal = interaction_goal(layout)
     plan, problem, _ = plan_for(layout, DEFAULT_PARAMS, None)
     if problem is not None:  # no expert to relabel with: counted, nothing recorded
-        record = {"skill": skill, "seed": seed, "condition": cond, "instruction": text,
-                  "success": False, "reason": f"no expert plan: {problem}", "collision": False,
-                  "unrecoverable": None, "duration": 0.0, "n_recorded": 0,
-                  "n_windows": 0}  # fmt: skip
+        record = {
+            "skill": skill,
+            "seed": seed,
+            "condition": cond,
+            "instruction": text,
+            "success": False,
+            "reason": f"no expert plan: {problem}",
+            "collision": False,
+            "unrecoverable": None,
+            "duration": 0.0,
+            "n_recorded": 0,
+            "n_windows": 0,
+        }
         write_json(folder / ROLLOUT_FILE, record)
         return record
     w, h = int(inputs["width"]), int(inputs["height"])
     scene = build_scene(layout, folder / ".scene", offscreen=(w, h))
-    source = PolicySource(InProcessClient(_inference(inputs["policy"], inputs["policy_sha"])),
-                          seed=seed)  # fmt: skip
+    source = PolicySource(
+        InProcessClient(_inference(inputs["policy"], inputs["policy_sha"])), seed=seed
+    )
     takeover = settings.method(inputs["method"], cond, layout)
     latency = LatencyModel(cond, settings.latency, np.random.default_rng([seed, LATENCY_STREAM]))
     episode = EpisodeSettings(timeout=float(inputs["timeout"]), obs_period=settings.obs_period)
     with MultiViewRenderer(scene.model, w, h, inputs["preset"]) as renderer:
-        ep = AsyncEpisode(scene, source, takeover, latency, instruction=text, skill=skill,
-                          settings=episode, scales=settings.takeover.scales,
-                          renderer=renderer)  # fmt: skip
+        ep = AsyncEpisode(
+            scene,
+            source,
+            takeover,
+            latency,
+            instruction=text,
+            skill=skill,
+            settings=episode,
+            scales=settings.takeover.scales,
+            renderer=renderer,
+        )
         rec = WindowRecorder(ep, layout, Relabeler(plan, settings.takeover.scales), renderer)
         rec.start()
         out = ep.run()
@@ -179,17 +206,32 @@ def _run_rollout(folder: Path, inputs: Mapping) -> dict:
     res = out.result
     collided_at = ep.runner.t if res.collision else None
     n = rec.kept(collided_at)
-    record = {"skill": skill, "seed": seed, "condition": cond, "instruction": text,
-              "success": bool(out.success), "reason": res.reason,
-              "collision": bool(res.collision), "unrecoverable": ep.stop_reason,
-              "duration": round(float(ep.runner.t - rec.t0), 3),
-              "n_recorded": len(rec.rows), "n_windows": n}  # fmt: skip
+    record = {
+        "skill": skill,
+        "seed": seed,
+        "condition": cond,
+        "instruction": text,
+        "success": bool(out.success),
+        "reason": res.reason,
+        "collision": bool(res.collision),
+        "unrecoverable": ep.stop_reason,
+        "duration": round(float(ep.runner.t - rec.t0), 3),
+        "n_recorded": len(rec.rows),
+        "n_windows": n,
+    }
     if inputs.get("replan_check") and n:
         record["replan"] = _replan_check(layout, goal, rec, n, seed)
     if n:
-        meta = {"task": skill, "seed": seed, "instruction": text, "width": w, "height": h,
-                "preset": inputs["preset"], "source": int(inputs["round"]),
-                "condition": cond}  # fmt: skip
+        meta = {
+            "task": skill,
+            "seed": seed,
+            "instruction": text,
+            "width": w,
+            "height": h,
+            "preset": inputs["preset"],
+            "source": int(inputs["round"]),
+            "condition": cond,
+        }
         base = np.stack([b for b, _ in rec.images[:n]])
         wrist = np.stack([x for _, x in rec.images[:n]])
         write_frames_shard(folder, rec.windows(n), base, wrist, meta)

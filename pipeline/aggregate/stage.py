@@ -38,8 +38,13 @@ from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 ROUNDS_FILE = "rounds.json"
 ROUND_MARKER = "round.json"  # in round<r>/, written last: the round's key and summary
 # what a round's dataset, features and policy depend on besides their inputs
-ROUND_CODE = ("pipeline/aggregate/dataset.py", "pipeline/aggregate/stage.py", "pipeline/data",
-              "pipeline/policy", "pipeline/train")  # fmt: skip
+ROUND_CODE = (
+    "pipeline/aggregate/dataset.py",
+    "pipeline/aggregate/stage.py",
+    "pipeline/data",
+    "pipeline/policy",
+    "pipeline/train",
+)
 
 
 def round_dir(root: Path, r: int) -> Path:
@@ -54,12 +59,21 @@ def rollout_jobs(cfg, r: int, root: Path, policy_dir: Path) -> list[ShardJob]:
     jobs = []
     for skill in cfg.task.skills:
         for j, seed in enumerate(agg.seeds(r)):
-            inputs = {"round": r, "skill": skill, "seed": int(seed),
-                      "condition": condition_of(seed, agg.conditions), "method": agg.method,
-                      "runtime": to_dict(cfg.runtime), "policy": str(policy_dir),
-                      "policy_sha": sha, "width": cfg.render.width, "height": cfg.render.height,
-                      "preset": cfg.render.preset, "timeout": float(agg.timeout),
-                      "replan_check": bool(every) and j % every == 0}  # fmt: skip
+            inputs = {
+                "round": r,
+                "skill": skill,
+                "seed": int(seed),
+                "condition": condition_of(seed, agg.conditions),
+                "method": agg.method,
+                "runtime": to_dict(cfg.runtime),
+                "policy": str(policy_dir),
+                "policy_sha": sha,
+                "width": cfg.render.width,
+                "height": cfg.render.height,
+                "preset": cfg.render.preset,
+                "timeout": float(agg.timeout),
+                "replan_check": bool(every) and j % every == 0,
+            }
             digest = shard_hash(inputs, fingerprint, ignore=("policy",))
             jobs.append(ShardJob(str(root), f"{skill}/{seed}", digest, inputs, run_rollout))
     return jobs
@@ -68,10 +82,20 @@ def rollout_jobs(cfg, r: int, root: Path, policy_dir: Path) -> list[ShardJob]:
 def crashed_rollout(job: ShardJob, reason: str) -> dict:
     """The index entry of a rollout that crashed or timed out: counted, nothing kept."""
     i = job.inputs
-    return {"skill": i["skill"], "seed": i["seed"], "condition": i["condition"],
-            "instruction": "", "success": False, "reason": f"crashed: {reason}",
-            "collision": False, "unrecoverable": None, "duration": 0.0, "n_recorded": 0,
-            "n_windows": 0, "crashed": True}  # fmt: skip
+    return {
+        "skill": i["skill"],
+        "seed": i["seed"],
+        "condition": i["condition"],
+        "instruction": "",
+        "success": False,
+        "reason": f"crashed: {reason}",
+        "collision": False,
+        "unrecoverable": None,
+        "duration": 0.0,
+        "n_recorded": 0,
+        "n_windows": 0,
+        "crashed": True,
+    }
 
 
 def _policy_sha(policy_dir: Path) -> str:
@@ -87,12 +111,15 @@ def _policy_sha(policy_dir: Path) -> str:
 def round_summary(records: list[dict]) -> dict:
     """Counts of one round's rollouts: success overall and per skill, ends, windows, replans."""
     n = len(records)
-    out = {"rollouts": n, "successes": sum(r["success"] for r in records),
-           "collisions": sum(r["collision"] for r in records),
-           "unrecoverable": sum(r["unrecoverable"] is not None for r in records),
-           "windows": sum(r["n_windows"] for r in records),
-           "dropped_windows": sum(r["n_recorded"] - r["n_windows"] for r in records),
-           "crashed": sum(bool(r.get("crashed")) for r in records)}  # fmt: skip
+    out = {
+        "rollouts": n,
+        "successes": sum(r["success"] for r in records),
+        "collisions": sum(r["collision"] for r in records),
+        "unrecoverable": sum(r["unrecoverable"] is not None for r in records),
+        "windows": sum(r["n_windows"] for r in records),
+        "dropped_windows": sum(r["n_recorded"] - r["n_windows"] for r in records),
+        "crashed": sum(bool(r.get("crashed")) for r in records),
+    }
     out["success_rate"] = round(out["successes"] / max(n, 1), 4)
     by_skill: dict[str, list[bool]] = {}
     for r in records:
@@ -119,8 +146,9 @@ def aggregate_stage(cfg, executor, tracker=None) -> dict:
     key = _start_key(policy / FINAL_DIR, dataset, stores[0])
     rounds, metrics = [], {"rounds": cfg.aggregate.rounds}
     for r in range(1, cfg.aggregate.rounds + 1):
-        summary, key = _one_round(cfg, r, root, policy / FINAL_DIR, dataset, stores, key,
-                                  executor, tracker)  # fmt: skip
+        summary, key = _one_round(
+            cfg, r, root, policy / FINAL_DIR, dataset, stores, key, executor, tracker
+        )
         rdir = round_dir(root, r)
         policy, dataset = rdir / "policy", rdir / "dataset"
         stores.append(rdir / "features")
@@ -145,8 +173,11 @@ def _start_key(policy_dir: Path, dataset: Path, store: Path) -> str:
     """What round 1 starts from: the train stage's policy, the dataset and its features."""
     from pipeline.train.features import dataset_identity, read_meta, store_id
 
-    inputs = {"policy": _policy_sha(policy_dir), "dataset": dataset_identity(dataset),
-              "features": store_id(read_meta(store))}  # fmt: skip
+    inputs = {
+        "policy": _policy_sha(policy_dir),
+        "dataset": dataset_identity(dataset),
+        "features": store_id(read_meta(store)),
+    }
     return shard_hash(inputs, "")
 
 
@@ -174,13 +205,22 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     rdir = round_dir(root, r)
     rollouts = rdir / "rollouts"
     jobs = rollout_jobs(cfg, r, rollouts, policy_dir)
-    index, built, cached = collect_shards(jobs, rollouts, executor, crashed_rollout,
-                                          desc=f"aggregate round {r}", key="rollouts")  # fmt: skip
+    index, built, cached = collect_shards(
+        jobs, rollouts, executor, crashed_rollout, desc=f"aggregate round {r}", key="rollouts"
+    )
     records = [{k: v for k, v in e.items() if k != "key"} for e in index]
-    key = shard_hash({"round": r, "previous": prev_key, "rollouts": [j.hash for j in jobs],
-                      "train": to_dict(cfg.train), "policy": to_dict(cfg.policy),
-                      "repo_id": cfg.dataset.repo_id, "vcodec": cfg.dataset.vcodec},
-                     code_fingerprint(ROUND_CODE))  # fmt: skip
+    key = shard_hash(
+        {
+            "round": r,
+            "previous": prev_key,
+            "rollouts": [j.hash for j in jobs],
+            "train": to_dict(cfg.train),
+            "policy": to_dict(cfg.policy),
+            "repo_id": cfg.dataset.repo_id,
+            "vcodec": cfg.dataset.vcodec,
+        },
+        code_fingerprint(ROUND_CODE),
+    )
     summary = _reused(rdir, key)
     if summary is not None:
         return {**summary, "built": built, "cached": cached, "reused": True}, key
@@ -191,15 +231,16 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
             f"aggregate round {r}: no rollout kept a window ({len(jobs)} rolled out)"
         )
     repo_id = cfg.dataset.repo_id
-    figures = append_round(dataset, shards, rdir / "dataset", repo_id=repo_id, round_index=r,
-                           vcodec=cfg.dataset.vcodec)  # fmt: skip
+    figures = append_round(
+        dataset, shards, rdir / "dataset", repo_id=repo_id, round_index=r, vcodec=cfg.dataset.vcodec
+    )
     paths = dataclasses.replace(cfg.paths, dataset=str(rdir / "dataset"))
     round_cfg = dataclasses.replace(cfg, paths=paths)
     features_stage(round_cfg, rdir / "features", extends=list(stores))
-    trained = train_stage(round_cfg, rdir / "policy", tracker,
-                          features=[*stores, rdir / "features"])  # fmt: skip
-    summary = {"round": r, **round_summary(records), **figures, "built": built,
-               "cached": cached}  # fmt: skip
+    trained = train_stage(
+        round_cfg, rdir / "policy", tracker, features=[*stores, rdir / "features"]
+    )
+    summary = {"round": r, **round_summary(records), **figures, "built": built, "cached": cached}
     kept = (
         "loss_end",
         "offline_pos_l2_m",
@@ -239,10 +280,16 @@ def _plot_rounds(rounds: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 3.2))
     width = 0.8 / max(len(rounds), 1)
     for i, r in enumerate(rounds):
-        rates = [r["by_skill"].get(s, [0, 1])[0] / max(r["by_skill"].get(s, [0, 1])[1], 1)
-                 for s in skills]  # fmt: skip
-        ax.bar(np.arange(len(skills)) + i * width, rates, width,
-               label=f"round {r['round']}: policy {r['round'] - 1}")  # fmt: skip
+        rates = [
+            r["by_skill"].get(s, [0, 1])[0] / max(r["by_skill"].get(s, [0, 1])[1], 1)
+            for s in skills
+        ]
+        ax.bar(
+            np.arange(len(skills)) + i * width,
+            rates,
+            width,
+            label=f"round {r['round']}: policy {r['round'] - 1}",
+        )
     ax.set_xticks(np.arange(len(skills)) + 0.4 - width / 2, skills, rotation=20, fontsize=7)
     ax.set_ylabel("rollout success")
     ax.set_ylim(0, 1)

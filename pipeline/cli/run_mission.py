@@ -58,10 +58,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     try:
         run = run_standalone_mission(
-            args.mission, args.seed, out, bundle, source=args.source, method=args.method,
-            condition=args.condition, composer=args.composer, instruction=args.instruction,
-            timeout=args.timeout, ablation=args.ablation,
-        )  # fmt: skip
+            args.mission,
+            args.seed,
+            out,
+            bundle,
+            source=args.source,
+            method=args.method,
+            condition=args.condition,
+            composer=args.composer,
+            instruction=args.instruction,
+            timeout=args.timeout,
+            ablation=args.ablation,
+        )
     except CompositionError as exc:
         return fail(PROG, exc)
     finally:

@@ -37,13 +37,21 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--bundle", required=True, help="runtime bundle folder or .tar")
     p.add_argument("--task", required=True, choices=C.SKILLS)
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
-    p.add_argument("--method", default=None, choices=("mpar", "nominal_time", "rtc_direct"),
-                   help="realization (default: the bundle's)")  # fmt: skip
+    p.add_argument(
+        "--method",
+        default=None,
+        choices=("mpar", "nominal_time", "rtc_direct"),
+        help="realization (default: the bundle's)",
+    )
     p.add_argument("--condition", default="C0", choices=("C0", "C1", "C2", "C3"))
     p.add_argument("--source", default="policy", choices=("policy", "oracle"))
     p.add_argument("--server", default=None, help="HOST:PORT of a running uam-serve")
-    p.add_argument("--lerobot-policy", default=None, metavar="PATH",
-                   help="a LeRobot pretrained_model folder: the policy, in process")  # fmt: skip
+    p.add_argument(
+        "--lerobot-policy",
+        default=None,
+        metavar="PATH",
+        help="a LeRobot pretrained_model folder: the policy, in process",
+    )
     p.add_argument("--device", default="cpu")
     p.add_argument("--slack", type=float, default=6.0, help="oracle: s beyond the expert's plan")
     p.add_argument("--timeout", type=float, default=30.0, help="policy: simulated s (default 30)")
@@ -78,17 +86,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ValueError as exc:
                 return fail(PROG, exc)
         try:
-            out = run_skill(bundle, args.task, args.seed, out_dir, method=args.method,
-                            condition=args.condition, client=client, slack=args.slack,
-                            timeout=args.timeout)  # fmt: skip
+            out = run_skill(
+                bundle,
+                args.task,
+                args.seed,
+                out_dir,
+                method=args.method,
+                condition=args.condition,
+                client=client,
+                slack=args.slack,
+                timeout=args.timeout,
+            )
         finally:
             if client is not None:
                 client.close()
     m = out.metrics
-    print(f"{args.task}/{args.seed} {out.method} {args.condition}: "
-          f"{'success' if out.success else 'failure: ' + out.result.reason}; chunks {m.chunks}, "
-          f"rejected {m.rejected}, phase P50 {m.phase_p50:.3f} s, realization P95 "
-          f"{m.realize_p95_ms:.1f} ms -> {out_dir}")  # fmt: skip
+    print(
+        f"{args.task}/{args.seed} {out.method} {args.condition}: "
+        f"{'success' if out.success else 'failure: ' + out.result.reason}; chunks {m.chunks}, "
+        f"rejected {m.rejected}, phase P50 {m.phase_p50:.3f} s, realization P95 "
+        f"{m.realize_p95_ms:.1f} ms -> {out_dir}"
+    )
     return 0 if out.success else 1
 
 

@@ -115,9 +115,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     with bundle:
         try:
             server = make_server(
-                bundle, host=args.host, port=args.port, device=args.device, seed=args.seed,
-                num_steps=args.num_steps, lerobot_policy=args.lerobot_policy, token=token,
-            )  # fmt: skip
+                bundle,
+                host=args.host,
+                port=args.port,
+                device=args.device,
+                seed=args.seed,
+                num_steps=args.num_steps,
+                lerobot_policy=args.lerobot_policy,
+                token=token,
+            )
         except (OSError, ValueError, ImportError, TypeError, RuntimeError) as exc:
             return fail(
                 PROG, f"cannot load the policy of {args.lerobot_policy or args.bundle}: {exc}"

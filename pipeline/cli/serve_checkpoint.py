@@ -54,9 +54,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         inference = checkpoint_inference(
-            args.policy, lerobot_policy=args.lerobot_policy, device=args.device,
-            seed=args.seed, num_steps=args.num_steps,
-        )  # fmt: skip
+            args.policy,
+            lerobot_policy=args.lerobot_policy,
+            device=args.device,
+            seed=args.seed,
+            num_steps=args.num_steps,
+        )
     except (OSError, ValueError, ImportError, TypeError) as exc:
         log.error("cannot load the policy in %s: %s", args.policy or args.lerobot_policy, exc)
         return 2

@@ -204,10 +204,14 @@ class PolicyConfig:
                 f"{self.name} (compact: 0 freezes MiniLM), got {self.lora_rank_language}"
             )
         _positive(
-            "policy", lora_rank_action_expert=self.lora_rank_action_expert,
-            flow_steps=self.flow_steps, d_model=self.d_model, expert_layers=self.expert_layers,
-            expert_heads=self.expert_heads, vision_grid=self.vision_grid,
-        )  # fmt: skip
+            "policy",
+            lora_rank_action_expert=self.lora_rank_action_expert,
+            flow_steps=self.flow_steps,
+            d_model=self.d_model,
+            expert_layers=self.expert_layers,
+            expert_heads=self.expert_heads,
+            vision_grid=self.vision_grid,
+        )
         if self.context_layers < 0:
             raise ConfigError(f"policy.context_layers must be >= 0, got {self.context_layers}")
         if self.keypoints < 0:
@@ -323,9 +327,15 @@ class LimitsConfig:
             raise ConfigError(
                 f"runtime.limits.whole_body_check must be in [0, 1], got {self.whole_body_check}"
             )
-        _positive("runtime.limits", v_max=self.v_max, a_max=self.a_max, tilt_max=self.tilt_max,
-                  body_rate_max=self.body_rate_max, yaw_rate_max=self.yaw_rate_max,
-                  joint_rate_fraction=self.joint_rate_fraction)  # fmt: skip
+        _positive(
+            "runtime.limits",
+            v_max=self.v_max,
+            a_max=self.a_max,
+            tilt_max=self.tilt_max,
+            body_rate_max=self.body_rate_max,
+            yaw_rate_max=self.yaw_rate_max,
+            joint_rate_fraction=self.joint_rate_fraction,
+        )
         if not 0 <= self.opt_tighten < 0.5:
             raise ConfigError(
                 f"runtime.limits.opt_tighten must be in [0, 0.5), got {self.opt_tighten}"
@@ -381,8 +391,7 @@ class RuntimeConfig:
                 f"runtime.chunk_len/chunk_dt must be the data contract's {C.CHUNK_LEN} and "
                 f"{C.CHUNK_DT}, got {self.chunk_len} and {self.chunk_dt}"
             )
-        _positive("runtime", t_target=self.t_target, t_lead=self.t_lead,
-                  obs_period=self.obs_period)  # fmt: skip
+        _positive("runtime", t_target=self.t_target, t_lead=self.t_lead, obs_period=self.obs_period)
         if not 1 <= self.rtc_exec_horizon <= C.CHUNK_LEN:
             raise ConfigError(f"runtime.rtc_exec_horizon must be in [1, {C.CHUNK_LEN}]")
 
@@ -413,9 +422,12 @@ class MissionEvalConfig:
     skill_timeout: float
 
     def __post_init__(self) -> None:
-        _positive("eval.missions", skill_timeout=self.skill_timeout,
-                  baseline_timeout=self.baseline_timeout,
-                  ablation_per_family=self.ablation_per_family)  # fmt: skip
+        _positive(
+            "eval.missions",
+            skill_timeout=self.skill_timeout,
+            baseline_timeout=self.baseline_timeout,
+            ablation_per_family=self.ablation_per_family,
+        )
         _known("eval.missions", "variants", self.variants, VARIANTS)
         _known("eval.missions", "ablation_families", self.ablation_families, C.MISSIONS)
         if "full" not in self.variants:

@@ -29,8 +29,9 @@ def pool(entries: Sequence[Mapping], method: str) -> list[dict]:
         if e["method"] != method or not e.get("shadow"):
             continue
         if not pooled:
-            pooled = [{"lo": b["lo"], "hi": b["hi"], **dict.fromkeys(_SUMS, 0)}
-                      for b in e["shadow"]]  # fmt: skip
+            pooled = [
+                {"lo": b["lo"], "hi": b["hi"], **dict.fromkeys(_SUMS, 0)} for b in e["shadow"]
+            ]
         for acc, b in zip(pooled, e["shadow"], strict=True):
             for k in _SUMS:
                 acc[k] += b[k]
@@ -44,24 +45,30 @@ def _label(b: Mapping) -> str:
 
 def markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> list[str]:
     """The diagnostic's table: per method and distance bin, the mean errors."""
-    lines = ["Closed-loop diagnostic: at every observation of a policy-driven trial the expert "
-             "(its plan's reference from the progress that matches the observed state) was "
-             "asked too.  Per bin of the TCP's distance to the interaction goal: observations, "
-             "mean base-position error of the policy's chunk against the expert's [cm], mean "
-             "joint error [rad], share of entries whose gripper command agrees, and of the "
-             "observations where the expert's chunk closes the gripper, the share where the "
-             "policy's closes it too.", "",
-             "| Method | distance | obs. | base error [cm] | joint error [rad] | grip agrees "
-             "| closes when the expert does |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "Closed-loop diagnostic: at every observation of a policy-driven trial the expert "
+        "(its plan's reference from the progress that matches the observed state) was "
+        "asked too.  Per bin of the TCP's distance to the interaction goal: observations, "
+        "mean base-position error of the policy's chunk against the expert's [cm], mean "
+        "joint error [rad], share of entries whose gripper command agrees, and of the "
+        "observations where the expert's chunk closes the gripper, the share where the "
+        "policy's closes it too.",
+        "",
+        "| Method | distance | obs. | base error [cm] | joint error [rad] | grip agrees "
+        "| closes when the expert does |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for m in methods:
         for b in pool(entries, m):
             if not b["n"]:
                 continue
             n, ec = b["n"], b["expert_closes"]
             closes = f"{b['both_close']}/{ec}" if ec else "-"
-            lines.append(f"| {NAMES.get(m, m)} | {_label(b)} | {n} | "
-                         f"{100 * b['pos_sum'] / n:.1f} | {b['joint_sum'] / n:.3f} | "
-                         f"{b['grip_sum'] / n:.2f} | {closes} |")  # fmt: skip
+            lines.append(
+                f"| {NAMES.get(m, m)} | {_label(b)} | {n} | "
+                f"{100 * b['pos_sum'] / n:.1f} | {b['joint_sum'] / n:.3f} | "
+                f"{b['grip_sum'] / n:.2f} | {closes} |"
+            )
     return lines
 
 
@@ -80,8 +87,13 @@ def plot(entries: Sequence[Mapping], methods: Sequence[str], out: Path) -> Path:
             continue
         x = range(len(bins))
         labels = [_label(b) for b in bins] if len(bins) > len(labels) else labels
-        ax.plot(x, [100 * b["pos_sum"] / b["n"] for b in bins], "o-", color=f"C{j}",
-                label=NAMES.get(m, m))  # fmt: skip
+        ax.plot(
+            x,
+            [100 * b["pos_sum"] / b["n"] for b in bins],
+            "o-",
+            color=f"C{j}",
+            label=NAMES.get(m, m),
+        )
         bx.plot(x, [b["grip_sum"] / b["n"] for b in bins], "o-", color=f"C{j}")
     if not labels:
         for a in (ax, bx):
@@ -107,10 +119,14 @@ def realization_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> 
     The first chunk of an episode is counted apart: it takes over from the hover, and
     any one-off cost of an episode (kernels, caches) lands on it.
     """
-    lines = ["Realization time per arriving chunk (wall clock, one core per trial): pooled "
-             "over the trials of each method, the first chunk of each episode apart.", "",
-             "| Method | chunks | P50 [ms] | P95 [ms] | max [ms] | first chunk P50 [ms] "
-             "| first chunk max [ms] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "Realization time per arriving chunk (wall clock, one core per trial): pooled "
+        "over the trials of each method, the first chunk of each episode apart.",
+        "",
+        "| Method | chunks | P50 [ms] | P95 [ms] | max [ms] | first chunk P50 [ms] "
+        "| first chunk max [ms] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for m in methods:
         times = [e["realize_ms"] for e in entries if e["method"] == m and e.get("realize_ms")]
         rest = np.array([t for ts in times for t in ts[1:]], dtype=float)
@@ -122,6 +138,5 @@ def realization_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> 
             body += f"| {rest.max():.1f}"
         else:
             body = "0 | - | - | -"
-        lines.append(f"| {NAMES.get(m, m)} | {body} | {np.median(first):.1f} | "
-                     f"{first.max():.1f} |")  # fmt: skip
+        lines.append(f"| {NAMES.get(m, m)} | {body} | {np.median(first):.1f} | {first.max():.1f} |")
     return lines

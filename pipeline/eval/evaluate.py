@@ -26,10 +26,16 @@ def _crashed_any(job, reason: str) -> dict:
     return (crashed_mission if job.key.startswith(MISSION_PREFIX) else _crashed)(job, reason)
 
 
-def run_evaluation(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path | None,
-                   missions_root: Path | None,
-                   baseline_policy: Path | None = None,
-                   aggregation: Path | None = None) -> tuple[dict, Path]:  # fmt: skip
+def run_evaluation(
+    cfg,
+    root: Path,
+    report_dir: Path,
+    executor,
+    bundle_dir: Path | None,
+    missions_root: Path | None,
+    baseline_policy: Path | None = None,
+    aggregation: Path | None = None,
+) -> tuple[dict, Path]:
     """Run (or reuse) every trial and write the report; returns (metrics, report path).
 
     ``bundle_dir``: the verified runtime bundle (its manifest hash keys the trials, its
@@ -51,13 +57,20 @@ def run_evaluation(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path
     if missions_root is not None and mcfg.enabled:
         entries = read_mission_set(missions_root)
         bundle = str(bundle_dir) if bundle_dir else None
-        jobs += mission_jobs(entries, missions_root, root, mcfg, runtime=runtime, bundle=bundle,
-                             bundle_sha=sha)  # fmt: skip
+        jobs += mission_jobs(
+            entries, missions_root, root, mcfg, runtime=runtime, bundle=bundle, bundle_sha=sha
+        )
         if mcfg.baseline and baseline_policy is not None:
-            jobs += whole_task_jobs(entries, missions_root, root,
-                                    policy_dir=str(baseline_policy), runtime=runtime,
-                                    method=mcfg.method, condition=mcfg.condition,
-                                    timeout=mcfg.baseline_timeout)  # fmt: skip
+            jobs += whole_task_jobs(
+                entries,
+                missions_root,
+                root,
+                policy_dir=str(baseline_policy),
+                runtime=runtime,
+                method=mcfg.method,
+                condition=mcfg.condition,
+                timeout=mcfg.baseline_timeout,
+            )
     index, built, cached = collect(jobs, root, executor, crashed=_crashed_any)
     local = [e for e in index if not e["key"].startswith((MISSION_PREFIX, WHOLE_PREFIX))]
     missions = [e for e in index if e["key"].startswith(MISSION_PREFIX)]
@@ -73,24 +86,39 @@ def run_evaluation(cfg, root: Path, report_dir: Path, executor, bundle_dir: Path
         variants = [v for v in mcfg.variants]
         ablation = ablation_table(missions, abl_fams, variants) if len(variants) > 1 else None
         failures = mission_failures(missions)
-        extra = mission_section(report_dir, missions, root, cross, ablation, failures, families,
-                                abl_fams)  # fmt: skip
+        extra = mission_section(
+            report_dir, missions, root, cross, ablation, failures, families, abl_fams
+        )
         ov = cross["overall"]["ours"]
-        metrics.update(n_missions=len(missions), mission_success_full=round(ov.rate, 4),
-                       mission_successes_full=ov.successes)  # fmt: skip
+        metrics.update(
+            n_missions=len(missions),
+            mission_success_full=round(ov.rate, 4),
+            mission_successes_full=ov.successes,
+        )
         if whole:
             base = cross["overall"]["baseline"]
-            metrics.update(n_whole_task=len(whole), mission_success_whole_task=round(base.rate, 4),
-                           mission_successes_whole_task=base.successes)  # fmt: skip
+            metrics.update(
+                n_whole_task=len(whole),
+                mission_success_whole_task=round(base.rate, 4),
+                mission_successes_whole_task=base.successes,
+            )
         for v, row in (ablation or {}).items():
-            for key in ("grounding", "transfer", "handoff", "local", "interface", "mission",
-                        "nav_collision"):  # fmt: skip
+            for key in (
+                "grounding",
+                "transfer",
+                "handoff",
+                "local",
+                "interface",
+                "mission",
+                "nav_collision",
+            ):
                 k, n = row[key]
                 metrics[f"mission_{key}_{v.strip('-')}"] = round(k / n, 4) if n else None
     if aggregation is not None:
         from pipeline.eval.aggregation_report import aggregation_section
 
         extra = [*extra, *aggregation_section(aggregation, report_dir)]
-    report = write_report(report_dir, local, t["success"], t["mech"], t["failures"],
-                          t["collisions"], t["info"], extra)  # fmt: skip
+    report = write_report(
+        report_dir, local, t["success"], t["mech"], t["failures"], t["collisions"], t["info"], extra
+    )
     return metrics, report

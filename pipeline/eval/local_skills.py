@@ -30,9 +30,17 @@ TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
 # The code a trial's result depends on (its shard hash): not the tables and the report,
 # so that rewording the report reuses every trial.
-TRIAL_CODE = ("pipeline/runtime", "pipeline/eval/local_skills.py", "pipeline/sim",
-              "pipeline/planning", "pipeline/tasks", "pipeline/scene", "pipeline/robot",
-              "pipeline/policy", "pipeline/data")  # fmt: skip
+TRIAL_CODE = (
+    "pipeline/runtime",
+    "pipeline/eval/local_skills.py",
+    "pipeline/sim",
+    "pipeline/planning",
+    "pipeline/tasks",
+    "pipeline/scene",
+    "pipeline/robot",
+    "pipeline/policy",
+    "pipeline/data",
+)
 # the stage's code (dvc.yaml deps): the trials' and the whole of pipeline/eval
 EVAL_CODE = (*(c for c in TRIAL_CODE if not c.startswith("pipeline/eval/")), "pipeline/eval")
 SOURCES = ("policy", "oracle", "lerobot")  # eval.source: the chunk source of the trials
@@ -72,10 +80,18 @@ def trial_jobs(
         for seed in seeds:
             for cond in conditions:
                 for method in methods:
-                    inputs = {"task": task, "seed": int(seed), "condition": cond,
-                              "method": method, "source": source, "runtime": dict(runtime),
-                              "bundle": bundle, "bundle_sha": bundle_sha,
-                              "timeout": float(timeout), **stock}  # fmt: skip
+                    inputs = {
+                        "task": task,
+                        "seed": int(seed),
+                        "condition": cond,
+                        "method": method,
+                        "source": source,
+                        "runtime": dict(runtime),
+                        "bundle": bundle,
+                        "bundle_sha": bundle_sha,
+                        "timeout": float(timeout),
+                        **stock,
+                    }
                     digest = shard_hash(inputs, fingerprint, ignore=("bundle", "lerobot_policy"))
                     key = trial_key(task, seed, cond, method)
                     jobs.append(ShardJob(str(root), key, digest, inputs, run_trial))
@@ -193,22 +209,35 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
         inference = _inference(inputs)
         h, w = inference.metadata["image_size"]
         scene = build_scene(layout, folder, offscreen=(w, h))
-        expert = OracleSource(plan_skill(layout, interaction_goal(layout)),
-                              scales=settings.takeover.scales)  # fmt: skip
+        expert = OracleSource(
+            plan_skill(layout, interaction_goal(layout)), scales=settings.takeover.scales
+        )
         source = ShadowedSource(PolicySource(InProcessClient(inference), seed=seed), expert)
         with MultiViewRenderer(scene.model, w, h, "fast") as renderer:
-            out = run_episode(scene, source, method, cond, settings, seed, instruction=text,
-                              episode=EpisodeSettings(timeout=inputs["timeout"]),
-                              renderer=renderer)  # fmt: skip
+            out = run_episode(
+                scene,
+                source,
+                method,
+                cond,
+                settings,
+                seed,
+                instruction=text,
+                episode=EpisodeSettings(timeout=inputs["timeout"]),
+                renderer=renderer,
+            )
     record = result_dict(out)
     if inputs["source"] != "oracle":
         goal = interaction_goal(layout).tcp_pos
         record["shadow"] = shadow_bins(shadow_errors(source.records, out.trajectory, goal))
     failure = None if out.success else classify_failure(out)
     record["reason"] = failure_reason(failure, record["reason"], out.metrics.chunks)
-    record.update(task=task, seed=seed, instruction=text, failure=failure,
-                  approach=approach(interaction_goal(layout).tcp_pos, out.trajectory,
-                                    out.chunks))  # fmt: skip
+    record.update(
+        task=task,
+        seed=seed,
+        instruction=text,
+        failure=failure,
+        approach=approach(interaction_goal(layout).tcp_pos, out.trajectory, out.chunks),
+    )
     record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}
     record["realize_ms"] = [round(float(c.realize_ms), 3) for c in out.chunks]
     write_json(folder / TRIAL_FILE, record)
@@ -217,8 +246,19 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
 
 def summary(record: Mapping) -> dict:
     """The index entry of a trial (no per-chunk records)."""
-    keys = ("task", "seed", "condition", "method", "success", "reason", "failure", "collision",
-            "approach", "shadow", "realize_ms")  # fmt: skip
+    keys = (
+        "task",
+        "seed",
+        "condition",
+        "method",
+        "success",
+        "reason",
+        "failure",
+        "collision",
+        "approach",
+        "shadow",
+        "realize_ms",
+    )
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
 
 
@@ -241,13 +281,15 @@ def approach(goal_tcp, trajectory: Mapping, chunks: Sequence = ()) -> dict:
     k = int(np.argmin(dist))
     closed = np.flatnonzero(np.asarray(trajectory["grip"], dtype=float) > GRIPPER_CLOSE_THRESHOLD)
     c = int(closed[0]) if closed.size else None
-    return {"closest": round(float(dist[k]), 4), "t_closest": round(float(t[k]), 3),
-            "final": round(float(dist[-1]), 4),
-            "t_close": None if c is None else round(float(t[c]), 3),
-            "close_dist": None if c is None else round(float(dist[c]), 4),
-            "close_chunks": sum(any(g > GRIPPER_CLOSE_THRESHOLD for g in ch.grip)
-                                for ch in chunks),
-            "last_reach": round(float(chunks[-1].reach), 4) if chunks else None}  # fmt: skip
+    return {
+        "closest": round(float(dist[k]), 4),
+        "t_closest": round(float(t[k]), 3),
+        "final": round(float(dist[-1]), 4),
+        "t_close": None if c is None else round(float(t[c]), 3),
+        "close_dist": None if c is None else round(float(dist[c]), 4),
+        "close_chunks": sum(any(g > GRIPPER_CLOSE_THRESHOLD for g in ch.grip) for ch in chunks),
+        "last_reach": round(float(chunks[-1].reach), 4) if chunks else None,
+    }
 
 
 # TCP distance to the interaction goal [m] binning the closed-loop diagnostic (upper edges)
@@ -276,14 +318,17 @@ def shadow_errors(records: Sequence, trajectory: Mapping, goal_tcp) -> list[dict
         k = int(np.clip(np.searchsorted(t, r.t_obs), 0, len(t) - 1))
         a, e = np.asarray(r.chunk, float), np.asarray(r.expert, float)
         closed_a, closed_e = a[:, 3] > GRIPPER_CLOSE_THRESHOLD, e[:, 3] > GRIPPER_CLOSE_THRESHOLD
-        out.append({
-            "t_obs": round(float(r.t_obs), 3),
-            "dist": float(np.linalg.norm(tcp[k] - goal)),
-            "pos": float(np.linalg.norm(a[:, 4:7] - e[:, 4:7], axis=1).mean()),
-            "joint": float(np.abs(a[:, :3] - e[:, :3]).mean()),
-            "grip": float(np.mean(closed_a == closed_e)),
-            "close": _first_close(a), "expert_close": _first_close(e),
-        })  # fmt: skip
+        out.append(
+            {
+                "t_obs": round(float(r.t_obs), 3),
+                "dist": float(np.linalg.norm(tcp[k] - goal)),
+                "pos": float(np.linalg.norm(a[:, 4:7] - e[:, 4:7], axis=1).mean()),
+                "joint": float(np.abs(a[:, :3] - e[:, :3]).mean()),
+                "grip": float(np.mean(closed_a == closed_e)),
+                "close": _first_close(a),
+                "expert_close": _first_close(e),
+            }
+        )
     return out
 
 
@@ -298,31 +343,51 @@ def shadow_bins(errors: Sequence[Mapping]) -> list[dict]:
     lo = 0.0
     for hi in SHADOW_EDGES:
         sel = [e for e in errors if lo <= e["dist"] < hi]
-        bins.append({
-            "lo": lo, "hi": None if hi == float("inf") else hi, "n": len(sel),
-            "pos_sum": round(sum(e["pos"] for e in sel), 6),
-            "joint_sum": round(sum(e["joint"] for e in sel), 6),
-            "grip_sum": round(sum(e["grip"] for e in sel), 6),
-            "expert_closes": sum(e["expert_close"] is not None for e in sel),
-            "both_close": sum(e["expert_close"] is not None and e["close"] is not None
-                              for e in sel),
-        })  # fmt: skip
+        bins.append(
+            {
+                "lo": lo,
+                "hi": None if hi == float("inf") else hi,
+                "n": len(sel),
+                "pos_sum": round(sum(e["pos"] for e in sel), 6),
+                "joint_sum": round(sum(e["joint"] for e in sel), 6),
+                "grip_sum": round(sum(e["grip"] for e in sel), 6),
+                "expert_closes": sum(e["expert_close"] is not None for e in sel),
+                "both_close": sum(
+                    e["expert_close"] is not None and e["close"] is not None for e in sel
+                ),
+            }
+        )
         lo = hi
     return bins
 
 
-def collect(jobs: Sequence[ShardJob], root: Path, executor, desc: str = "evaluate",
-            crashed=None, key: str = "trials"):  # fmt: skip
+def collect(
+    jobs: Sequence[ShardJob],
+    root: Path,
+    executor,
+    desc: str = "evaluate",
+    crashed=None,
+    key: str = "trials",
+):
     """:func:`~pipeline.infra.shards.collect_shards` defaulting to the local-skill failure entry."""
-    return collect_shards(jobs, root, executor, crashed or _crashed, desc=desc, key=key,
-                          index_file=INDEX_FILE)  # fmt: skip
+    return collect_shards(
+        jobs, root, executor, crashed or _crashed, desc=desc, key=key, index_file=INDEX_FILE
+    )
 
 
 def _crashed(job: ShardJob, reason: str) -> dict:
     i = job.inputs
-    return {"task": i["task"], "seed": i["seed"], "condition": i["condition"],
-            "method": i["method"], "success": False, "reason": f"crashed: {reason}",
-            "failure": "crash", "collision": False, "metrics": {}}  # fmt: skip
+    return {
+        "task": i["task"],
+        "seed": i["seed"],
+        "condition": i["condition"],
+        "method": i["method"],
+        "success": False,
+        "reason": f"crashed: {reason}",
+        "failure": "crash",
+        "collision": False,
+        "metrics": {},
+    }
 
 
 def bundle_runtime(cfg, bundle_dir: Path | None) -> tuple[dict, str | None]:
@@ -343,10 +408,20 @@ def local_jobs(cfg, root: Path, runtime: Mapping, bundle_dir: Path | None, sha: 
     ev = cfg.eval
     seeds = [ev.seed_base + i for i in range(ev.trials_per_cell)]
     stock, stock_sha = lerobot_checkpoint(ev)
-    return trial_jobs(ev.tasks, seeds, ev.conditions, ev.methods, root, source=ev.source,
-                      runtime=runtime, bundle=str(bundle_dir) if bundle_dir else None,
-                      bundle_sha=sha, timeout=ev.timeout, lerobot=stock,
-                      lerobot_sha=stock_sha)  # fmt: skip
+    return trial_jobs(
+        ev.tasks,
+        seeds,
+        ev.conditions,
+        ev.methods,
+        root,
+        source=ev.source,
+        runtime=runtime,
+        bundle=str(bundle_dir) if bundle_dir else None,
+        bundle_sha=sha,
+        timeout=ev.timeout,
+        lerobot=stock,
+        lerobot_sha=stock_sha,
+    )
 
 
 def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:
@@ -359,10 +434,14 @@ def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:
     both = all(m in ev.methods for m in ("nominal_time", "mpar"))
     mech = mechanism_table(index, mech_conds) if both else None
     failures, collisions = failure_counts(index), collision_runs(index, ev.methods)
-    info = {"preset": getattr(cfg, "preset", None), "source": ev.source, "methods": ev.methods,
-            "conditions": ev.conditions, "trials_per_cell": ev.trials_per_cell}  # fmt: skip
-    metrics = {"n_trials": len(index),
-               "n_crashed": sum(e.get("failure") == "crash" for e in index)}  # fmt: skip
+    info = {
+        "preset": getattr(cfg, "preset", None),
+        "source": ev.source,
+        "methods": ev.methods,
+        "conditions": ev.conditions,
+        "trials_per_cell": ev.trials_per_cell,
+    }
+    metrics = {"n_trials": len(index), "n_crashed": sum(e.get("failure") == "crash" for e in index)}
     for m in ev.methods:
         metrics[f"success_{m}"] = round(success["overall"][m].rate, 4)
         metrics[f"collisions_{m}"] = collisions[m]
@@ -377,8 +456,13 @@ def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:
         for m in ("nominal_time", "mpar"):
             v = mech["rejection_pct"][m]
             metrics[f"rejection_pct_{m}"] = None if v != v else round(v, 3)
-    tables = {"success": success, "mech": mech, "failures": failures,
-              "collisions": collisions, "info": info}  # fmt: skip
+    tables = {
+        "success": success,
+        "mech": mech,
+        "failures": failures,
+        "collisions": collisions,
+        "info": info,
+    }
     return metrics, tables
 
 

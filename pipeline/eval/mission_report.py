@@ -38,8 +38,7 @@ def cross_site_markdown(table: Mapping) -> list[str]:
         lines.append(f"| {FAMILY_NAMES.get(f, f)} | {b} | {o.successes}/{o.trials} | {paper} |")
     ov = table["overall"]
     base = str(ov["baseline"]) if ov["baseline"] else "not run"
-    lines.append(f"| **Overall** | {base} | {ov['ours']} | 0/50, 21/50 (42.0%, "
-                 "95% CI 29.4-55.8) |")  # fmt: skip
+    lines.append(f"| **Overall** | {base} | {ov['ours']} | 0/50, 21/50 (42.0%, 95% CI 29.4-55.8) |")
     return lines
 
 
@@ -47,14 +46,21 @@ def ablation_markdown(table: Mapping, families: Sequence[str]) -> list[str]:
     variants = [v for v in PAPER_VARIANTS if v in table]
     head = " | ".join(VARIANT_NAMES[v] for v in variants)
     blank = " |" * (len(variants) + 1)
-    lines = [f"| Metric | {head} | paper (-G, -R, -H, Full) |",
-             "|---" * (len(variants) + 2) + "|", "| *stage-level* |" + blank]  # fmt: skip
+    lines = [
+        f"| Metric | {head} | paper (-G, -R, -H, Full) |",
+        "|---" * (len(variants) + 2) + "|",
+        "| *stage-level* |" + blank,
+    ]
     for s in STAGES:
         ours = " | ".join(_frac(table[v][s]) for v in variants)
         lines.append(f"| {s.capitalize()} | {ours} | {', '.join(PAPER_ABLATION[s])} |")
     lines.append("| *episode-level* |" + " |" * (len(variants) + 1))
-    rows = [("interface", "Interface"), *((f, FAMILY_NAMES.get(f, f)) for f in families),
-            ("mission", "Mission"), ("nav_collision", "Nav. collision")]  # fmt: skip
+    rows = [
+        ("interface", "Interface"),
+        *((f, FAMILY_NAMES.get(f, f)) for f in families),
+        ("mission", "Mission"),
+        ("nav_collision", "Nav. collision"),
+    ]
     for key, label in rows:
         ours = " | ".join(_frac(table[v][key]) for v in variants)
         paper = ", ".join(PAPER_ABLATION.get(key, ("-",) * 4))
@@ -88,32 +94,52 @@ def stage_plot(table: Mapping, out: Path) -> Path:
     return path
 
 
-def mission_section(out: Path, entries: Sequence[Mapping], root: Path, cross: Mapping,
-                    ablation: Mapping | None, failures: Mapping, families: Sequence[str],
-                    ablation_families: Sequence[str]) -> list[str]:  # fmt: skip
+def mission_section(
+    out: Path,
+    entries: Sequence[Mapping],
+    root: Path,
+    cross: Mapping,
+    ablation: Mapping | None,
+    failures: Mapping,
+    families: Sequence[str],
+    ablation_families: Sequence[str],
+) -> list[str]:
     """The report's mission lines; writes the mission plots into ``out`` (module doc)."""
     n_full = sum(e["variant"] == "full" for e in entries)
-    lines = ["## Cross-site missions (Table I)", "",
-             f"{n_full} full-system missions (local skills from the `{entries[0]['source']}` "
-             "source, MPAR).  Success needs every milestone's predicate, in order, on "
-             "simulator state, with no collision, payload loss or terminated step.  The "
-             "whole-task VLA is the monolithic policy trained on complete missions with the "
-             "same recipe, run from the mission start with the mission instruction through "
-             "MPAR and judged by the same milestone predicates in order (\"not run\" where "
-             "it was not).", "",
-             *cross_site_markdown(cross), ""]  # fmt: skip
+    lines = [
+        "## Cross-site missions (Table I)",
+        "",
+        f"{n_full} full-system missions (local skills from the `{entries[0]['source']}` "
+        "source, MPAR).  Success needs every milestone's predicate, in order, on "
+        "simulator state, with no collision, payload loss or terminated step.  The "
+        "whole-task VLA is the monolithic policy trained on complete missions with the "
+        "same recipe, run from the mission start with the mission instruction through "
+        'MPAR and judged by the same milestone predicates in order ("not run" where '
+        "it was not).",
+        "",
+        *cross_site_markdown(cross),
+        "",
+    ]
     if ablation:
-        lines += ["## Scene-graph ablation (Table IV)", "",
-                  "Paired scenes (the first of each ablation family); grounding is counted per "
-                  "target reference, transfer per Navigate entered, handoff per completed "
-                  "transfer, local per skill invoked.", "",
-                  *ablation_markdown(ablation, ablation_families), "",
-                  f"![mission_stages]({stage_plot(ablation, out).name})", ""]  # fmt: skip
-    lines += ["### Mission failures by stage and reason", "", "| Variant | failures |",
-              "|---|---|"]  # fmt: skip
+        lines += [
+            "## Scene-graph ablation (Table IV)",
+            "",
+            "Paired scenes (the first of each ablation family); grounding is counted per "
+            "target reference, transfer per Navigate entered, handoff per completed "
+            "transfer, local per skill invoked.",
+            "",
+            *ablation_markdown(ablation, ablation_families),
+            "",
+            f"![mission_stages]({stage_plot(ablation, out).name})",
+            "",
+        ]
+    lines += ["### Mission failures by stage and reason", "", "| Variant | failures |", "|---|---|"]
     for v, counts in failures.items():
-        lines.append(f"| {VARIANT_NAMES.get(v, v)} | "
-                     + ", ".join(f"{k} {n}" for k, n in counts.items()) + " |")  # fmt: skip
+        lines.append(
+            f"| {VARIANT_NAMES.get(v, v)} | "
+            + ", ".join(f"{k} {n}" for k, n in counts.items())
+            + " |"
+        )
     lines.append("")
     for f in families:
         first = next((e for e in entries if e["mission"] == f and e["variant"] == "full"), None)
@@ -122,8 +148,12 @@ def mission_section(out: Path, entries: Sequence[Mapping], root: Path, cross: Ma
             dst = out / f"mission_{f}.png"
             shutil.copyfile(src, dst)
             verdict = "success" if first["success"] else f"failed: {first['failure'][0]}"
-            lines += [f"{FAMILY_NAMES.get(f, f)}, seed {first['seed']} ({verdict}):", "",
-                      f"![mission_{f}]({dst.name})", ""]  # fmt: skip
+            lines += [
+                f"{FAMILY_NAMES.get(f, f)}, seed {first['seed']} ({verdict}):",
+                "",
+                f"![mission_{f}]({dst.name})",
+                "",
+            ]
             video = root / first["key"] / "mission.mp4"
             if video.is_file():
                 shutil.copyfile(video, out / f"mission_{f}.mp4")

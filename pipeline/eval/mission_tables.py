@@ -25,15 +25,22 @@ from pipeline.eval.stats import wilson
 
 STAGES = ("grounding", "transfer", "handoff", "local")
 VARIANT_NAMES = {"full": "Full", "-G": "-G", "-R": "-R", "-H": "-H"}
-FAMILY_NAMES = {"water_plant": "Water plant", "water_then_discard": "Water and discard",
-                "discard_empty_bottle": "Discard empty bottle",
-                "store_rect_block": "Store rectangular block",
-                "store_fan_block": "Store fan-shaped block"}  # fmt: skip
+FAMILY_NAMES = {
+    "water_plant": "Water plant",
+    "water_then_discard": "Water and discard",
+    "discard_empty_bottle": "Discard empty bottle",
+    "store_rect_block": "Store rectangular block",
+    "store_fan_block": "Store fan-shaped block",
+}
 # Table I and IV of the paper
-PAPER_CROSS_SITE = {"water_plant": ("0/10", "5/10"), "water_then_discard": ("0/10", "3/10"),
-                    "discard_empty_bottle": ("0/10", "6/10"),
-                    "store_rect_block": ("0/10", "4/10"), "store_fan_block": ("0/10", "3/10"),
-                    "overall": ("0/50", "21/50")}  # fmt: skip
+PAPER_CROSS_SITE = {
+    "water_plant": ("0/10", "5/10"),
+    "water_then_discard": ("0/10", "3/10"),
+    "discard_empty_bottle": ("0/10", "6/10"),
+    "store_rect_block": ("0/10", "4/10"),
+    "store_fan_block": ("0/10", "3/10"),
+    "overall": ("0/50", "21/50"),
+}
 PAPER_ABLATION = {  # -G, -R, -H, Full
     "grounding": ("20/35", "35/35", "35/35", "35/35"),
     "transfer": ("N/A", "27/34", "35/35", "34/35"),
@@ -50,8 +57,9 @@ def _of(entries, **match) -> list[Mapping]:
     return [e for e in entries if all(e.get(k) == v for k, v in match.items())]
 
 
-def cross_site_table(entries: Sequence[Mapping], families: Sequence[str],
-                     baseline: Sequence[Mapping] = ()) -> dict:  # fmt: skip
+def cross_site_table(
+    entries: Sequence[Mapping], families: Sequence[str], baseline: Sequence[Mapping] = ()
+) -> dict:
     """{"family": {family: {"ours": Proportion, "baseline": Proportion | None}}, "overall": ...}."""
     out: dict = {"family": {}}
     for f in families:
@@ -65,8 +73,9 @@ def cross_site_table(entries: Sequence[Mapping], families: Sequence[str],
     out["overall"] = {
         "ours": wilson(sum(bool(e["success"]) for e in full), len(full)),
         "baseline": wilson(sum(bool(e["success"]) for e in baseline), len(baseline))
-        if baseline else None,
-    }  # fmt: skip
+        if baseline
+        else None,
+    }
     return out
 
 
@@ -86,8 +95,9 @@ def paired_scenes(entries: Sequence[Mapping], variants: Sequence[str]) -> set[tu
     return set.intersection(*by) if by else set()
 
 
-def ablation_table(entries: Sequence[Mapping], families: Sequence[str],
-                   variants: Sequence[str]) -> dict:  # fmt: skip
+def ablation_table(
+    entries: Sequence[Mapping], families: Sequence[str], variants: Sequence[str]
+) -> dict:
     """{variant: {stage: (ok, entered), "interface"/"mission"/family/"nav_collision": (k, n)}}."""
     scenes = paired_scenes(entries, variants)
     out = {}
@@ -110,14 +120,24 @@ def ablation_table(entries: Sequence[Mapping], families: Sequence[str],
 
 def _reason_class(stage: str, reason: str) -> str:
     r = reason.lower()
-    for key, name in (("collision", "collision"), ("payload", "payload_loss"),
-                      ("ambiguous", "ambiguous"), ("the mission means", "wrong_instance"),
-                      ("no instance", "no_instance"), ("no candidate", "no_region"),
-                      ("lies in no free-space", "start_outside"), ("infeasible", "infeasible"),
-                      ("not settled", "not_settled"), ("not grasped", "acquisition_miss"),
-                      ("not commanded", "gripper_not_closed"), ("drop", "drop"),
-                      ("released", "release"), ("pour", "pour"), ("cannot plan", "planning"),
-                      ("warning", "mujoco_warning")):  # fmt: skip
+    for key, name in (
+        ("collision", "collision"),
+        ("payload", "payload_loss"),
+        ("ambiguous", "ambiguous"),
+        ("the mission means", "wrong_instance"),
+        ("no instance", "no_instance"),
+        ("no candidate", "no_region"),
+        ("lies in no free-space", "start_outside"),
+        ("infeasible", "infeasible"),
+        ("not settled", "not_settled"),
+        ("not grasped", "acquisition_miss"),
+        ("not commanded", "gripper_not_closed"),
+        ("drop", "drop"),
+        ("released", "release"),
+        ("pour", "pour"),
+        ("cannot plan", "planning"),
+        ("warning", "mujoco_warning"),
+    ):
         if key in r:
             return name
     return "timeout" if stage == "local" else "other"

@@ -28,9 +28,18 @@ from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 MISSION_FILE = "mission.json"
 PLOT_FILE = "mission.png"
 VIDEO_FILE = "mission.mp4"  # the first full-system trial of each family
-MISSION_TRIAL_CODE = ("pipeline/scenegraph", "pipeline/eval/missions.py", "pipeline/runtime",
-                      "pipeline/sim", "pipeline/planning", "pipeline/tasks", "pipeline/scene",
-                      "pipeline/robot", "pipeline/policy", "pipeline/data")  # fmt: skip
+MISSION_TRIAL_CODE = (
+    "pipeline/scenegraph",
+    "pipeline/eval/missions.py",
+    "pipeline/runtime",
+    "pipeline/sim",
+    "pipeline/planning",
+    "pipeline/tasks",
+    "pipeline/scene",
+    "pipeline/robot",
+    "pipeline/policy",
+    "pipeline/data",
+)
 
 
 def mission_key(mission: str, seed: int, variant: str) -> str:
@@ -54,13 +63,22 @@ def mission_jobs(
         for variant in cfg.variants:
             if variant != "full" and not ablate:
                 continue
-            inputs = {"mission": e["mission"], "seed": int(e["seed"]), "variant": variant,
-                      "stage": str(Path(missions_root) / e["stage"]), "graph": e["graph"],
-                      "expected": dict(e["expected"]), "source": cfg.source,
-                      "method": cfg.method, "condition": cfg.condition,
-                      "skill_timeout": float(cfg.skill_timeout), "runtime": dict(runtime),
-                      "bundle": bundle, "bundle_sha": bundle_sha,
-                      "video": video and variant == "full"}  # fmt: skip
+            inputs = {
+                "mission": e["mission"],
+                "seed": int(e["seed"]),
+                "variant": variant,
+                "stage": str(Path(missions_root) / e["stage"]),
+                "graph": e["graph"],
+                "expected": dict(e["expected"]),
+                "source": cfg.source,
+                "method": cfg.method,
+                "condition": cfg.condition,
+                "skill_timeout": float(cfg.skill_timeout),
+                "runtime": dict(runtime),
+                "bundle": bundle,
+                "bundle_sha": bundle_sha,
+                "video": video and variant == "full",
+            }
             digest = shard_hash(inputs, fingerprint, ignore=("bundle", "stage"))
             key = mission_key(e["mission"], e["seed"], variant)
             jobs.append(ShardJob(str(root), key, digest, inputs, run_mission_trial))
@@ -150,17 +168,44 @@ def _run(folder: Path, inputs: Mapping) -> dict:
 
 def mission_summary(record: Mapping) -> dict:
     """The index entry of a mission trial (no path, routes or per-chunk records)."""
-    keys = ("mission", "seed", "variant", "source", "success", "interface_success", "failure",
-            "collision", "nav_collision", "payload_loss", "terminated", "duration", "wall_s",
-            "milestones", "expected_milestones", "counts", "instruction")  # fmt: skip
+    keys = (
+        "mission",
+        "seed",
+        "variant",
+        "source",
+        "success",
+        "interface_success",
+        "failure",
+        "collision",
+        "nav_collision",
+        "payload_loss",
+        "terminated",
+        "duration",
+        "wall_s",
+        "milestones",
+        "expected_milestones",
+        "counts",
+        "instruction",
+    )
     return {k: record.get(k) for k in keys}
 
 
 def crashed_mission(job: ShardJob, reason: str) -> dict:
     """The index entry of a trial that crashed or timed out: a failure with its reason."""
     i = job.inputs
-    return {"mission": i["mission"], "seed": i["seed"], "variant": i["variant"],
-            "source": i["source"], "success": False, "interface_success": False,
-            "failure": ["crash", reason], "collision": False, "nav_collision": False,
-            "payload_loss": False, "terminated": f"crashed: {reason}", "counts": {},
-            "milestones": [], "expected_milestones": None}  # fmt: skip
+    return {
+        "mission": i["mission"],
+        "seed": i["seed"],
+        "variant": i["variant"],
+        "source": i["source"],
+        "success": False,
+        "interface_success": False,
+        "failure": ["crash", reason],
+        "collision": False,
+        "nav_collision": False,
+        "payload_loss": False,
+        "terminated": f"crashed: {reason}",
+        "counts": {},
+        "milestones": [],
+        "expected_milestones": None,
+    }

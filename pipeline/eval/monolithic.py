@@ -30,11 +30,19 @@ from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 
 TRIAL_FILE = "whole_task.json"
 PREFIX = "whole_task/"
-WHOLE_TASK_TRIAL_CODE = ("pipeline/eval/monolithic.py", "pipeline/runtime", "pipeline/sim",
-                         "pipeline/planning", "pipeline/tasks", "pipeline/scene",
-                         "pipeline/robot", "pipeline/policy", "pipeline/data",
-                         "pipeline/scenegraph/mission_scene.py",
-                         "pipeline/scenegraph/mission.py")  # fmt: skip
+WHOLE_TASK_TRIAL_CODE = (
+    "pipeline/eval/monolithic.py",
+    "pipeline/runtime",
+    "pipeline/sim",
+    "pipeline/planning",
+    "pipeline/tasks",
+    "pipeline/scene",
+    "pipeline/robot",
+    "pipeline/policy",
+    "pipeline/data",
+    "pipeline/scenegraph/mission_scene.py",
+    "pipeline/scenegraph/mission.py",
+)
 _LATENCY_STREAM = 0x7A7E
 
 
@@ -76,8 +84,10 @@ class MilestoneSequence:
         if self.success:
             return f"every milestone, the last at t={self.success_time:.3f}s"
         name = self.names[self.current]
-        return f"milestone {self.current + 1} ({name}) not observed: " \
-               f"{self.predicates[self.current].reason()}"  # fmt: skip
+        return (
+            f"milestone {self.current + 1} ({name}) not observed: "
+            f"{self.predicates[self.current].reason()}"
+        )
 
 
 def milestone_sequence(layout) -> MilestoneSequence:
@@ -86,8 +96,10 @@ def milestone_sequence(layout) -> MilestoneSequence:
     from pipeline.tasks.monitors import build_predicate
 
     truth = mission_truth(layout)
-    preds = [build_predicate(step_layout(layout, m.skill, m.target, m.receptacle), m.skill)
-             for m in truth]  # fmt: skip
+    preds = [
+        build_predicate(step_layout(layout, m.skill, m.target, m.receptacle), m.skill)
+        for m in truth
+    ]
     return MilestoneSequence(preds, [m.skill for m in truth])
 
 
@@ -101,21 +113,43 @@ def checkpoint_sha(policy_dir: str | Path) -> str:
     return h.hexdigest()
 
 
-def whole_task_jobs(entries: Sequence[Mapping], missions_root: Path, root: Path, *,
-                    policy_dir: str, runtime: Mapping, method: str, condition: str,
-                    timeout: float) -> list[ShardJob]:  # fmt: skip
+def whole_task_jobs(
+    entries: Sequence[Mapping],
+    missions_root: Path,
+    root: Path,
+    *,
+    policy_dir: str,
+    runtime: Mapping,
+    method: str,
+    condition: str,
+    timeout: float,
+) -> list[ShardJob]:
     """One shard per mission scene (the full system's Table I scenes)."""
     fingerprint = code_fingerprint(WHOLE_TASK_TRIAL_CODE)
     sha = checkpoint_sha(policy_dir)
     jobs = []
     for e in entries:
-        inputs = {"mission": e["mission"], "seed": int(e["seed"]),
-                  "stage": str(Path(missions_root) / e["stage"]), "policy": str(policy_dir),
-                  "policy_sha": sha, "runtime": dict(runtime), "method": method,
-                  "condition": condition, "timeout": float(timeout)}  # fmt: skip
+        inputs = {
+            "mission": e["mission"],
+            "seed": int(e["seed"]),
+            "stage": str(Path(missions_root) / e["stage"]),
+            "policy": str(policy_dir),
+            "policy_sha": sha,
+            "runtime": dict(runtime),
+            "method": method,
+            "condition": condition,
+            "timeout": float(timeout),
+        }
         digest = shard_hash(inputs, fingerprint, ignore=("stage", "policy"))
-        jobs.append(ShardJob(str(root), f"{PREFIX}{e['mission']}/{e['seed']}", digest, inputs,
-                             run_whole_task_trial))  # fmt: skip
+        jobs.append(
+            ShardJob(
+                str(root),
+                f"{PREFIX}{e['mission']}/{e['seed']}",
+                digest,
+                inputs,
+                run_whole_task_trial,
+            )
+        )
     return jobs
 
 
@@ -160,32 +194,50 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     text = mission_instruction(layout, np.random.default_rng([seed, MISSION_TEXT_STREAM]))
     sequence = milestone_sequence(layout)
     runner = EpisodeRunner(
-        model, keyframe=scene.init_key, predicate=sequence,
+        model,
+        keyframe=scene.init_key,
+        predicate=sequence,
         snapshot=StepInfoExtractor(model, tuple(a.instance_id for a in layout.assets)),
-        collision_monitor=build_collision_monitor(layout), record_every=25,
-    )  # fmt: skip
+        collision_monitor=build_collision_monitor(layout),
+        record_every=25,
+    )
     takeover = settings.method(inputs["method"], inputs["condition"], layout)
-    latency = LatencyModel(inputs["condition"], settings.latency,
-                           np.random.default_rng([seed, _LATENCY_STREAM]))  # fmt: skip
+    latency = LatencyModel(
+        inputs["condition"], settings.latency, np.random.default_rng([seed, _LATENCY_STREAM])
+    )
     episode = EpisodeSettings(timeout=inputs["timeout"], obs_period=settings.obs_period)
     with MultiViewRenderer(model, w, h, "fast") as renderer:
-        out = AsyncEpisode(scene, PolicySource(InProcessClient(inference), seed=seed), takeover,
-                           latency, instruction=text, settings=episode,
-                           scales=settings.takeover.scales, renderer=renderer, runner=runner,
-                           layout=layout).run()  # fmt: skip
+        out = AsyncEpisode(
+            scene,
+            PolicySource(InProcessClient(inference), seed=seed),
+            takeover,
+            latency,
+            instruction=text,
+            settings=episode,
+            scales=settings.takeover.scales,
+            renderer=renderer,
+            runner=runner,
+            layout=layout,
+        ).run()
     res = out.result
     failure = None
     if not out.success:
-        failure = ("collision" if res.collision else "mujoco_warning" if out.warning
-                   else "timeout")  # fmt: skip
-    record = {"mission": inputs["mission"], "seed": seed, "instruction": text,
-              "success": bool(out.success), "milestones": sequence.achieved,
-              "expected_milestones": len(sequence.names), "milestone_times": sequence.times,
-              "reason": out.warning or res.reason, "failure": failure,
-              "collision": bool(res.collision), "duration": res.duration,
-              "metrics": out.metrics.to_dict(),
-              "trajectory": {k: np.asarray(v).tolist()
-                             for k, v in out.trajectory.items()}}  # fmt: skip
+        failure = "collision" if res.collision else "mujoco_warning" if out.warning else "timeout"
+    record = {
+        "mission": inputs["mission"],
+        "seed": seed,
+        "instruction": text,
+        "success": bool(out.success),
+        "milestones": sequence.achieved,
+        "expected_milestones": len(sequence.names),
+        "milestone_times": sequence.times,
+        "reason": out.warning or res.reason,
+        "failure": failure,
+        "collision": bool(res.collision),
+        "duration": res.duration,
+        "metrics": out.metrics.to_dict(),
+        "trajectory": {k: np.asarray(v).tolist() for k, v in out.trajectory.items()},
+    }
     write_json(folder / TRIAL_FILE, record)
     return {
         k: record[k]
@@ -204,6 +256,13 @@ def _run(folder: Path, inputs: Mapping) -> dict:
 
 def crashed_whole_task(job: ShardJob, reason: str) -> dict:
     i = job.inputs
-    return {"mission": i["mission"], "seed": i["seed"], "success": False, "milestones": 0,
-            "expected_milestones": None, "reason": f"crashed: {reason}", "failure": "crash",
-            "collision": False}  # fmt: skip
+    return {
+        "mission": i["mission"],
+        "seed": i["seed"],
+        "success": False,
+        "milestones": 0,
+        "expected_milestones": None,
+        "reason": f"crashed: {reason}",
+        "failure": "crash",
+        "collision": False,
+    }

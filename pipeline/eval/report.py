@@ -51,8 +51,10 @@ def _count(p) -> str:
 
 def success_markdown(table: Mapping, methods: Sequence[str]) -> list[str]:
     head = " | ".join(NAMES.get(m, m) for m in methods)
-    lines = [f"| Task/condition | {head} | paper ({', '.join(NAMES[m] for m in NAMES)}) |",
-             "|---" * (len(methods) + 2) + "|"]  # fmt: skip
+    lines = [
+        f"| Task/condition | {head} | paper ({', '.join(NAMES[m] for m in NAMES)}) |",
+        "|---" * (len(methods) + 2) + "|",
+    ]
     for group in ("task", "condition"):
         lines.append(f"| *{group}-wise* |" + " |" * (len(methods) + 1))
         for key, row in table[group].items():
@@ -66,8 +68,10 @@ def success_markdown(table: Mapping, methods: Sequence[str]) -> list[str]:
 
 def mechanism_markdown(mech: Mapping) -> list[str]:
     conds = [c for c in mech if c.startswith("C")]
-    lines = ["| Metric | Nominal-time | MPAR | Reduction | paper nominal | paper MPAR |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| Metric | Nominal-time | MPAR | Reduction | paper nominal | paper MPAR |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, label, _ in MECHANISM:
         vals = [mech[c][name] for c in conds]
         nom = "/".join(_f(v["nominal_time"], 3) for v in vals)
@@ -77,12 +81,19 @@ def mechanism_markdown(mech: Mapping) -> list[str]:
         lines.append(f"| {label} ({'/'.join(conds)}) | {nom} | {ours} | {red} | {p[0]} | {p[1]} |")
     r = mech["rejection_pct"]
     p = PAPER_MECHANISM["rejection_pct"]
-    lines.append(f"| Rejection [%] (pooled) | {_f(r['nominal_time'], 2)} | {_f(r['mpar'], 2)} | "
-                 f"{_pct(r['reduction_pct'])} | {p[0]} | {p[1]} |")  # fmt: skip
-    lines += ["", "Paired differences nominal-time - MPAR over C2+C3 episodes "
-              "(phase in s, arcs in cm; mean, 95% bootstrap CI): "
-              + "; ".join(f"{k} {_f(v['mean'])} [{_f(v['low'])}, {_f(v['high'])}] (n={v['n']})"
-                          for k, v in mech["paired"].items())]  # fmt: skip
+    lines.append(
+        f"| Rejection [%] (pooled) | {_f(r['nominal_time'], 2)} | {_f(r['mpar'], 2)} | "
+        f"{_pct(r['reduction_pct'])} | {p[0]} | {p[1]} |"
+    )
+    lines += [
+        "",
+        "Paired differences nominal-time - MPAR over C2+C3 episodes "
+        "(phase in s, arcs in cm; mean, 95% bootstrap CI): "
+        + "; ".join(
+            f"{k} {_f(v['mean'])} [{_f(v['low'])}, {_f(v['high'])}] (n={v['n']})"
+            for k, v in mech["paired"].items()
+        ),
+    ]
     return lines
 
 
@@ -99,45 +110,70 @@ def approach_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> lis
     """Where the failures ended: the TCP's closest approach to the interaction goal."""
     tasks = list(dict.fromkeys(e["task"] for e in entries))
     table = approach_table(entries, methods, tasks)
-    lines = ["Closest approach of the TCP to the interaction goal's TCP position (the grasp "
-             "pose at the block, the pour pose over the pot, the release pose over the box): "
-             "failed trials, those that never came within 5 cm, those whose gripper was never "
-             "commanded closed, and the median closest approach [cm] of the failures and of "
-             "the successes.", "",
-             "| Task | Method | failed | > 5 cm short | never closed | closest P50, failed "
-             "| closest P50, succeeded |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "Closest approach of the TCP to the interaction goal's TCP position (the grasp "
+        "pose at the block, the pour pose over the pot, the release pose over the box): "
+        "failed trials, those that never came within 5 cm, those whose gripper was never "
+        "commanded closed, and the median closest approach [cm] of the failures and of "
+        "the successes.",
+        "",
+        "| Task | Method | failed | > 5 cm short | never closed | closest P50, failed "
+        "| closest P50, succeeded |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for task in tasks:
         for m in methods:
             r = table[task][m]
-            lines.append(f"| {TASK_NAMES.get(task, task)} | {NAMES.get(m, m)} | {r['failed']} | "
-                         f"{r['short']} | {r['never_closed']} | {_cm(r['closest_p50'])} | "
-                         f"{_cm(r['closest_p50_success'])} |")  # fmt: skip
+            lines.append(
+                f"| {TASK_NAMES.get(task, task)} | {NAMES.get(m, m)} | {r['failed']} | "
+                f"{r['short']} | {r['never_closed']} | {_cm(r['closest_p50'])} | "
+                f"{_cm(r['closest_p50_success'])} |"
+            )
     failed = [e for e in entries if not e["success"] and e.get("approach")]
     if failed:
-        lines += ["", f"<details><summary>The {len(failed)} failed trials</summary>", "",
-                  "Per failed trial: closest approach and when, final distance, when the grip "
-                  "was first commanded closed (and the TCP's distance then), how many chunks "
-                  "asked for a close, how far the last chunk asked the base to go.", "",
-                  "| Trial | class | closest [cm] at t [s] | final [cm] | grip closed at t [s] "
-                  "(TCP [cm]) | chunks closing / all | last reach [cm] | reason |",
-                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"<details><summary>The {len(failed)} failed trials</summary>",
+            "",
+            "Per failed trial: closest approach and when, final distance, when the grip "
+            "was first commanded closed (and the TCP's distance then), how many chunks "
+            "asked for a close, how far the last chunk asked the base to go.",
+            "",
+            "| Trial | class | closest [cm] at t [s] | final [cm] | grip closed at t [s] "
+            "(TCP [cm]) | chunks closing / all | last reach [cm] | reason |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for e in failed:
             a = e["approach"]
-            close = "never" if a["t_close"] is None else (
-                f"{a['t_close']:.2f} ({_cm(a['close_dist'])})")  # fmt: skip
+            close = (
+                "never"
+                if a["t_close"] is None
+                else (f"{a['t_close']:.2f} ({_cm(a['close_dist'])})")
+            )
             n = (e.get("metrics") or {}).get("chunks", "?")
-            lines.append(f"| {e['task']}/{e['seed']}/{e['condition']}/{e['method']} | "
-                         f"{e.get('failure')} | {_cm(a['closest'])} at {a['t_closest']:.2f} | "
-                         f"{_cm(a['final'])} | {close} | {a.get('close_chunks', '?')}/{n} | "
-                         f"{_cm(a.get('last_reach'))} | {e['reason'][:90]} |")  # fmt: skip
+            lines.append(
+                f"| {e['task']}/{e['seed']}/{e['condition']}/{e['method']} | "
+                f"{e.get('failure')} | {_cm(a['closest'])} at {a['t_closest']:.2f} | "
+                f"{_cm(a['final'])} | {close} | {a.get('close_chunks', '?')}/{n} | "
+                f"{_cm(a.get('last_reach'))} | {e['reason'][:90]} |"
+            )
         lines += ["", "</details>"]
     return lines
 
 
 def no_data(ax, message: str) -> None:
     """Say on the axes that there is nothing to draw, rather than leave them empty."""
-    ax.text(0.5, 0.5, f"no data: {message}", ha="center", va="center", transform=ax.transAxes,
-            fontsize=10, color="0.35", wrap=True)  # fmt: skip
+    ax.text(
+        0.5,
+        0.5,
+        f"no data: {message}",
+        ha="center",
+        va="center",
+        transform=ax.transAxes,
+        fontsize=10,
+        color="0.35",
+        wrap=True,
+    )
 
 
 def approach_plot(entries: Sequence[Mapping], methods, out: Path) -> Path:
@@ -207,8 +243,11 @@ def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Pa
     data, labels = [], []
     for m in ("nominal_time", "mpar"):
         for c in conditions:
-            v = [e["metrics"].get("phase_p50") for e in entries
-                 if e["method"] == m and e["condition"] == c and e.get("metrics")]  # fmt: skip
+            v = [
+                e["metrics"].get("phase_p50")
+                for e in entries
+                if e["method"] == m and e["condition"] == c and e.get("metrics")
+            ]
             data.append([x for x in v if x is not None and math.isfinite(x)] or [np.nan])
             labels.append(f"{NAMES[m]}\n{c}")
     ax.boxplot(data, tick_labels=labels)
@@ -222,8 +261,16 @@ def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Pa
     return paths
 
 
-def write_report(out: Path, entries, success, mech, failures, collisions, info: Mapping,
-                 extra: Sequence[str] = ()) -> Path:  # fmt: skip
+def write_report(
+    out: Path,
+    entries,
+    success,
+    mech,
+    failures,
+    collisions,
+    info: Mapping,
+    extra: Sequence[str] = (),
+) -> Path:
     """report.md and its plots under ``out`` (created); ``extra``: more markdown lines (the
     missions' section) before the local-skill plots.  Returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
@@ -234,20 +281,33 @@ def write_report(out: Path, entries, success, mech, failures, collisions, info: 
     shadowed = any(e.get("shadow") for e in entries)
     if shadowed:
         pngs.append(diagnostic.plot(entries, methods, out))
-    lines = ["# Evaluation report", "",
-             f"Preset `{info.get('preset')}`, chunk source `{info['source']}`, "
-             f"{info['trials_per_cell']} paired trial(s) per task, method and condition "
-             f"({len(entries)} trials).  Success is decided by the task predicates on "
-             "simulator state.", "",
-             "## Local skills under runtime disturbances (Table II)", "",
-             *success_markdown(success, methods), "",
-             "## Mechanism: nominal-time vs MPAR, C2/C3 (Table III)", "",
-             *(mechanism_markdown(mech) if mech else ["Needs both nominal_time and mpar."]), "",
-             "## Safety and failure analysis", "",
-             "Collision-bearing runs: " + ", ".join(f"{NAMES.get(m, m)} {n}/"
-                                                    f"{sum(e['method'] == m for e in entries)}"
-                                                    for m, n in collisions.items()), "",
-             "| Method | failures by class |", "|---|---|"]  # fmt: skip
+    lines = [
+        "# Evaluation report",
+        "",
+        f"Preset `{info.get('preset')}`, chunk source `{info['source']}`, "
+        f"{info['trials_per_cell']} paired trial(s) per task, method and condition "
+        f"({len(entries)} trials).  Success is decided by the task predicates on "
+        "simulator state.",
+        "",
+        "## Local skills under runtime disturbances (Table II)",
+        "",
+        *success_markdown(success, methods),
+        "",
+        "## Mechanism: nominal-time vs MPAR, C2/C3 (Table III)",
+        "",
+        *(mechanism_markdown(mech) if mech else ["Needs both nominal_time and mpar."]),
+        "",
+        "## Safety and failure analysis",
+        "",
+        "Collision-bearing runs: "
+        + ", ".join(
+            f"{NAMES.get(m, m)} {n}/{sum(e['method'] == m for e in entries)}"
+            for m, n in collisions.items()
+        ),
+        "",
+        "| Method | failures by class |",
+        "|---|---|",
+    ]
     crashes = sorted({e["reason"] for e in entries if e.get("failure") == "crash"})
     lines += [f"- crash: {r[:300]}" for r in crashes[:5]]
     for m, counts in failures.items():

@@ -32,8 +32,10 @@ class Proportion:
     def __str__(self) -> str:
         if not self.trials:
             return "0/0"
-        return f"{self.successes}/{self.trials} ({100 * self.rate:.1f}%, " \
-               f"95% CI {100 * self.low:.1f}-{100 * self.high:.1f})"  # fmt: skip
+        return (
+            f"{self.successes}/{self.trials} ({100 * self.rate:.1f}%, "
+            f"95% CI {100 * self.low:.1f}-{100 * self.high:.1f})"
+        )
 
 
 def wilson(successes: int, trials: int, z: float = Z95) -> Proportion:
@@ -59,8 +61,9 @@ class PairedDifference:
     n: int
 
 
-def paired_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generator,
-                     resamples: int = 2000) -> PairedDifference:  # fmt: skip
+def paired_bootstrap(
+    a: Sequence[float], b: Sequence[float], rng: np.random.Generator, resamples: int = 2000
+) -> PairedDifference:
     """Mean paired difference a - b with a percentile bootstrap interval (NaN pairs dropped)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     if a.shape != b.shape:

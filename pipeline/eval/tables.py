@@ -21,9 +21,12 @@ from pipeline.eval.stats import episode_first, paired_bootstrap, reduction, wils
 
 NAMES = {"rtc_direct": "RTC-Direct", "nominal_time": "Nominal-time", "mpar": "MPAR"}  # methods
 
-MECHANISM = (("phase_p50", "Phase P50 [s]", 1.0), ("phase_p95", "Phase P95 [s]", 1.0),
-             ("skipped_arc", "Skipped arc [cm]", 100.0),
-             ("repeated_arc", "Repeated arc [cm]", 100.0))  # fmt: skip
+MECHANISM = (
+    ("phase_p50", "Phase P50 [s]", 1.0),
+    ("phase_p95", "Phase P95 [s]", 1.0),
+    ("skipped_arc", "Skipped arc [cm]", 100.0),
+    ("repeated_arc", "Repeated arc [cm]", 100.0),
+)
 
 
 def _cell(entries, **match) -> list[Mapping]:
@@ -51,8 +54,9 @@ def _metric(e: Mapping, name: str) -> float:
     return float(v) if v is not None else float("nan")
 
 
-def mechanism_table(entries: Sequence[Mapping], conditions=("C2", "C3"),
-                    methods=("nominal_time", "mpar"), rng=None) -> dict:  # fmt: skip
+def mechanism_table(
+    entries: Sequence[Mapping], conditions=("C2", "C3"), methods=("nominal_time", "mpar"), rng=None
+) -> dict:
     """Table III: per condition, per metric, the two methods' aggregates and the reduction."""
     rng = np.random.default_rng(0) if rng is None else rng
     out: dict = {}
@@ -129,9 +133,10 @@ def approach_table(entries: Sequence[Mapping], methods, tasks, near: float = 0.0
             out[task][m] = {
                 "failed": len(failed),
                 "short": sum(d > near for d in near_f),
-                "never_closed": sum(e["approach"]["t_close"] is None
-                                    for e in failed if e.get("approach")),
+                "never_closed": sum(
+                    e["approach"]["t_close"] is None for e in failed if e.get("approach")
+                ),
                 "closest_p50": float(np.median(near_f)) if near_f else float("nan"),
                 "closest_p50_success": float(np.median(near_s)) if near_s else float("nan"),
-            }  # fmt: skip
+            }
     return out

@@ -20,16 +20,27 @@ import numpy as np
 from pipeline.infra.atomic import write_with
 
 
-def _frames(stage, t: np.ndarray, qpos: np.ndarray, width: int, height: int, fps: float,
-            distance: float, elevation: float, smoothing: float = 0.5):  # fmt: skip
+def _frames(
+    stage,
+    t: np.ndarray,
+    qpos: np.ndarray,
+    width: int,
+    height: int,
+    fps: float,
+    distance: float,
+    elevation: float,
+    smoothing: float = 0.5,
+):
     from pipeline.mj import mujoco
     from pipeline.robot.mjio import UAMInterface
     from pipeline.scene.compiler import compile_stage
 
     t, qpos = np.asarray(t, float), np.asarray(qpos, float)
     if t.ndim != 1 or qpos.ndim != 2 or len(t) != len(qpos) or len(t) < 2:
-        raise ValueError(f"a trace needs matching t (n,) and qpos (n, nq), n >= 2; "
-                         f"got {t.shape} and {qpos.shape}")  # fmt: skip
+        raise ValueError(
+            f"a trace needs matching t (n,) and qpos (n, nq), n >= 2; "
+            f"got {t.shape} and {qpos.shape}"
+        )
     scene = compile_stage(stage, offscreen=(width, height))
     model = scene.model
     if qpos.shape[1] != model.nq:
@@ -63,9 +74,18 @@ def _frames(stage, t: np.ndarray, qpos: np.ndarray, width: int, height: int, fps
         renderer.close()
 
 
-def render_video(stage, t, qpos, path: str | Path, *, width: int = 320, height: int = 240,
-                 fps: float = 10.0, distance: float = 3.2,
-                 elevation: float = -62.0) -> Path:  # fmt: skip
+def render_video(
+    stage,
+    t,
+    qpos,
+    path: str | Path,
+    *,
+    width: int = 320,
+    height: int = 240,
+    fps: float = 10.0,
+    distance: float = 3.2,
+    elevation: float = -62.0,
+) -> Path:
     """The trace as an H.264 MP4 at ``path`` (module doc); returns the path."""
     import av
 

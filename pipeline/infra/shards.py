@@ -243,8 +243,16 @@ def run_shards(
     return ShardRun(ordered, len(built), len(cached), len(removed), len(repaired), timings)
 
 
-def collect_shards(jobs: Sequence[ShardJob], root: Path, executor, crashed, *, desc: str,
-                   key: str, index_file: str = "index.json"):  # fmt: skip
+def collect_shards(
+    jobs: Sequence[ShardJob],
+    root: Path,
+    executor,
+    crashed,
+    *,
+    desc: str,
+    key: str,
+    index_file: str = "index.json",
+):
     """Run (or reuse) every job's shard; a crashed or timed-out one becomes the entry
     ``crashed(job, reason)``, never dropped.  The index goes to ``<root>/<index_file>``
     under ``key``.  Returns (index entries in job order, built, cached); built and cached

@@ -205,8 +205,9 @@ def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[st
         if not isinstance(data, dict):
             continue
         cached.append(path.stem)
-        metrics += [Metric(f"{path.stem}.{k}", float(v), now, 0) for k, v in data.items()
-                    if _is_number(v)]  # fmt: skip
+        metrics += [
+            Metric(f"{path.stem}.{k}", float(v), now, 0) for k, v in data.items() if _is_number(v)
+        ]
     for i in range(0, len(metrics), 500):
         client.log_batch(parent, metrics=metrics[i : i + 500])
     client.set_tag(parent, "pipeline.cached_stages", ",".join(cached))
@@ -219,8 +220,13 @@ def changed_params(cfg: Config, root: Path) -> str:
     import yaml
 
     try:
-        out = subprocess.run(["git", "show", "HEAD:params.yaml"], cwd=root, capture_output=True,
-                             text=True, timeout=10)  # fmt: skip
+        out = subprocess.run(
+            ["git", "show", "HEAD:params.yaml"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return ""
     if out.returncode != 0:

@@ -236,11 +236,18 @@ def backward(grad, work, ints, pivots, tmeta):
         n = nc * n_p
         g_fix = _v2(work, tm[T_GFIX], m, nfix)
         propagate(
-            _v2(work, tm[T_AB], n, 3 * nc + 1), pivots[tm[T_PIV] : tm[T_PIV] + n],
-            _v3(work, tm[T_CHAT], m, n_p, nc), tinv, _v3(work, tm[T_GC], m, n_p, nc), g_t,
-            _v2(work, tm[T_ENDSEL], nc, nc), ints[tm[T_ENDORD] : tm[T_ENDORD] + nc],
-            ints[tm[T_FIXROWS] : tm[T_FIXROWS] + nfix], g_fix, g_t,
-        )  # fmt: skip
+            _v2(work, tm[T_AB], n, 3 * nc + 1),
+            pivots[tm[T_PIV] : tm[T_PIV] + n],
+            _v3(work, tm[T_CHAT], m, n_p, nc),
+            tinv,
+            _v3(work, tm[T_GC], m, n_p, nc),
+            g_t,
+            _v2(work, tm[T_ENDSEL], nc, nc),
+            ints[tm[T_ENDORD] : tm[T_ENDORD] + nc],
+            ints[tm[T_FIXROWS] : tm[T_FIXROWS] + nfix],
+            g_fix,
+            g_t,
+        )
         xo = tm[T_XOFF]
         for q in range(tm[T_NFREE]):
             wp = ints[tm[T_FREE] + q]

@@ -190,9 +190,13 @@ class FusedEvaluator:
         head = np.zeros(fk.H_SIZE, np.int64)
         head[[fk.H_N, fk.H_K, fk.H_NPOW]] = n_p, k_int, n_pow
         sizes = {
-            fk.H_T: n_p, fk.H_DT: n_p, fk.H_TP: 2 * n_p * n_pow, fk.H_VAL: n_p * n_n,
-            fk.H_WTS: 2 * n_p * n_n, fk.H_GT: n_p,
-        }  # fmt: skip
+            fk.H_T: n_p,
+            fk.H_DT: n_p,
+            fk.H_TP: 2 * n_p * n_pow,
+            fk.H_VAL: n_p * n_n,
+            fk.H_WTS: 2 * n_p * n_n,
+            fk.H_GT: n_p,
+        }
         for key, size in sizes.items():
             head[key] = work.take(size)
         head[fk.H_ALPHA], head[fk.H_W] = work.take(n_n, alpha), work.take(n_n, w)

@@ -112,9 +112,16 @@ def layout(s: int, n_pieces: int) -> _Layout:
     fixed = [*range(s), *wps, *(n - s + j for j in range(s))]
     as_i = lambda v: np.array(v, dtype=np.intp)  # noqa: E731
     return _Layout(
-        s, n_pieces, tmpl, as_i(var_flat), as_i(var_pow), np.array(var_fac), as_i(fixed),
-        end_sel, end_order,
-    )  # fmt: skip
+        s,
+        n_pieces,
+        tmpl,
+        as_i(var_flat),
+        as_i(var_pow),
+        np.array(var_fac),
+        as_i(fixed),
+        end_sel,
+        end_order,
+    )
 
 
 # The kernels do no bounds checks: the JIT branches below check every shape they rely on.
@@ -208,9 +215,18 @@ def _propagate(lay: _Layout, lu, piv, chat, tinv, grad_c, grad_t):
         g_fix, g_t = np.empty((m, lay.fixed_rows.size)), np.empty(n_p)
         c = np.ascontiguousarray
         k.propagate(
-            ab, piv, c(chat), c(tinv), c(grad_c), c(grad_t, dtype=float), lay.end_sel,
-            lay.end_order, lay.fixed_rows, g_fix, g_t,
-        )  # fmt: skip
+            ab,
+            piv,
+            c(chat),
+            c(tinv),
+            c(grad_c),
+            c(grad_t, dtype=float),
+            lay.end_sel,
+            lay.end_order,
+            lay.fixed_rows,
+            g_fix,
+            g_t,
+        )
         return g_fix, g_t
     lam, _ = lapack.dgbtrs(lu, lay.band, lay.band, grad_c.reshape(m, -1).T, piv, trans=1)
     lt = lam.T  # (m, n)

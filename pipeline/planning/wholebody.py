@@ -173,10 +173,16 @@ class WholeBodyPlan:
             raise ValueError(f"reference time must be finite, got {t}")
         s = self.sample_times([t])
         return WholeBodyReference(
-            pos=s["pos"][0], vel=s["vel"][0], acc=s["acc"][0], jerk=s["jerk"][0],
-            yaw=float(s["yaw"][0]), yaw_rate=float(s["yaw_rate"][0]),
-            theta=s["theta"][0], theta_dot=s["theta_dot"][0], grip_close=float(s["grip"][0]),
-        )  # fmt: skip
+            pos=s["pos"][0],
+            vel=s["vel"][0],
+            acc=s["acc"][0],
+            jerk=s["jerk"][0],
+            yaw=float(s["yaw"][0]),
+            yaw_rate=float(s["yaw_rate"][0]),
+            theta=s["theta"][0],
+            theta_dot=s["theta_dot"][0],
+            grip_close=float(s["grip"][0]),
+        )
 
     __call__ = reference
 
@@ -222,11 +228,19 @@ def _context(layout, goal, params, options) -> tuple[SkillContext, UAMParams, UA
     held, held_sets = planning_params(params, layout.asset(goal.target_id))
     scenes = Scenes.of(layout, goal.base_yaw)
     ctx = SkillContext(
-        layout, goal, params, free, held, free_sets, held_sets, scenes, options.margins,
+        layout,
+        goal,
+        params,
+        free,
+        held,
+        free_sets,
+        held_sets,
+        scenes,
+        options.margins,
         options.transit.limits(params),
         options.fine.limits(params),
         options.transit_pieces,
-    )  # fmt: skip
+    )
     return ctx, free, held
 
 

@@ -104,8 +104,10 @@ class ChunkProcessor:
         lo = np.asarray(q01)
         span = np.maximum(np.asarray(q99) - lo, MIN_RANGE)
         if isinstance(like, torch.Tensor):
-            return (torch.as_tensor(lo, dtype=like.dtype, device=like.device),
-                    torch.as_tensor(span, dtype=like.dtype, device=like.device))  # fmt: skip
+            return (
+                torch.as_tensor(lo, dtype=like.dtype, device=like.device),
+                torch.as_tensor(span, dtype=like.dtype, device=like.device),
+            )
         return lo, span
 
     def normalize_state(self, x):

@@ -39,8 +39,27 @@ def _spline(knots, coef, s, out0, out1, out2):
 
 
 @njit(cache=True, fastmath=False)
-def track_eval(phases, durations, tracked, alpha, wts, knots, coef, base, yaw, arm,
-               w_ct, w_at, w_yaw, w_arm, f, g_p, g_yaw, g_arm, g_phases):  # fmt: skip
+def track_eval(
+    phases,
+    durations,
+    tracked,
+    alpha,
+    wts,
+    knots,
+    coef,
+    base,
+    yaw,
+    arm,
+    w_ct,
+    w_at,
+    w_yaw,
+    w_arm,
+    f,
+    g_p,
+    g_yaw,
+    g_arm,
+    g_phases,
+):
     """Fill f (N, K+1), the sample gradients and dJ/dphases (N+1) (see PathTracking)."""
     n_p, n_k = f.shape
     q = np.empty(7)
@@ -76,9 +95,11 @@ def track_eval(phases, durations, tracked, alpha, wts, knots, coef, base, yaw, a
             g_yaw[i, j, 0] = 2.0 * w_yaw * e_yaw
             dpp = dq[0] * ddq[0] + dq[1] * ddq[1] + dq[2] * ddq[2]
             n3 = nn * nn * nn
-            e_dtan = (ep0 * (ddq[0] / nn - dq[0] * dpp / n3)
-                      + ep1 * (ddq[1] / nn - dq[1] * dpp / n3)
-                      + ep2 * (ddq[2] / nn - dq[2] * dpp / n3))  # fmt: skip
+            e_dtan = (
+                ep0 * (ddq[0] / nn - dq[0] * dpp / n3)
+                + ep1 * (ddq[1] / nn - dq[1] * dpp / n3)
+                + ep2 * (ddq[2] / nn - dq[2] * dpp / n3)
+            )
             df = -(gp0 * dq[0] + gp1 * dq[1] + gp2 * dq[2]) - 2.0 * dw * proj * e_dtan
             df -= g_yaw[i, j, 0] * dq[3]
             for d in range(3):
@@ -93,8 +114,21 @@ def track_eval(phases, durations, tracked, alpha, wts, knots, coef, base, yaw, a
 
 
 @njit(cache=True, fastmath=False)
-def progress_eval(eta, eta_rho, s_join, s_end, T, g_phi_extra, w_rate, w_var, w_stag, min_rate,
-                  w_reach, g_T, g_eta):  # fmt: skip
+def progress_eval(
+    eta,
+    eta_rho,
+    s_join,
+    s_end,
+    T,
+    g_phi_extra,
+    w_rate,
+    w_var,
+    w_stag,
+    min_rate,
+    w_reach,
+    g_T,
+    g_eta,
+):
     """J_prog with the vertex phases of eq. 5 (see realize.progress_cost); returns
     (cost, dJ/deta_rho) and fills dJ/dT (M,) and dJ/deta (M-1,).  ``g_phi_extra`` (M,) is
     a gradient on s_1..s_M from other terms (J_cont), chained through eq. 5 as well."""

@@ -50,8 +50,10 @@ class BodySpheres:
 def obstacle_subset(scene: SceneGeometry, keep) -> SceneGeometry:
     """The obstacles of ``scene`` at column indices ``keep`` (boxes first, then planes)."""
     n_box = len(scene.boxes)
-    return SceneGeometry([scene.boxes[i] for i in keep if i < n_box],
-                         [scene.planes[i - n_box] for i in keep if i >= n_box])  # fmt: skip
+    return SceneGeometry(
+        [scene.boxes[i] for i in keep if i < n_box],
+        [scene.planes[i - n_box] for i in keep if i >= n_box],
+    )
 
 
 def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: float):
@@ -64,13 +66,20 @@ def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: 
 
 def _group_clearance(group, params, t, base, yaw, arm):
     """(per-sample minimum clearance (T,), per-obstacle minimum (O,)) of one group."""
-    d = clearances(group.scene, params, base.evaluate(t), base.evaluate(t, 2),
-                   yaw.evaluate(t)[:, 0], arm.evaluate(t))[:, list(group.spheres), :]  # fmt: skip
+    d = clearances(
+        group.scene,
+        params,
+        base.evaluate(t),
+        base.evaluate(t, 2),
+        yaw.evaluate(t)[:, 0],
+        arm.evaluate(t),
+    )[:, list(group.spheres), :]
     return d.min(axis=(1, 2)), d.min(axis=(0, 1))
 
 
-def with_envelope(report: FeasibilityReport, envelope, base, yaw, arm,
-                  cull: float = 0.5) -> FeasibilityReport:  # fmt: skip
+def with_envelope(
+    report: FeasibilityReport, envelope, base, yaw, arm, cull: float = 0.5
+) -> FeasibilityReport:
     """``report`` plus one ``clearance <group>`` check (>= its margin) per envelope group.
 
     Dense (the report's dt) against the group's obstacles within ``cull`` m of
@@ -90,13 +99,27 @@ def with_envelope(report: FeasibilityReport, envelope, base, yaw, arm,
             g = dataclasses.replace(g, scene=obstacle_subset(g.scene, near))
             t, (per_t, _) = dense, _group_clearance(g, envelope.params, dense, base, yaw, arm)
         k = int(np.argmin(per_t))
-        checks.append(LimitCheck(f"clearance {g.name}", float(g.margin), float(per_t[k]),
-                                 float(g.margin - per_t[k]), float(t[k])))  # fmt: skip
+        checks.append(
+            LimitCheck(
+                f"clearance {g.name}",
+                float(g.margin),
+                float(per_t[k]),
+                float(g.margin - per_t[k]),
+                float(t[k]),
+            )
+        )
     return dataclasses.replace(report, checks=(*report.checks, *checks))
 
 
-def with_clearance(report: FeasibilityReport, spheres: BodySpheres, scene: SceneGeometry | None,
-                   base, yaw, margin: float, cull: float = 0.5) -> FeasibilityReport:  # fmt: skip
+def with_clearance(
+    report: FeasibilityReport,
+    spheres: BodySpheres,
+    scene: SceneGeometry | None,
+    base,
+    yaw,
+    margin: float,
+    cull: float = 0.5,
+) -> FeasibilityReport:
     """``report`` plus the clearance check (>= margin): dense (the report's dt) against the
     obstacles within ``cull`` m of the coarse (0.1 s) samples, coarse against the rest.
 
@@ -112,9 +135,13 @@ def with_clearance(report: FeasibilityReport, spheres: BodySpheres, scene: Scene
         scene = obstacle_subset(scene, near)
         t, per_t, per_o = sample_clearance(spheres, scene, base, yaw, report.dt)
     k = int(np.argmin(per_t))
-    check = LimitCheck("clearance", float(margin), float(per_t[k]), float(margin - per_t[k]),
-                       float(t[k]))  # fmt: skip
+    check = LimitCheck(
+        "clearance", float(margin), float(per_t[k]), float(margin - per_t[k]), float(t[k])
+    )
     return dataclasses.replace(
-        report, checks=(*report.checks, check), min_clearance=float(per_t[k]),
-        min_clearance_time=float(t[k]), min_clearance_obstacle=scene.names[int(np.argmin(per_o))],
-    )  # fmt: skip
+        report,
+        checks=(*report.checks, check),
+        min_clearance=float(per_t[k]),
+        min_clearance_time=float(t[k]),
+        min_clearance_obstacle=scene.names[int(np.argmin(per_o))],
+    )

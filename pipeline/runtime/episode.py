@@ -110,12 +110,22 @@ def _hold_of(runner, closed: bool) -> HoldTrajectory:
 class AsyncEpisode:
     """Run one episode of ``source`` through ``takeover`` under ``latency`` (module doc)."""
 
-    def __init__(self, scene, source, takeover, latency: LatencyModel, *,
-                 instruction: str = "", skill: str | None = None,
-                 settings: EpisodeSettings = EpisodeSettings(),
-                 scales: DisagreementScales = DEFAULT_SCALES,
-                 params: UAMParams = DEFAULT_PARAMS, renderer=None, runner=None,
-                 layout=None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        scene,
+        source,
+        takeover,
+        latency: LatencyModel,
+        *,
+        instruction: str = "",
+        skill: str | None = None,
+        settings: EpisodeSettings = EpisodeSettings(),
+        scales: DisagreementScales = DEFAULT_SCALES,
+        params: UAMParams = DEFAULT_PARAMS,
+        renderer=None,
+        runner=None,
+        layout=None,
+    ) -> None:
         """``runner``: go on with an existing episode runner (a mission's, from its current
         time and state, its predicate and collision monitor as set); ``layout``: the view
         the episode's target and held object come from (default ``scene.layout``)."""
@@ -173,8 +183,19 @@ class AsyncEpisode:
         chunk = reply.chunk
         reach = float(np.linalg.norm(np.asarray(chunk.pos)[-1] - obs_state.pos))
         grip = tuple(round(float(g), 3) for g in np.asarray(chunk.grip))
-        self.chunks.append(ChunkRecord(t_o, now, res.accepted, res.reason, res.realize_ms,
-                                       res.unsafe, res.iterations, grip, reach))  # fmt: skip
+        self.chunks.append(
+            ChunkRecord(
+                t_o,
+                now,
+                res.accepted,
+                res.reason,
+                res.realize_ms,
+                res.unsafe,
+                res.iterations,
+                grip,
+                reach,
+            )
+        )
         if res.accepted:
             self.stream.add(res.trajectory)
             self.runner.clock.schedule(res.t_h, lambda t, r=res, t_r=now: self._handoff(t, r, t_r))
@@ -247,11 +268,22 @@ class AsyncEpisode:
         metrics = episode_metrics(self.handoffs, self.chunks, self.arcs)
         metrics.collisions = int(result.collision)
         return AsyncEpisodeResult(
-            self.takeover.name, self.latency.condition, result, self.handoffs, self.chunks,
-            self.arcs, metrics, self.latency.hold, warning,
-            {"t": np.asarray(base_t), "pos": np.asarray(base_p), "tcp": np.asarray(tcp_p),
-             "grip": np.asarray(grip)},
-        )  # fmt: skip
+            self.takeover.name,
+            self.latency.condition,
+            result,
+            self.handoffs,
+            self.chunks,
+            self.arcs,
+            metrics,
+            self.latency.hold,
+            warning,
+            {
+                "t": np.asarray(base_t),
+                "pos": np.asarray(base_p),
+                "tcp": np.asarray(tcp_p),
+                "grip": np.asarray(grip),
+            },
+        )
 
 
 def expected_latency(settings, condition: str) -> float:

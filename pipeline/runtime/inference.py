@@ -54,8 +54,18 @@ RTC_PREFIX = "rtc.prefix"  # (10, 8) float world targets of the committed chunk
 RTC_PREFIX_LEN = "rtc.prefix_len"  # int in [0, 10]
 RTC_SOFT_LEN = "rtc.soft_len"  # optional int >= 0 (default: the rest of the chunk)
 OBS_SEED = "seed"  # optional int in [0, 2**63): flow noise seed of this call
-OBS_KEYS = (OBS_IMAGE_BASE, OBS_IMAGE_WRIST, OBS_STATE, OBS_ANCHOR, OBS_PROMPT, OBS_TASK,
-            RTC_PREFIX, RTC_PREFIX_LEN, RTC_SOFT_LEN, OBS_SEED)  # fmt: skip
+OBS_KEYS = (
+    OBS_IMAGE_BASE,
+    OBS_IMAGE_WRIST,
+    OBS_STATE,
+    OBS_ANCHOR,
+    OBS_PROMPT,
+    OBS_TASK,
+    RTC_PREFIX,
+    RTC_PREFIX_LEN,
+    RTC_SOFT_LEN,
+    OBS_SEED,
+)
 # --- result keys -------------------------------------------------------------------------------
 ACTIONS = "actions"  # (10, 8) float64 world targets [theta*, g, p, psi]
 ACTIONS_TRAINED = "actions_trained"  # (10, 8) float32 trained form, unnormalised

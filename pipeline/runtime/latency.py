@@ -51,8 +51,9 @@ class LatencySettings:
 class LatencyModel:
     """The latency of each chunk and the hold window of one episode under one condition."""
 
-    def __init__(self, condition: str, settings: LatencySettings, rng: np.random.Generator,
-                 t0: float = 0.0) -> None:  # fmt: skip
+    def __init__(
+        self, condition: str, settings: LatencySettings, rng: np.random.Generator, t0: float = 0.0
+    ) -> None:
         """``t0``: the episode's start on the simulated clock (the hold window is after it)."""
         if condition not in CONDITIONS:
             raise ValueError(

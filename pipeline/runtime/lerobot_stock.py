@@ -106,8 +106,9 @@ def _image_size(config) -> tuple[int, int]:
 class LeRobotInference:
     """A loaded stock LeRobot policy answering observation dicts (module doc)."""
 
-    def __init__(self, policy, preprocessor, postprocessor, *, seed: int = 0,
-                 fps: float = 1.0 / C.CHUNK_DT) -> None:  # fmt: skip
+    def __init__(
+        self, policy, preprocessor, postprocessor, *, seed: int = 0, fps: float = 1.0 / C.CHUNK_DT
+    ) -> None:
         self.seed = I.check_seed(seed)
         config = policy.config
         if getattr(config, "n_obs_steps", 1) != 1:
@@ -118,8 +119,9 @@ class LeRobotInference:
         self.fps, self.calls = float(fps), 0
 
     @classmethod
-    def from_pretrained(cls, path: str | Path, device: str = "cpu", seed: int = 0,
-                        fps: float = 1.0 / C.CHUNK_DT) -> LeRobotInference:  # fmt: skip
+    def from_pretrained(
+        cls, path: str | Path, device: str = "cpu", seed: int = 0, fps: float = 1.0 / C.CHUNK_DT
+    ) -> LeRobotInference:
         """The policy and processors of a ``pretrained_model`` folder, as lerobot-eval loads."""
         from lerobot.configs.policies import PreTrainedConfig
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
@@ -129,8 +131,9 @@ class LeRobotInference:
         config.device = device
         policy = get_policy_class(config.type).from_pretrained(folder, config=config)
         over = {"device_processor": {"device": device}}
-        pre, post = make_pre_post_processors(config, pretrained_path=str(folder),
-                                             preprocessor_overrides=over)  # fmt: skip
+        pre, post = make_pre_post_processors(
+            config, pretrained_path=str(folder), preprocessor_overrides=over
+        )
         return cls(policy, pre, post, seed=seed, fps=fps)
 
     @property
@@ -171,8 +174,10 @@ class LeRobotInference:
         if seq.ndim != 3 or seq.shape[0] != 1 or seq.shape[2] != C.ACTION_DIM:
             raise RuntimeError(f"policy returned actions of shape {seq.shape}, not (1, T, 8)")
         if len(seq[0]) <= self.steps[-1] or not np.all(np.isfinite(seq)):
-            raise RuntimeError(f"policy returned {len(seq[0])} actions (the chunk needs "
-                               f"{self.steps[-1] + 1}) or non-finite ones")  # fmt: skip
+            raise RuntimeError(
+                f"policy returned {len(seq[0])} actions (the chunk needs "
+                f"{self.steps[-1] + 1}) or non-finite ones"
+            )
         return seq[0]
 
     def infer(self, obs: Mapping[str, Any]) -> dict[str, Any]:

@@ -34,20 +34,47 @@ def run_episode(
     latency = LatencyModel(condition, settings.latency, rng)
     episode = EpisodeSettings() if episode is None else episode
     episode = dataclasses.replace(episode, obs_period=settings.obs_period)
-    ep = AsyncEpisode(scene, source, takeover, latency, instruction=instruction,
-                      skill=scene.layout.task, settings=episode, scales=settings.takeover.scales,
-                      params=params, renderer=renderer)  # fmt: skip
+    ep = AsyncEpisode(
+        scene,
+        source,
+        takeover,
+        latency,
+        instruction=instruction,
+        skill=scene.layout.task,
+        settings=episode,
+        scales=settings.takeover.scales,
+        params=params,
+        renderer=renderer,
+    )
     return ep.run()
 
 
-def oracle_episode(scene, plan, method: str, condition: str, settings: RuntimeSettings,
-                   seed: int, *, slack: float = 4.0, instruction: str = "",
-                   params: UAMParams = DEFAULT_PARAMS) -> AsyncEpisodeResult:  # fmt: skip
+def oracle_episode(
+    scene,
+    plan,
+    method: str,
+    condition: str,
+    settings: RuntimeSettings,
+    seed: int,
+    *,
+    slack: float = 4.0,
+    instruction: str = "",
+    params: UAMParams = DEFAULT_PARAMS,
+) -> AsyncEpisodeResult:
     """:func:`run_episode` with the oracle source of ``plan``, timed out ``slack`` s after it."""
     noise = settings.oracle_noise
     noisy = noise.pos or noise.yaw or noise.joint
     rng = np.random.default_rng([seed, _NOISE_STREAM]) if noisy else None
     source = OracleSource(plan, noise=noise, rng=rng, scales=settings.takeover.scales)
     episode = EpisodeSettings(timeout=plan.duration + slack)
-    return run_episode(scene, source, method, condition, settings, seed,
-                       instruction=instruction, episode=episode, params=params)  # fmt: skip
+    return run_episode(
+        scene,
+        source,
+        method,
+        condition,
+        settings,
+        seed,
+        instruction=instruction,
+        episode=episode,
+        params=params,
+    )

@@ -100,8 +100,9 @@ class MeasuredState:
     acc: np.ndarray
 
 
-def predict_handoff(measured: MeasuredState, cmd_r: CommandState, cmd_h: CommandState,
-                    dt_h: float) -> HandoffState:  # fmt: skip
+def predict_handoff(
+    measured: MeasuredState, cmd_r: CommandState, cmd_h: CommandState, dt_h: float
+) -> HandoffState:
     """Eq. 2: the residual x_m(t_r) - x_c(t_r) propagated over dt_h onto x_c(t_h)."""
     m = measured.state
     dp, dv, da = m.pos - cmd_r.pos, m.vel - cmd_r.vel, measured.acc - cmd_r.acc
@@ -130,8 +131,13 @@ class Alignment:
     reason: str
 
 
-def align_phase(path: WholeBodyPath, x_hat: HandoffState, s_nom: float,
-                ps: ProjectionSettings, scales: DisagreementScales) -> Alignment:  # fmt: skip
+def align_phase(
+    path: WholeBodyPath,
+    x_hat: HandoffState,
+    s_nom: float,
+    ps: ProjectionSettings,
+    scales: DisagreementScales,
+) -> Alignment:
     """Eq. 3 with its acceptance rule (module doc)."""
     s_nom_c = float(path.clip(s_nom))
     d_nom = float(disagreement(path, x_hat, np.array([s_nom_c]), scales)[0])
@@ -190,8 +196,9 @@ def _bridge_ok(base, yaw, arm, limits: Limits, dt: float) -> bool:
     return bool(np.all(np.abs(arm.evaluate(t, 1)) <= np.asarray(limits.arm.rate)))
 
 
-def search_bridge(path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeSettings,
-                  limits: Limits) -> Bridge | None:  # fmt: skip
+def search_bridge(
+    path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeSettings, limits: Limits
+) -> Bridge | None:
     """The shortest admissible bridge from the command at t_h onto the path (module doc)."""
     for t_b in bs.durations:
         for rate in bs.rates:
@@ -226,8 +233,14 @@ class TakeoverResult:
 class Takeover:
     """MPAR (``align=True``) or the nominal-time ablation (``align=False``), same realization."""
 
-    def __init__(self, settings: TakeoverSettings, opt_limits: Limits, check_limits: Limits,
-                 *, align: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        settings: TakeoverSettings,
+        opt_limits: Limits,
+        check_limits: Limits,
+        *,
+        align: bool = True,
+    ) -> None:
         self.settings, self.opt_limits, self.check_limits = settings, opt_limits, check_limits
         self.align = align
         self.spheres = check_limits.spheres
@@ -236,8 +249,9 @@ class Takeover:
     def name(self) -> str:
         return "mpar" if self.align else "nominal_time"
 
-    def __call__(self, chunk: WorldChunk, t_o: float, t_r: float, measured: MeasuredState,
-                 active) -> TakeoverResult:  # fmt: skip
+    def __call__(
+        self, chunk: WorldChunk, t_o: float, t_r: float, measured: MeasuredState, active
+    ) -> TakeoverResult:
         start = time.perf_counter()
         st = self.settings
         t_h = schedule_handoff(t_o, t_r, active.t_end, st.t_target, st.t_lead)
@@ -259,26 +273,48 @@ class Takeover:
             s_tilde = alignment.s_hat
         bridge = search_bridge(path, cmd_h, s_tilde, st.bridge, self.opt_limits)
         if bridge is None:
-            return done(accepted=False, reason="no admissible bridge", s_tilde=s_tilde,
-                        alignment=alignment)  # fmt: skip
-        problem = ProgressProblem(path, cmd_h, s_tilde, bridge.s_join, bridge.t_b,
-                                  self.opt_limits, st.realize)  # fmt: skip
+            return done(
+                accepted=False, reason="no admissible bridge", s_tilde=s_tilde, alignment=alignment
+            )
+        problem = ProgressProblem(
+            path, cmd_h, s_tilde, bridge.s_join, bridge.t_b, self.opt_limits, st.realize
+        )
         try:
             real = problem.solve()
         except ValueError as exc:  # ill-conditioned durations and the like: no takeover
-            return done(accepted=False, reason=f"realization failed: {exc}", s_tilde=s_tilde,
-                        alignment=alignment, bridge=bridge)  # fmt: skip
+            return done(
+                accepted=False,
+                reason=f"realization failed: {exc}",
+                s_tilde=s_tilde,
+                alignment=alignment,
+                bridge=bridge,
+            )
         lim = self.check_limits
-        report = check_feasibility(real.base, lim.base, yaw=real.yaw, arm=real.arm,
-                                   arm_bounds=lim.arm, dt=st.check_dt)  # fmt: skip
-        report = with_clearance(report, self.spheres, lim.scene, real.base, real.yaw,
-                                lim.clearance.margin, st.cull_distance)  # fmt: skip
-        report = with_envelope(report, lim.envelope, real.base, real.yaw, real.arm,
-                               st.cull_distance)  # fmt: skip
+        report = check_feasibility(
+            real.base, lim.base, yaw=real.yaw, arm=real.arm, arm_bounds=lim.arm, dt=st.check_dt
+        )
+        report = with_clearance(
+            report,
+            self.spheres,
+            lim.scene,
+            real.base,
+            real.yaw,
+            lim.clearance.margin,
+            st.cull_distance,
+        )
+        report = with_envelope(
+            report, lim.envelope, real.base, real.yaw, real.arm, st.cull_distance
+        )
         if st.check_before_commit and not report.ok:
-            return done(accepted=False, reason=f"dense check: {report.summary()}",
-                        s_tilde=s_tilde, alignment=alignment, bridge=bridge, feasibility=report,
-                        iterations=real.iterations)  # fmt: skip
+            return done(
+                accepted=False,
+                reason=f"dense check: {report.summary()}",
+                s_tilde=s_tilde,
+                alignment=alignment,
+                bridge=bridge,
+                feasibility=report,
+                iterations=real.iterations,
+            )
         knots = np.concatenate([[0.0], np.cumsum(real.durations)])
         traj = RealizedTrajectory(
             real.base,
@@ -291,9 +327,17 @@ class Takeover:
             grip_before=cmd_h.grip,
             first_waypoint=RealizedTrajectory.waypoints_passed(path, float(real.phases[0])),
         )
-        return done(accepted=True, reason="committed", s_tilde=s_tilde, alignment=alignment,
-                    bridge=bridge, trajectory=traj, feasibility=report, unsafe=not report.ok,
-                    iterations=real.iterations)  # fmt: skip
+        return done(
+            accepted=True,
+            reason="committed",
+            s_tilde=s_tilde,
+            alignment=alignment,
+            bridge=bridge,
+            trajectory=traj,
+            feasibility=report,
+            unsafe=not report.ok,
+            iterations=real.iterations,
+        )
 
 
 def post_hoc_phase(

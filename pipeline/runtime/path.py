@@ -113,8 +113,9 @@ class WholeBodyPath:
 
     @classmethod
     def from_chunk(cls, chunk: WorldChunk, *, t_obs: float, yaw_near=None, dt=C.CHUNK_DT):
-        return cls(chunk.pos, chunk.yaw, chunk.joints, chunk.grip, t_obs=t_obs, dt=dt,
-                   yaw_near=yaw_near)  # fmt: skip
+        return cls(
+            chunk.pos, chunk.yaw, chunk.joints, chunk.grip, t_obs=t_obs, dt=dt, yaw_near=yaw_near
+        )
 
     # -- evaluation ---------------------------------------------------------------
     @property
@@ -135,8 +136,9 @@ class WholeBodyPath:
         u = s - self.s[i]
         c = self._c[i]  # (..., 4, 7)
         if order == 0:
-            return c[..., 0, :] + u[..., None] * (c[..., 1, :] + u[..., None] * (
-                c[..., 2, :] + u[..., None] * c[..., 3, :]))  # fmt: skip
+            return c[..., 0, :] + u[..., None] * (
+                c[..., 1, :] + u[..., None] * (c[..., 2, :] + u[..., None] * c[..., 3, :])
+            )
         if order == 1:
             return c[..., 1, :] + u[..., None] * (
                 2 * c[..., 2, :] + 3 * u[..., None] * c[..., 3, :]

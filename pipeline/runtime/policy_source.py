@@ -57,6 +57,7 @@ class PolicySource:
             raise ValueError(f"policy reply: actions of shape {actions.shape} or not finite")
         ms = float(reply.get("server_timing", {}).get("infer_ms", 0.0))
         ms = max(ms, float(reply.get("client_timing", {}).get("round_trip_ms", 0.0)))
-        chunk = WorldChunk(joints=actions[:, 0:3], grip=actions[:, 3], pos=actions[:, 4:7],
-                           yaw=actions[:, 7])  # fmt: skip
+        chunk = WorldChunk(
+            joints=actions[:, 0:3], grip=actions[:, 3], pos=actions[:, 4:7], yaw=actions[:, 7]
+        )
         return ChunkReply(chunk, ms / 1e3)

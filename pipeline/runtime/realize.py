@@ -122,8 +122,11 @@ class Limits:
 def _reference_samples(path, head: CommandState, s_join: float, n: int = 24):
     """(pos, yaw, theta) of the head and ``n`` phases of the path suffix from ``s_join``."""
     q = path.evaluate(np.linspace(s_join, path.s_end, n), 0)
-    return (np.concatenate([head.pos[None], q[:, POS]]), np.concatenate([[head.yaw], q[:, 3]]),
-            np.concatenate([head.theta[None], q[:, ARM]]))  # fmt: skip
+    return (
+        np.concatenate([head.pos[None], q[:, POS]]),
+        np.concatenate([[head.yaw], q[:, 3]]),
+        np.concatenate([head.theta[None], q[:, ARM]]),
+    )
 
 
 def _near_groups(path, head: CommandState, s_join: float, envelope, within: float):
@@ -247,10 +250,27 @@ class PathTracking(SampledPenalty):
         f = np.empty(base.shape[:2])
         g_p, g_yaw, g_arm = np.empty_like(base), np.empty_like(yaw), np.empty_like(arm)
         self.grad_phases = np.empty(self.phases.size)
-        track_eval(self.phases, self.durations, self.tracked, self.alpha, self.wts, self.path.s,
-                   self.path._c, np.ascontiguousarray(base), np.ascontiguousarray(yaw),
-                   np.ascontiguousarray(arm), self.w_ct, self.w_at, self.w_yaw, self.w_arm,
-                   f, g_p, g_yaw, g_arm, self.grad_phases)  # fmt: skip
+        track_eval(
+            self.phases,
+            self.durations,
+            self.tracked,
+            self.alpha,
+            self.wts,
+            self.path.s,
+            self.path._c,
+            np.ascontiguousarray(base),
+            np.ascontiguousarray(yaw),
+            np.ascontiguousarray(arm),
+            self.w_ct,
+            self.w_at,
+            self.w_yaw,
+            self.w_arm,
+            f,
+            g_p,
+            g_yaw,
+            g_arm,
+            self.grad_phases,
+        )
         return f, {"base": {0: g_p}, "yaw": {0: g_yaw}, "arm": {0: g_arm}}
 
     def violation(self, samples) -> float:
@@ -348,8 +368,13 @@ class ProgressProblem:
         tail_q[ARM] = np.clip(tail_q[ARM], limits.arm.lower, limits.arm.upper)
         if limits.envelope is not None:
             tail_q[POS] = clear_pose(limits.envelope, tail_q[POS], tail_q[YAW][0], tail_q[ARM])
-        T0 = np.concatenate([[t_bridge], np.diff(np.concatenate([[s_join], phi])),
-                             [self.s_end - phi[-1] + weights.final_rest]])  # fmt: skip
+        T0 = np.concatenate(
+            [
+                [t_bridge],
+                np.diff(np.concatenate([[s_join], phi])),
+                [self.s_end - phi[-1] + weights.final_rest],
+            ]
+        )
 
         def rest(x, s):
             out = np.zeros((s, x.size))
@@ -357,13 +382,31 @@ class ProgressProblem:
             return out
 
         specs = [
-            TrajectorySpec("base", 4, np.stack([head.pos, head.vel, head.acc, head.jerk]),
-                           rest(tail_q[POS], 4), wp[:, POS], weights.energy),
-            TrajectorySpec("yaw", 2, np.array([[head.yaw], [head.yaw_rate]]),
-                           rest(tail_q[YAW], 2), wp[:, YAW], weights.energy),
-            TrajectorySpec("arm", 2, np.stack([head.theta, head.theta_dot]),
-                           rest(tail_q[ARM], 2), wp[:, ARM], weights.energy),
-        ]  # fmt: skip
+            TrajectorySpec(
+                "base",
+                4,
+                np.stack([head.pos, head.vel, head.acc, head.jerk]),
+                rest(tail_q[POS], 4),
+                wp[:, POS],
+                weights.energy,
+            ),
+            TrajectorySpec(
+                "yaw",
+                2,
+                np.array([[head.yaw], [head.yaw_rate]]),
+                rest(tail_q[YAW], 2),
+                wp[:, YAW],
+                weights.energy,
+            ),
+            TrajectorySpec(
+                "arm",
+                2,
+                np.stack([head.theta, head.theta_dot]),
+                rest(tail_q[ARM], 2),
+                wp[:, ARM],
+                weights.energy,
+            ),
+        ]
         tracked = np.ones(m + 2, bool)
         tracked[0] = False
         self.tracking = PathTracking(path, weights, tracked, weights.n_intervals)
@@ -373,14 +416,16 @@ class ProgressProblem:
         near = _near_obstacles(path, head, s_join, limits, weights.activation)
         self.collision_active = near is not None
         if near is not None:
-            pens.append(CollisionPenalty(near, limits.params, limits.clearance,
-                                         weight=weights.collision))  # fmt: skip
+            pens.append(
+                CollisionPenalty(near, limits.params, limits.clearance, weight=weights.collision)
+            )
         groups = ()
         if limits.envelope is not None:
             groups = _near_groups(path, head, s_join, limits.envelope, weights.activation)
         if groups:
-            pens.append(GroupedCollisionPenalty(groups, limits.envelope.params,
-                                                weight=weights.collision))  # fmt: skip
+            pens.append(
+                GroupedCollisionPenalty(groups, limits.envelope.params, weight=weights.collision)
+            )
         self.collision_active = self.collision_active or bool(groups)
         self.problem = Problem(specs, T0, pens, weights.time, weights.n_intervals)
         self.x0 = np.concatenate([self.problem.initial_guess(), np.zeros(m - 1), [self.eta_rho0]])
@@ -412,9 +457,21 @@ class ProgressProblem:
 
             w = self.w
             g_T, g_eta = np.empty(m), np.empty(m - 1)
-            c_p, g_eta_rho = progress_eval(eta, eta_rho, self.s_join, self.s_end, T[1 : m + 1],
-                                           g_track, w.rate, w.rate_variation, w.stagnation,
-                                           w.min_rate, w.reach, g_T, g_eta)  # fmt: skip
+            c_p, g_eta_rho = progress_eval(
+                eta,
+                eta_rho,
+                self.s_join,
+                self.s_end,
+                T[1 : m + 1],
+                g_track,
+                w.rate,
+                w.rate_variation,
+                w.stagnation,
+                w.min_rate,
+                w.reach,
+                g_T,
+                g_eta,
+            )
         else:
             phi_all = np.concatenate([[self.s_join], phi])
             c_p, g_phi_all, g_T, g_rho = progress_cost(phi_all, T[1 : m + 1], rho, self.w)
@@ -447,8 +504,16 @@ class ProgressProblem:
         }
         phases = self.phases(report.x)
         phases[0] = self.s_start
-        return Realization(tr["base"], tr["yaw"], tr["arm"], T, phases, float(report.cost),
-                           report.iterations, report.converged)  # fmt: skip
+        return Realization(
+            tr["base"],
+            tr["yaw"],
+            tr["arm"],
+            T,
+            phases,
+            float(report.cost),
+            report.iterations,
+            report.converged,
+        )
 
     def breakdown(self, x: np.ndarray) -> dict[str, float]:
         """Cost of each term at ``x`` (diagnostics; the numpy reference path)."""

@@ -46,18 +46,28 @@ class RtcDirect:
             rows.append(np.concatenate([c.theta, [c.grip], c.pos, [c.yaw]]))
         return np.asarray(rows), self.delay, self.soft
 
-    def __call__(self, chunk: WorldChunk, t_o: float, t_r: float, measured, active,
-                 obs_state: HandoffState) -> TakeoverResult:  # fmt: skip
+    def __call__(
+        self, chunk: WorldChunk, t_o: float, t_r: float, measured, active, obs_state: HandoffState
+    ) -> TakeoverResult:
         start = time.perf_counter()
         pos = np.concatenate([obs_state.pos[None], chunk.pos])
         yaw = np.concatenate([[obs_state.yaw], chunk.yaw])
         theta = np.concatenate([obs_state.theta[None], chunk.joints])
         grip = np.concatenate([chunk.grip[:1], chunk.grip])  # a_0 is executed from t_o on
         phases = np.arange(C.CHUNK_LEN + 1) * C.CHUNK_DT
-        path = WholeBodyPath(pos, yaw, theta, grip, t_obs=t_o, phases=phases,
-                             yaw_near=active.command(t_r).yaw)  # fmt: skip
+        path = WholeBodyPath(
+            pos, yaw, theta, grip, t_obs=t_o, phases=phases, yaw_near=active.command(t_r).yaw
+        )
         traj = DirectTrajectory(path, t_r)
         s = float(path.clip(t_r - t_o))
         ms = 1e3 * (time.perf_counter() - start)
-        return TakeoverResult(accepted=True, reason="forwarded", t_h=t_r, s_nom=s, s_tilde=s,
-                              path=path, trajectory=traj, realize_ms=ms)  # fmt: skip
+        return TakeoverResult(
+            accepted=True,
+            reason="forwarded",
+            t_h=t_r,
+            s_nom=s,
+            s_tilde=s,
+            path=path,
+            trajectory=traj,
+            realize_ms=ms,
+        )

@@ -66,18 +66,33 @@ class RuntimeSettings:
         p_body = replace(params, collision_spheres=body)
         scene = static_scene(layout) if layout is not None else None
         envelope = self.envelope(layout, params)
-        base = BaseBounds.from_params(params, v_max=c["v_max"], a_max=c["a_max"],
-                                      tilt_max=c["tilt_max"], body_rate_max=c["body_rate_max"],
-                                      yaw_rate_max=c["yaw_rate_max"])  # fmt: skip
+        base = BaseBounds.from_params(
+            params,
+            v_max=c["v_max"],
+            a_max=c["a_max"],
+            tilt_max=c["tilt_max"],
+            body_rate_max=c["body_rate_max"],
+            yaw_rate_max=c["yaw_rate_max"],
+        )
         frac = float(c["joint_rate_fraction"])
         clearance = ClearanceBounds(float(c["clearance"]))
-        check = Limits(base, ArmBounds.from_limits(params.joint_limits, 0.0, frac), p_body,
-                       scene, clearance,
-                       envelope and envelope.scaled(float(c["whole_body_check"])))  # fmt: skip
+        check = Limits(
+            base,
+            ArmBounds.from_limits(params.joint_limits, 0.0, frac),
+            p_body,
+            scene,
+            clearance,
+            envelope and envelope.scaled(float(c["whole_body_check"])),
+        )
         tight = float(c["opt_tighten"])
-        opt = Limits(base.tightened(tight),
-                     ArmBounds.from_limits(params.joint_limits, 0.02, frac * (1 - tight)),
-                     p_body, scene, clearance, envelope)  # fmt: skip
+        opt = Limits(
+            base.tightened(tight),
+            ArmBounds.from_limits(params.joint_limits, 0.02, frac * (1 - tight)),
+            p_body,
+            scene,
+            clearance,
+            envelope,
+        )
         return opt, check
 
     def envelope(self, layout, params: UAMParams = DEFAULT_PARAMS) -> SkillEnvelope | None:
@@ -105,8 +120,19 @@ class RuntimeSettings:
         return Takeover(self.takeover, opt, check, align=name == "mpar")
 
 
-REQUIRED = ("realization", "t_target", "t_lead", "rtc_exec_horizon", "obs_period", "projection",
-            "bridge", "realize", "limits", "latency", "oracle")  # fmt: skip
+REQUIRED = (
+    "realization",
+    "t_target",
+    "t_lead",
+    "rtc_exec_horizon",
+    "obs_period",
+    "projection",
+    "bridge",
+    "realize",
+    "limits",
+    "latency",
+    "oracle",
+)
 
 LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(LimitsConfig))  # the schema's, in order
 
@@ -125,18 +151,38 @@ def runtime_settings(node) -> RuntimeSettings:
     takeover = TakeoverSettings(
         t_target=float(d["t_target"]),
         t_lead=float(d["t_lead"]),
-        projection=ProjectionSettings(back=pr["back"], ahead=pr["ahead"],
-                                      min_improvement=pr["min_improvement"],
-                                      max_disagreement=pr["max_disagreement"]),
-        bridge=BridgeSettings(durations=tuple(br["durations"]), rates=tuple(br["rates"]),
-                              min_suffix=br["min_suffix"]),
-        realize=replace(RealizeWeights(), intervals=int(re_["intervals"]),
-                        max_iter=int(re_["max_iter"]), cross_track=float(re_["cross_track"]),
-                        along_track=float(re_["along_track"])),
-    )  # fmt: skip
-    latency = LatencySettings(native=la["native"], native_median=la["native_median"],
-                              native_log_sd=la["native_log_sd"], native_min=la["native_min"],
-                              hold=la["hold"], hold_window=tuple(la["hold_window"]))  # fmt: skip
+        projection=ProjectionSettings(
+            back=pr["back"],
+            ahead=pr["ahead"],
+            min_improvement=pr["min_improvement"],
+            max_disagreement=pr["max_disagreement"],
+        ),
+        bridge=BridgeSettings(
+            durations=tuple(br["durations"]), rates=tuple(br["rates"]), min_suffix=br["min_suffix"]
+        ),
+        realize=replace(
+            RealizeWeights(),
+            intervals=int(re_["intervals"]),
+            max_iter=int(re_["max_iter"]),
+            cross_track=float(re_["cross_track"]),
+            along_track=float(re_["along_track"]),
+        ),
+    )
+    latency = LatencySettings(
+        native=la["native"],
+        native_median=la["native_median"],
+        native_log_sd=la["native_log_sd"],
+        native_min=la["native_min"],
+        hold=la["hold"],
+        hold_window=tuple(la["hold_window"]),
+    )
     noise = OracleNoise(pos=orc["noise_pos"], yaw=orc["noise_yaw"], joint=orc["noise_joint"])
-    return RuntimeSettings(d["realization"], takeover, latency, dict(d["limits"]),
-                           int(d["rtc_exec_horizon"]), float(d["obs_period"]), noise)  # fmt: skip
+    return RuntimeSettings(
+        d["realization"],
+        takeover,
+        latency,
+        dict(d["limits"]),
+        int(d["rtc_exec_horizon"]),
+        float(d["obs_period"]),
+        noise,
+    )

@@ -18,8 +18,14 @@ from pipeline.infra.atomic import write_json
 INSTRUCTION_STREAM = 0x1A57  # seed stream of the instruction draw, beside the scene seed
 
 
-def policy_client(bundle, *, server: str | None = None, lerobot_policy: str | None = None,
-                  device: str = "cpu", seed: int = 0):  # fmt: skip
+def policy_client(
+    bundle,
+    *,
+    server: str | None = None,
+    lerobot_policy: str | None = None,
+    device: str = "cpu",
+    seed: int = 0,
+):
     """The chunk client: a policy server (``server``, ``HOST:PORT``), a stock LeRobot
     checkpoint in process (``lerobot_policy``) or the bundle's policy in process, on
     ``device`` and seeded by ``seed``."""
@@ -79,16 +85,31 @@ def result_dict(out) -> dict:
     """The JSON-ready record of one :class:`~pipeline.runtime.episode.AsyncEpisodeResult`."""
     res = out.result
     return {
-        "method": out.method, "condition": out.condition, "success": out.success,
-        "reason": res.reason, "duration": res.duration, "collision": res.collision,
-        "hold": out.hold, "warning": out.warning, "metrics": out.metrics.to_dict(),
+        "method": out.method,
+        "condition": out.condition,
+        "success": out.success,
+        "reason": res.reason,
+        "duration": res.duration,
+        "collision": res.collision,
+        "hold": out.hold,
+        "warning": out.warning,
+        "metrics": out.metrics.to_dict(),
         "chunks": [dataclasses.asdict(c) for c in out.chunks],
         "handoffs": [dict(dataclasses.asdict(h), error=h.error) for h in out.handoffs],
-    }  # fmt: skip
+    }
 
 
-def oracle_skill_episode(layout, out_dir: Path, method: str, condition: str, settings,
-                         seed: int, *, slack: float, instruction: str):  # fmt: skip
+def oracle_skill_episode(
+    layout,
+    out_dir: Path,
+    method: str,
+    condition: str,
+    settings,
+    seed: int,
+    *,
+    slack: float,
+    instruction: str,
+):
     """The expert oracle's episode on ``layout``'s scene, compiled under ``out_dir``."""
     from pipeline.planning.wholebody import plan_skill
     from pipeline.runtime.local import oracle_episode
@@ -97,12 +118,23 @@ def oracle_skill_episode(layout, out_dir: Path, method: str, condition: str, set
 
     scene = build_scene(layout, out_dir)
     plan = plan_skill(layout, interaction_goal(layout))
-    return oracle_episode(scene, plan, method, condition, settings, seed,
-                          slack=slack, instruction=instruction)  # fmt: skip
+    return oracle_episode(
+        scene, plan, method, condition, settings, seed, slack=slack, instruction=instruction
+    )
 
 
-def policy_skill_episode(client, layout, out_dir: Path, method: str, condition: str, settings,
-                         seed: int, *, timeout: float, instruction: str):  # fmt: skip
+def policy_skill_episode(
+    client,
+    layout,
+    out_dir: Path,
+    method: str,
+    condition: str,
+    settings,
+    seed: int,
+    *,
+    timeout: float,
+    instruction: str,
+):
     """``client``'s episode on ``layout``'s scene, with cameras at the policy's image size."""
     from pipeline.runtime.episode import EpisodeSettings
     from pipeline.runtime.local import run_episode
@@ -114,9 +146,17 @@ def policy_skill_episode(client, layout, out_dir: Path, method: str, condition: 
     scene = build_scene(layout, out_dir, offscreen=(w, h))
     episode = EpisodeSettings(timeout=timeout)
     with MultiViewRenderer(scene.model, w, h, "fast") as renderer:
-        return run_episode(scene, PolicySource(client, seed=seed), method, condition, settings,
-                           seed, instruction=instruction, episode=episode,
-                           renderer=renderer)  # fmt: skip
+        return run_episode(
+            scene,
+            PolicySource(client, seed=seed),
+            method,
+            condition,
+            settings,
+            seed,
+            instruction=instruction,
+            episode=episode,
+            renderer=renderer,
+        )
 
 
 def run_skill(
@@ -149,11 +189,21 @@ def run_skill(
     layout = layout_for_seed(task, seed)
     text = instruction(layout, np.random.default_rng([seed, INSTRUCTION_STREAM]))
     if client is None:
-        out = oracle_skill_episode(layout, out_dir, method, condition, settings, seed,
-                                   slack=slack, instruction=text)  # fmt: skip
+        out = oracle_skill_episode(
+            layout, out_dir, method, condition, settings, seed, slack=slack, instruction=text
+        )
     else:
-        out = policy_skill_episode(client, layout, out_dir, method, condition, settings, seed,
-                                   timeout=timeout, instruction=text)  # fmt: skip
+        out = policy_skill_episode(
+            client,
+            layout,
+            out_dir,
+            method,
+            condition,
+            settings,
+            seed,
+            timeout=timeout,
+            instruction=text,
+        )
     write_json(out_dir / "result.json", result_dict(out))
     plot_episode(layout, out, out_dir / "trajectory.png")
     return out

@@ -69,8 +69,14 @@ def handoff_state(state: WholeBodyState) -> HandoffState:
     """The measured state in the terms MPAR compares (world velocity, body yaw rate)."""
     R = state.R
     yaw_rate = float((R @ state.omega)[2])
-    return HandoffState(state.pos.copy(), state.vel.copy(), state.yaw, yaw_rate,
-                        state.theta.copy(), state.theta_dot.copy())  # fmt: skip
+    return HandoffState(
+        state.pos.copy(),
+        state.vel.copy(),
+        state.yaw,
+        yaw_rate,
+        state.theta.copy(),
+        state.theta_dot.copy(),
+    )
 
 
 @dataclass(frozen=True)
@@ -94,9 +100,17 @@ class OracleSource:
     searches.
     """
 
-    def __init__(self, plan, *, noise: OracleNoise = OracleNoise(), rng=None,
-                 scales: DisagreementScales = DEFAULT_SCALES, search: float = 1.0,
-                 grid: float = 0.01, t0: float = 0.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        plan,
+        *,
+        noise: OracleNoise = OracleNoise(),
+        rng=None,
+        scales: DisagreementScales = DEFAULT_SCALES,
+        search: float = 1.0,
+        grid: float = 0.01,
+        t0: float = 0.0,
+    ) -> None:
         if rng is None and (noise.pos or noise.yaw or noise.joint):
             raise ValueError("OracleSource: noise needs an explicit numpy Generator (rng)")
         self.plan, self.noise, self.rng, self.search = plan, noise, rng, float(search)
@@ -144,8 +158,12 @@ class OracleSource:
         if self.rng is not None:
             chunk = chunk + self.noise.sample(self.rng, chunk.shape)
         if request.prefix is not None and request.prefix_len + request.soft_len > 0:
-            chunk = inpaint(chunk, encode_chunk64(request.prefix, anchor, state.theta),
-                            request.prefix_len, request.soft_len)  # fmt: skip
+            chunk = inpaint(
+                chunk,
+                encode_chunk64(request.prefix, anchor, state.theta),
+                request.prefix_len,
+                request.soft_len,
+            )
         out = decode_to_world(chunk, anchor, state.theta)
         return ChunkReply(out, time.perf_counter() - start)
 
@@ -184,6 +202,7 @@ class ShadowedSource:
         reply = self.source.infer(request)
         plain = ChunkRequest(request.t_obs, request.state, request.instruction)
         expert = self.expert.infer(plain).chunk
-        self.records.append(ShadowRecord(float(request.t_obs), world_targets(reply.chunk),
-                                         world_targets(expert)))  # fmt: skip
+        self.records.append(
+            ShadowRecord(float(request.t_obs), world_targets(reply.chunk), world_targets(expert))
+        )
         return reply

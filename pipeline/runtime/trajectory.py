@@ -47,9 +47,16 @@ class CommandState:
 
     def reference(self) -> WholeBodyReference:
         return WholeBodyReference(
-            self.pos.copy(), self.vel.copy(), self.acc.copy(), self.jerk.copy(), float(self.yaw),
-            float(self.yaw_rate), self.theta.copy(), self.theta_dot.copy(), float(self.grip),
-        )  # fmt: skip
+            self.pos.copy(),
+            self.vel.copy(),
+            self.acc.copy(),
+            self.jerk.copy(),
+            float(self.yaw),
+            float(self.yaw_rate),
+            self.theta.copy(),
+            self.theta_dot.copy(),
+            float(self.grip),
+        )
 
     def at_rest(self) -> CommandState:
         return CommandState(self.pos, Z3, Z3, Z3, self.yaw, 0.0, self.theta, Z3, self.grip)
@@ -135,8 +142,12 @@ class RealizedTrajectory:
         if tab is None:
             u = np.arange(int(self.duration / PHYSICS_TIMESTEP) + 1) * PHYSICS_TIMESTEP
             tab = {f"b{d}": self.base.evaluate(u, d) for d in range(4)}
-            tab.update(y0=self.yaw.evaluate(u, 0)[:, 0], y1=self.yaw.evaluate(u, 1)[:, 0],
-                       a0=self.arm.evaluate(u, 0), a1=self.arm.evaluate(u, 1))  # fmt: skip
+            tab.update(
+                y0=self.yaw.evaluate(u, 0)[:, 0],
+                y1=self.yaw.evaluate(u, 1)[:, 0],
+                a0=self.arm.evaluate(u, 0),
+                a1=self.arm.evaluate(u, 1),
+            )
             object.__setattr__(self, "_tab", tab)
         return tab
 
@@ -147,9 +158,17 @@ class RealizedTrajectory:
         i = round(k)
         tab = self._table()
         if abs(k - i) < 1e-6 and i < tab["y0"].size:
-            cmd = CommandState(tab["b0"][i], tab["b1"][i], tab["b2"][i], tab["b3"][i],
-                               float(tab["y0"][i]), float(tab["y1"][i]), tab["a0"][i],
-                               tab["a1"][i], self.grip_at(t))  # fmt: skip
+            cmd = CommandState(
+                tab["b0"][i],
+                tab["b1"][i],
+                tab["b2"][i],
+                tab["b3"][i],
+                float(tab["y0"][i]),
+                float(tab["y1"][i]),
+                tab["a0"][i],
+                tab["a1"][i],
+                self.grip_at(t),
+            )
             return cmd.at_rest() if t - self.t_start > self.duration else cmd
         pos, vel, acc, jerk = (_eval(self.base, u, d) for d in range(4))
         yaw, yaw_rate = _eval(self.yaw, u, 0)[0], _eval(self.yaw, u, 1)[0]
@@ -190,6 +209,13 @@ class DirectTrajectory:
             )
         grip = float(self.path.grip_at(s))
         return CommandState(
-            q[POS], dq[POS], ddq[POS], Z3, float(q[YAW][0]), float(dq[YAW][0]), q[ARM], dq[ARM],
+            q[POS],
+            dq[POS],
+            ddq[POS],
+            Z3,
+            float(q[YAW][0]),
+            float(dq[YAW][0]),
+            q[ARM],
+            dq[ARM],
             grip,
-        )  # fmt: skip
+        )

@@ -114,8 +114,14 @@ def box_bounds(poly: Polyhedron) -> tuple[np.ndarray, np.ndarray] | None:
     return (lo, hi) if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) else None
 
 
-_BOX_A = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0),
-          (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))  # fmt: skip
+_BOX_A = (
+    (1.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0),
+    (0.0, 0.0, 1.0),
+    (-1.0, 0.0, 0.0),
+    (0.0, -1.0, 0.0),
+    (0.0, 0.0, -1.0),
+)
 
 
 def cell_boxes(graph: SceneGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

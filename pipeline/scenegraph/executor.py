@@ -128,8 +128,9 @@ class OracleSkills:
 
     renderer = None
 
-    def __init__(self, settings: RuntimeSettings, params: UAMParams = DEFAULT_PARAMS,
-                 slack: float = 4.0) -> None:  # fmt: skip
+    def __init__(
+        self, settings: RuntimeSettings, params: UAMParams = DEFAULT_PARAMS, slack: float = 4.0
+    ) -> None:
         self.settings, self.params, self.slack = settings, params, float(slack)
 
     def __call__(self, layout: SceneLayout, instruction: str, t0: float, rng):
@@ -142,8 +143,13 @@ class OracleSkills:
             raise SkillUnavailable(f"the expert cannot plan {layout.task}: {exc}") from exc
         noise = self.settings.oracle_noise
         noisy = noise.pos or noise.yaw or noise.joint
-        src = OracleSource(plan, noise=noise, rng=rng if noisy else None,
-                           scales=self.settings.takeover.scales, t0=t0)  # fmt: skip
+        src = OracleSource(
+            plan,
+            noise=noise,
+            rng=rng if noisy else None,
+            scales=self.settings.takeover.scales,
+            t0=t0,
+        )
         return src, plan.duration + self.slack
 
 
@@ -197,9 +203,15 @@ class _Run:
 class MissionExecutor:
     """Run mission plans on one compiled mission scene and its graph (module doc)."""
 
-    def __init__(self, scene, graph: SceneGraph, runtime: RuntimeSettings, skills,
-                 settings: ExecutorSettings = ExecutorSettings(),
-                 params: UAMParams = DEFAULT_PARAMS) -> None:  # fmt: skip
+    def __init__(
+        self,
+        scene,
+        graph: SceneGraph,
+        runtime: RuntimeSettings,
+        skills,
+        settings: ExecutorSettings = ExecutorSettings(),
+        params: UAMParams = DEFAULT_PARAMS,
+    ) -> None:
         self.scene, self.graph, self.runtime, self.skills = scene, graph, runtime, skills
         self.settings, self.params = settings, params
         self.layout: SceneLayout = scene.layout
@@ -211,18 +223,27 @@ class MissionExecutor:
     def _runner(self) -> EpisodeRunner:
         lay, model = self.layout, self.scene.model
         return EpisodeRunner(
-            model, self.params, keyframe=self.scene.init_key,
+            model,
+            self.params,
+            keyframe=self.scene.init_key,
             snapshot=StepInfoExtractor(model, tuple(a.instance_id for a in lay.assets)),
-            predicate=None, collision_monitor=build_collision_monitor(lay),
+            predicate=None,
+            collision_monitor=build_collision_monitor(lay),
             record_every=self.settings.record_every,
-        )  # fmt: skip
+        )
 
     def run(self, plan: MissionPlan, seed: int, expected: Mapping[str, str] | None = None):
         """Execute ``plan``; ``expected``: category -> the instance the mission means."""
         wall = time.perf_counter()
         n_exec = len(plan.executions)
-        res = MissionResult(plan.mission, int(seed), self.settings.ablation, plan.instruction or "",
-                            plan.to_json(), expected_milestones=n_exec)  # fmt: skip
+        res = MissionResult(
+            plan.mission,
+            int(seed),
+            self.settings.ablation,
+            plan.instruction or "",
+            plan.to_json(),
+            expected_milestones=n_exec,
+        )
         run = _Run(self._runner(), res)
         run.log.add(0.0, run.runner.state().pos)
         if self._audit(plan, run, seed, expected):
@@ -247,8 +268,15 @@ class MissionExecutor:
             try:
                 node = self._ground(q, rng)
             except GroundingError as exc:
-                run.record("grounding", -1, False, f"{q.describe()}: {exc}", 0.0,
-                           query=q.describe(), kind=exc.reason)  # fmt: skip
+                run.record(
+                    "grounding",
+                    -1,
+                    False,
+                    f"{q.describe()}: {exc}",
+                    0.0,
+                    query=q.describe(),
+                    kind=exc.reason,
+                )
                 ok_all = False
                 continue
             want = (expected or {}).get(node.category)
@@ -297,8 +325,9 @@ class MissionExecutor:
         st, t0 = self.settings, run.runner.t
         target, receptacle = self._nodes(plan, i, step, run)
         try:
-            cands = interaction_candidates(self.graph, step.purpose, target, receptacle,
-                                           uam=self._uam(run), params=self.params)  # fmt: skip
+            cands = interaction_candidates(
+                self.graph, step.purpose, target, receptacle, uam=self._uam(run), params=self.params
+            )
             if st.ablation == "-H":
                 cands = cands.nominal_only()
             here = run.runner.state()
@@ -312,10 +341,16 @@ class MissionExecutor:
             return False
         head = np.zeros((4, 3))
         head[0], head[1] = r.points[0], here.vel
-        info = {"kind": r.kind, "cells": list(r.cells), "points": r.points.round(4).tolist(),
-                "handoff": r.handoff.pos.round(4).tolist(), "blocked": bool(r.blocked),
-                "region": [c.pos.round(4).tolist() for c in cands.candidates],
-                "purpose": step.purpose, "step": i}  # fmt: skip
+        info = {
+            "kind": r.kind,
+            "cells": list(r.cells),
+            "points": r.points.round(4).tolist(),
+            "handoff": r.handoff.pos.round(4).tolist(),
+            "blocked": bool(r.blocked),
+            "region": [c.pos.round(4).tolist() for c in cands.candidates],
+            "purpose": step.purpose,
+            "step": i,
+        }
         run.result.routes.append(info)
         try:
             tr = plan_transfer(self.graph, head, r, self.bounds, margin=st.route.margin)
@@ -324,13 +359,25 @@ class MissionExecutor:
             run.result.terminated = f"step {i} ({step.purpose}): corridor rejected"
             return False
         if not tr.ok:
-            run.record("transfer", i, False, f"infeasible transfer: {tr.feasibility}", t0,
-                       kind="infeasible")  # fmt: skip
+            run.record(
+                "transfer",
+                i,
+                False,
+                f"infeasible transfer: {tr.feasibility}",
+                t0,
+                kind="infeasible",
+            )
             run.result.terminated = f"step {i} ({step.purpose}): infeasible transfer"
             return False
         window = yaw_window(tr.trajectory, start.box, r.handoff.attachment.box)
-        ref = TransferReference(tr.trajectory, run.runner.t, _pose(here), r.handoff.pose,
-                                self._grip(run), yaw_window=window)  # fmt: skip
+        ref = TransferReference(
+            tr.trajectory,
+            run.runner.t,
+            _pose(here),
+            r.handoff.pose,
+            self._grip(run),
+            yaw_window=window,
+        )
         flown = fly(run.runner, ref, ref.t_end, run.log, stop=self._lost(run))
         details = {"duration": ref.duration, "length": float(r.length), "route": r.kind}
         if not flown or run.result.payload_loss:
@@ -393,21 +440,41 @@ class MissionExecutor:
         takeover = self.runtime.method(st.method, st.condition, view, self.params)
         lat_rng = np.random.default_rng([int(seed), _LATENCY_STREAM, i])
         latency = LatencyModel(st.condition, self.runtime.latency, lat_rng, t0=t0)
-        episode = EpisodeSettings(timeout=timeout, obs_period=self.runtime.obs_period,
-                                  record_every=st.record_every)  # fmt: skip
-        ep = AsyncEpisode(self.scene, source, takeover, latency, instruction=step.instruction,
-                          skill=step.skill, settings=episode, scales=self.runtime.takeover.scales,
-                          params=self.params, renderer=getattr(self.skills, "renderer", None),
-                          runner=runner, layout=view)  # fmt: skip
+        episode = EpisodeSettings(
+            timeout=timeout, obs_period=self.runtime.obs_period, record_every=st.record_every
+        )
+        ep = AsyncEpisode(
+            self.scene,
+            source,
+            takeover,
+            latency,
+            instruction=step.instruction,
+            skill=step.skill,
+            settings=episode,
+            scales=self.runtime.takeover.scales,
+            params=self.params,
+            renderer=getattr(self.skills, "renderer", None),
+            runner=runner,
+            layout=view,
+        )
         out = ep.run()
         for t, p in zip(out.trajectory["t"], out.trajectory["pos"], strict=True):
             run.log.add(t, p)
         ok = bool(out.success)
         run.result.milestones.append(ok)
         m = out.metrics
-        run.record("local", i, ok, "success" if ok else out.warning or out.result.reason, t0,
-                   skill=step.skill, chunks=len(out.chunks), rejection=m.rejection_rate,
-                   phase_p50=m.phase_p50, phase_p95=m.phase_p95)  # fmt: skip
+        run.record(
+            "local",
+            i,
+            ok,
+            "success" if ok else out.warning or out.result.reason,
+            t0,
+            skill=step.skill,
+            chunks=len(out.chunks),
+            rejection=m.rejection_rate,
+            phase_p50=m.phase_p50,
+            phase_p95=m.phase_p95,
+        )
         runner.predicate = None
         spec = skill_spec(step.skill)
         if spec.predicate == "grasp":
@@ -430,8 +497,11 @@ class MissionExecutor:
             run.result.terminated = f"step {i}: recover without a handoff"
             return False
         here = _pose(run.runner.state())
-        arm = run.handoff.theta if step.kind == "rehover" else (
-            CARRY_ARM if run.held is not None else HOVER_ARM)  # fmt: skip
+        arm = (
+            run.handoff.theta
+            if step.kind == "rehover"
+            else (CARRY_ARM if run.held is not None else HOVER_ARM)
+        )
         goal = RestPose(run.handoff.pos, run.handoff.yaw, arm)
         inside = None
         if step.kind == "retreat":  # on into free space, so the next route starts in a cell

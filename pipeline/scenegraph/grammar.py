@@ -62,12 +62,59 @@ HELD_PHRASES = sorted(
 )  # fmt: skip
 COLOUR_ALIASES = {"gray": "grey", "violet": "purple"}
 OTHER_COLOURS = {"pink", "cyan", "magenta", "teal", "gold", "silver", "beige", "navy", "maroon"}
-FILLER = {"the", "a", "an", "this", "that", "your", "its", "my", "empty", "small", "little",
-          "big", "large", "full", "plastic", "same", "other"}  # fmt: skip
-LINK = {",", "that", "which", "is", "are", "stands", "standing", "sits", "sitting", "lying",
-        "located", "placed", "at", "in", "on", "from", "of", "one"}  # fmt: skip
-SUPERLATIVES = {"leftmost", "rightmost", "nearest", "closest", "farthest", "furthest",
-                "largest", "smallest", "biggest", "tallest", "shortest", "middle"}  # fmt: skip
+FILLER = {
+    "the",
+    "a",
+    "an",
+    "this",
+    "that",
+    "your",
+    "its",
+    "my",
+    "empty",
+    "small",
+    "little",
+    "big",
+    "large",
+    "full",
+    "plastic",
+    "same",
+    "other",
+}
+LINK = {
+    ",",
+    "that",
+    "which",
+    "is",
+    "are",
+    "stands",
+    "standing",
+    "sits",
+    "sitting",
+    "lying",
+    "located",
+    "placed",
+    "at",
+    "in",
+    "on",
+    "from",
+    "of",
+    "one",
+}
+SUPERLATIVES = {
+    "leftmost",
+    "rightmost",
+    "nearest",
+    "closest",
+    "farthest",
+    "furthest",
+    "largest",
+    "smallest",
+    "biggest",
+    "tallest",
+    "shortest",
+    "middle",
+}
 WATER_WORDS = {"water", "waters", "watering", "watered", "pour", "pouring", "irrigate"}
 DISCARD_WORDS = {"discard", "throw", "toss", "dispose", "dump", "chuck", "recycle", "rid"}
 STORE_WORDS = {"store", "stow", "pack", "put", "place", "drop", "keep", "tidy", "deposit"}
@@ -93,8 +140,11 @@ class Mention:
 
     def query(self) -> Query:
         """The resolver query: left/right are judged from the UAM's start pose."""
-        attrs = {k: v for k, v in (("colour", self.colour), ("area", self.area),
-                 ("held", self.held)) if v is not None}  # fmt: skip
+        attrs = {
+            k: v
+            for k, v in (("colour", self.colour), ("area", self.area), ("held", self.held))
+            if v is not None
+        }
         lateral = any(n in ("left_of", "right_of") for n, _ in self.relations)
         return Query(self.category, attrs, self.relations, "start" if lateral else "world")
 
@@ -112,8 +162,15 @@ class _Draft:
     start: int = 0
 
     def freeze(self) -> Mention:
-        return Mention(self.category, self.text, self.colour, self.area, self.held,
-                       tuple(self.relations), self.start)  # fmt: skip
+        return Mention(
+            self.category,
+            self.text,
+            self.colour,
+            self.area,
+            self.held,
+            tuple(self.relations),
+            self.start,
+        )
 
 
 @dataclass(frozen=True)

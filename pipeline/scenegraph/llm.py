@@ -239,8 +239,12 @@ class LlmComposer:
 
     def _complete(self, messages: list[dict]) -> str:
         s = self.settings
-        body = {"model": s.model, "messages": messages, "temperature": s.temperature,
-                "max_tokens": s.max_tokens}  # fmt: skip
+        body = {
+            "model": s.model,
+            "messages": messages,
+            "temperature": s.temperature,
+            "max_tokens": s.max_tokens,
+        }
         headers = {"Content-Type": "application/json"}
         if s.api_key_env:
             headers["Authorization"] = f"Bearer {os.environ[s.api_key_env]}"

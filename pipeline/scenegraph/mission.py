@@ -59,8 +59,14 @@ class MissionScene:
     expected: dict[str, str]  # category -> the instance the mission means
 
 
-def prepare(mission: str, seed: int, workdir: str | Path, graph=None, offscreen=(640, 480),
-            unique: bool = False) -> MissionScene:  # fmt: skip
+def prepare(
+    mission: str,
+    seed: int,
+    workdir: str | Path,
+    graph=None,
+    offscreen=(640, 480),
+    unique: bool = False,
+) -> MissionScene:
     """Write, compile and graph the mission scene of ``(mission, seed)`` under ``workdir``."""
     from pipeline.scenegraph.builder import build_scene_graph
     from pipeline.scenegraph.mission_scene import mission_layout, receptacle_ids

@@ -40,8 +40,11 @@ from pipeline.tasks import geometry as G
 from pipeline.tasks.skills import MISSION_SPECS, mission_spec, skill_spec
 
 # the held-object skill whose layout places each receptacle category
-RECEPTACLE_SKILL = {"plant_pot": "water_plant", "trash_bin": "discard_bottle",
-                    "storage_box": "store_block"}  # fmt: skip
+RECEPTACLE_SKILL = {
+    "plant_pot": "water_plant",
+    "trash_bin": "discard_bottle",
+    "storage_box": "store_block",
+}
 OVERLAP_MARGIN = 0.03  # m between two assets' boxes
 
 

@@ -49,8 +49,9 @@ def build_mission_set(cfg, root: str | Path) -> list[dict]:
     if tmp.exists():
         shutil.rmtree(tmp)
     (tmp / GRAPH_DIR).mkdir(parents=True)
-    jobs = [(f, s) for f in cfg.families
-            for s in mission_seeds(f, cfg.seeds_per_family, cfg.seed_base)]  # fmt: skip
+    jobs = [
+        (f, s) for f in cfg.families for s in mission_seeds(f, cfg.seeds_per_family, cfg.seed_base)
+    ]
     index = []
     bar = progress_bar(len(jobs), "missions", unit="scene")
     for family, seed in jobs:
@@ -62,15 +63,21 @@ def build_mission_set(cfg, root: str | Path) -> list[dict]:
         t2 = time.perf_counter()
         gpath = save(graph, tmp / GRAPH_DIR / f"{family}_{seed}.json")
         target = layout.asset(layout.target_id)
-        index.append({
-            "mission": family, "seed": seed,
-            "stage": stage.relative_to(tmp).as_posix(),
-            "graph": gpath.relative_to(tmp).as_posix(),
-            "expected": {target.category: target.instance_id, **receptacle_ids(layout)},
-            "n_assets": len(layout.assets), "n_cells": len(graph.cells),
-            "n_portals": len(graph.portals), "n_relations": len(graph.relations),
-            "stage_seconds": round(t1 - t0, 3), "graph_seconds": round(t2 - t1, 3),
-        })  # fmt: skip
+        index.append(
+            {
+                "mission": family,
+                "seed": seed,
+                "stage": stage.relative_to(tmp).as_posix(),
+                "graph": gpath.relative_to(tmp).as_posix(),
+                "expected": {target.category: target.instance_id, **receptacle_ids(layout)},
+                "n_assets": len(layout.assets),
+                "n_cells": len(graph.cells),
+                "n_portals": len(graph.portals),
+                "n_relations": len(graph.relations),
+                "stage_seconds": round(t1 - t0, 3),
+                "graph_seconds": round(t2 - t1, 3),
+            }
+        )
         bar.update(1)
     bar.close()
     saved = [{k: v for k, v in e.items() if k not in _TIMING_KEYS} for e in index]

@@ -111,8 +111,10 @@ class MissionResult:
     def to_json(self) -> dict:
         d = asdict(self)
         d.pop("trace")
-        d["path"] = {"t": [float(t) for t in self.path["t"]],
-                     "pos": np.round(np.asarray(self.path["pos"], float), 4).tolist()}  # fmt: skip
+        d["path"] = {
+            "t": [float(t) for t in self.path["t"]],
+            "pos": np.round(np.asarray(self.path["pos"], float), 4).tolist(),
+        }
         d["success"] = self.success
         d["interface_success"] = self.interface_success
         d["counts"] = {k: list(v) for k, v in self.counts().items()}

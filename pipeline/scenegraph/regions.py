@@ -239,10 +239,17 @@ def graph_layout(
     )
     held = t.id if spec.target_held else None
     assets = tuple(
-        AssetPlacement(n.id, n.category, n.colour, n.area or "room", Pose(n.pos, n.quat),
-                       GRIPPER if n.id == held else (n.support or "floor"), dict(n.dims))
+        AssetPlacement(
+            n.id,
+            n.category,
+            n.colour,
+            n.area or "room",
+            Pose(n.pos, n.quat),
+            GRIPPER if n.id == held else (n.support or "floor"),
+            dict(n.dims),
+        )
         for n in graph.objects
-    )  # fmt: skip
+    )
     if uam is None:
         arm = (0.5, math.pi / 2 - 0.5, 0.0) if held else HOVER_ARM
         uam = UAMInitialState(graph.start.pos, graph.start.yaw, arm, held is not None)
@@ -257,8 +264,9 @@ def skill_context(
     held, held_sets = planning_params(params, layout.asset(goal.target_id))
     o, scenes = _OPTIONS, Scenes.of(layout, goal.base_yaw)
     lim = (o.transit.limits(params), o.fine.limits(params), o.transit_pieces)
-    return SkillContext(layout, goal, params, free, held, free_sets, held_sets, scenes, margins,
-                        *lim)  # fmt: skip
+    return SkillContext(
+        layout, goal, params, free, held, free_sets, held_sets, scenes, margins, *lim
+    )
 
 
 def _groups(ctx: SkillContext, held: bool) -> tuple[HandoffScene, tuple]:
@@ -453,5 +461,13 @@ def interaction_candidates(
     accepted.sort(key=lambda c: c.cost)
     scene = _groups(ctx0, skill_spec(skill).target_held)[0]
     rejected = tuple(reasons.most_common())
-    return CandidateSet(skill, goal.target_id, goal.receptacle_id, template, tuple(accepted),
-                        rejected, nominal, scene=scene)  # fmt: skip
+    return CandidateSet(
+        skill,
+        goal.target_id,
+        goal.receptacle_id,
+        template,
+        tuple(accepted),
+        rejected,
+        nominal,
+        scene=scene,
+    )

@@ -92,8 +92,16 @@ def run_standalone_mission(
             raise CompositionError(
                 f"cannot compose {text!r}: {exc}", exc.reason, exc.candidates
             ) from exc
-        res = run_mission(ms, plan, runtime, skills, seed, ablation=ablation,
-                          method=method or runtime.realization, condition=condition)  # fmt: skip
+        res = run_mission(
+            ms,
+            plan,
+            runtime,
+            skills,
+            seed,
+            ablation=ablation,
+            method=method or runtime.realization,
+            condition=condition,
+        )
     finally:
         if renderer is not None:
             renderer.close()

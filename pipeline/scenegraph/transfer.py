@@ -95,18 +95,24 @@ class TransferReference:
         tb = min(tau, float(self.base.total_duration))
         moving = tau < float(self.base.total_duration)
         p = self.base.evaluate(np.array([tb]), 0)[0]
-        v, a, j = (self.base.evaluate(np.array([tb]), k)[0] if moving else np.zeros(3)
-                   for k in (1, 2, 3))  # fmt: skip
+        v, a, j = (
+            self.base.evaluate(np.array([tb]), k)[0] if moving else np.zeros(3) for k in (1, 2, 3)
+        )
         hy, dhy = _blend((tau - self.yaw_from) / self.yaw_time)
         dyaw = self.end.yaw - self.start.yaw
         ha, dha = _blend((tau - self.arm_from) / self.arm_time)
         dth = self.end.theta - self.start.theta
         return WholeBodyReference(
-            pos=p, vel=v, acc=a, jerk=j,
-            yaw=self.start.yaw + hy * dyaw, yaw_rate=dhy * dyaw / self.yaw_time,
-            theta=self.start.theta + ha * dth, theta_dot=dha * dth / self.arm_time,
+            pos=p,
+            vel=v,
+            acc=a,
+            jerk=j,
+            yaw=self.start.yaw + hy * dyaw,
+            yaw_rate=dhy * dyaw / self.yaw_time,
+            theta=self.start.theta + ha * dth,
+            theta_dot=dha * dth / self.arm_time,
             grip_close=self.grip,
-        )  # fmt: skip
+        )
 
 
 def yaw_window(base, start_box=None, end_box=None, dt: float = 0.02) -> tuple[float, float]:
@@ -145,8 +151,11 @@ class PoseMove:
         object.__setattr__(self, "end", end)
         d = float(np.linalg.norm(end.pos - self.start.pos))
         dq = max(float(np.max(np.abs(end.theta - self.start.theta))), abs(end.yaw - self.start.yaw))
-        t = max(blend_time(d, self.max_speed, 1.0), math.sqrt(5.774 * d / self.max_acc),
-                blend_time(dq, self.rate))  # fmt: skip
+        t = max(
+            blend_time(d, self.max_speed, 1.0),
+            math.sqrt(5.774 * d / self.max_acc),
+            blend_time(dq, self.rate),
+        )
         object.__setattr__(self, "duration", t)
 
     @property
@@ -164,10 +173,16 @@ class PoseMove:
         dth = self.end.theta - self.start.theta
         dy = self.end.yaw - self.start.yaw
         return WholeBodyReference(
-            pos=self.start.pos + h * dp, vel=h1 * dp, acc=h2 * dp, jerk=h3 * dp,
-            yaw=self.start.yaw + h * dy, yaw_rate=h1 * dy,
-            theta=self.start.theta + h * dth, theta_dot=h1 * dth, grip_close=self.grip,
-        )  # fmt: skip
+            pos=self.start.pos + h * dp,
+            vel=h1 * dp,
+            acc=h2 * dp,
+            jerk=h3 * dp,
+            yaw=self.start.yaw + h * dy,
+            yaw_rate=h1 * dy,
+            theta=self.start.theta + h * dth,
+            theta_dot=h1 * dth,
+            grip_close=self.grip,
+        )
 
 
 @dataclass
@@ -188,8 +203,9 @@ def collided(runner: EpisodeRunner) -> bool:
     return bool(cm is not None and cm.collided)
 
 
-def fly(runner: EpisodeRunner, reference, until: float, log: FlightLog, every: int = 25,
-        stop=None) -> bool:  # fmt: skip
+def fly(
+    runner: EpisodeRunner, reference, until: float, log: FlightLog, every: int = 25, stop=None
+) -> bool:
     """Step ``runner`` along ``reference(t)`` up to time ``until``; False on collision or warning.
 
     ``stop(runner)`` may end the flight early (True: stop).
@@ -252,8 +268,9 @@ class HandoffCheck:
     reason: str
 
 
-def verify_handoff(runner: EpisodeRunner, pose: RestPose, grip: float, tol: HandoffTolerance,
-                   log: FlightLog) -> HandoffCheck:  # fmt: skip
+def verify_handoff(
+    runner: EpisodeRunner, pose: RestPose, grip: float, tol: HandoffTolerance, log: FlightLog
+) -> HandoffCheck:
     """Hold ``pose`` until the state has stayed within ``tol`` for ``tol.dwell`` s (module doc)."""
     hold = WholeBodyReference.hold(pose.pos, pose.yaw, pose.theta, grip)
     need = max(1, round(tol.dwell / runner.clock.dt))

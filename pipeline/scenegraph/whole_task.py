@@ -143,11 +143,14 @@ class RecordingExecutor(MissionExecutor):
     def _runner(self) -> EpisodeRunner:  # as MissionExecutor._runner, recording
         lay, model = self.layout, self.scene.model
         self.runner = RecordingRunner(
-            model, self.params, keyframe=self.scene.init_key,
+            model,
+            self.params,
+            keyframe=self.scene.init_key,
             snapshot=StepInfoExtractor(model, tuple(a.instance_id for a in lay.assets)),
-            predicate=None, collision_monitor=build_collision_monitor(lay),
+            predicate=None,
+            collision_monitor=build_collision_monitor(lay),
             record_every=self.settings.record_every,
-        )  # fmt: skip
+        )
         return self.runner
 
 
@@ -202,15 +205,24 @@ def record_mission(
     try:
         plan = compose(ms, text)
     except CompositionError as exc:
-        res = MissionResult(mission, int(seed), None, text, None,
-                            terminated=f"cannot compose {text!r}: {exc}")  # fmt: skip
-        rec = EpisodeRecord(mission, int(seed), mission_outcome(res), time.perf_counter() - t0,
-                            0.0, 0.0, instruction=text)  # fmt: skip
+        res = MissionResult(
+            mission, int(seed), None, text, None, terminated=f"cannot compose {text!r}: {exc}"
+        )
+        rec = EpisodeRecord(
+            mission,
+            int(seed),
+            mission_outcome(res),
+            time.perf_counter() - t0,
+            0.0,
+            0.0,
+            instruction=text,
+        )
         return rec, res
     t_prep = time.perf_counter() - t0
     settings = ExecutorSettings(method=method, condition=condition, record_every=record_every)
-    ex = RecordingExecutor(ms.scene, ms.graph, runtime, OracleSkills(runtime, params), settings,
-                           params)  # fmt: skip
+    ex = RecordingExecutor(
+        ms.scene, ms.graph, runtime, OracleSkills(runtime, params), settings, params
+    )
     res = ex.run(plan, int(seed), ms.expected)
     outcome = mission_outcome(res)
     arrays = {}
@@ -219,9 +231,16 @@ def record_mission(
         arrays["mission_step"] = mission_steps(arrays["t"], res)
     local = [r.t_end for r in res.records if r.stage == "local" and r.ok]
     rec = EpisodeRecord(
-        mission, int(seed), outcome, t_prep, res.wall_s, res.duration,
-        local[-1] if outcome.kept and local else None, arrays, instruction=text,
-    )  # fmt: skip
+        mission,
+        int(seed),
+        outcome,
+        t_prep,
+        res.wall_s,
+        res.duration,
+        local[-1] if outcome.kept and local else None,
+        arrays,
+        instruction=text,
+    )
     return rec, res
 
 
@@ -231,10 +250,14 @@ def record_episode(folder: Path, inputs: Mapping) -> dict:
 
     folder = Path(folder)
     rec, res = record_mission(
-        inputs["task"], int(inputs["seed"]), folder, runtime_settings(inputs["runtime"]),
-        record_every=inputs["record_every"], method=inputs["method"],
+        inputs["task"],
+        int(inputs["seed"]),
+        folder,
+        runtime_settings(inputs["runtime"]),
+        record_every=inputs["record_every"],
+        method=inputs["method"],
         condition=inputs["condition"],
-    )  # fmt: skip
+    )
     outcome = res.to_json()
     outcome.pop("wall_s", None)  # wall clock: the record's timing, not the shard's bytes
     write_json(folder / MISSION_FILE, outcome)
@@ -277,11 +300,14 @@ def whole_task_jobs(
         for seed in mission_seeds(mission, seeds_per_family, seed_base):
             key = f"{mission}/{seed}"
             inputs = {
-                "task": mission, "seed": int(seed),
+                "task": mission,
+                "seed": int(seed),
                 "stage": str(Path(root) / key / SCENE_DIR / STAGE_FILE),
-                "record_every": int(record_every), "method": method, "condition": condition,
+                "record_every": int(record_every),
+                "method": method,
+                "condition": condition,
                 "runtime": rt,
-            }  # fmt: skip
+            }
             digest = shard_hash(inputs, fingerprint, ignore=("stage",))  # not its location
             jobs.append(ShardJob(str(root), key, digest, inputs, record_episode))
     return jobs
@@ -298,8 +324,9 @@ def build_whole_task_rollouts(
     """
     t0 = time.perf_counter()
     root = Path(root)
-    jobs = whole_task_jobs(families, seeds_per_family, seed_base, root, runtime=runtime,
-                           record_every=record_every)  # fmt: skip
+    jobs = whole_task_jobs(
+        families, seeds_per_family, seed_base, root, runtime=runtime, record_every=record_every
+    )
     run = run_shards(jobs, root, executor, "whole_task", [INDEX_FILE])
     index = [
         {"key": j.key, **m["result"], "hash": j.hash}
@@ -307,5 +334,6 @@ def build_whole_task_rollouts(
     ]
     write_json(root / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
     seconds = time.perf_counter() - t0
-    return RolloutSetReport(index, run.built, run.cached, run.pruned, seconds, run.timings,
-                            run.repaired)  # fmt: skip
+    return RolloutSetReport(
+        index, run.built, run.cached, run.pruned, seconds, run.timings, run.repaired
+    )

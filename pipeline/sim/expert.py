@@ -129,14 +129,15 @@ class Rollout:
 class _TableSource:
     """The plan sampled at the physics step: a constant-time reference source."""
 
-    def __init__(self, plan: WholeBodyPlan, dt: float, until: float,
-                 perturbation: Perturbation | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, plan: WholeBodyPlan, dt: float, until: float, perturbation: Perturbation | None = None
+    ) -> None:
         self.dt = dt
         self.table = plan.sample_times(np.arange(round(until / dt) + 2) * dt)  # the clean plan
         self.n = self.table["t"].size
-        self.tracked = self.table if perturbation is None else _perturbed(
-            self.table, perturbation, dt
-        )  # fmt: skip
+        self.tracked = (
+            self.table if perturbation is None else _perturbed(self.table, perturbation, dt)
+        )
 
     def index(self, t: float) -> int:
         return min(round(t / self.dt), self.n - 1)
@@ -144,9 +145,16 @@ class _TableSource:
     def __call__(self, t: float, state=None) -> WholeBodyReference:
         k, s = self.index(t), self.tracked
         return WholeBodyReference(
-            s["pos"][k], s["vel"][k], s["acc"][k], s["jerk"][k], float(s["yaw"][k]),
-            float(s["yaw_rate"][k]), s["theta"][k], s["theta_dot"][k], float(s["grip"][k]),
-        )  # fmt: skip
+            s["pos"][k],
+            s["vel"][k],
+            s["acc"][k],
+            s["jerk"][k],
+            float(s["yaw"][k]),
+            float(s["yaw_rate"][k]),
+            s["theta"][k],
+            s["theta_dot"][k],
+            float(s["grip"][k]),
+        )
 
 
 @dataclass(frozen=True, eq=False)

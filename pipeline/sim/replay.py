@@ -107,9 +107,13 @@ def render_episode(folder: Path, inputs: Mapping) -> dict:
     base, wrist = render_states(scene.model, qpos, width, height, inputs["preset"])
     render_s = time.perf_counter() - t0
     shard_meta = {
-        "task": inputs["task"], "seed": int(inputs["seed"]), "instruction": meta["instruction"],
-        "width": width, "height": height, "preset": inputs["preset"],
-    }  # fmt: skip
+        "task": inputs["task"],
+        "seed": int(inputs["seed"]),
+        "instruction": meta["instruction"],
+        "width": width,
+        "height": height,
+        "preset": inputs["preset"],
+    }
     record_out = dict(write_frames_shard(folder, windows, base, wrist, shard_meta))
     return {**record_out, "n_windows": len(windows), TIMING: {"render_s": round(render_s, 4)}}
 
@@ -155,14 +159,20 @@ def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor)
         [read_frames_shard(root / k) for k in reversed(firsts.values())], root / PREVIEW_FILE
     )
     index = [
-        {"key": j.key, "task": j.inputs["task"], "seed": j.inputs["seed"], "hash": j.hash,
-         **m["result"]}
+        {
+            "key": j.key,
+            "task": j.inputs["task"],
+            "seed": j.inputs["seed"],
+            "hash": j.hash,
+            **m["result"],
+        }
         for j, m in zip(jobs, run.markers, strict=True)
-    ]  # fmt: skip
+    ]
     write_json(root / INDEX_FILE, {"episodes": index})
     seconds = time.perf_counter() - t0
-    return FrameSetReport(index, run.built, run.cached, run.pruned, seconds, run.timings,
-                          run.repaired)  # fmt: skip
+    return FrameSetReport(
+        index, run.built, run.cached, run.pruned, seconds, run.timings, run.repaired
+    )
 
 
 def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:

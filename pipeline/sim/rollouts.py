@@ -85,18 +85,25 @@ def plan_episode(folder: Path, inputs: Mapping) -> dict:
         outcome = classify(planning_error=error)
         rec = EpisodeRecord(inputs["task"], inputs["seed"], outcome, t_plan, 0.0, 0.0)
         return _summary(rec, text)
-    options = ExecutionOptions(settle=inputs["settle"], record_every=inputs["record_every"],
-                               perturb=inputs["perturb"])  # fmt: skip
+    options = ExecutionOptions(
+        settle=inputs["settle"], record_every=inputs["record_every"], perturb=inputs["perturb"]
+    )
     scene = compile_stage(Path(inputs["stage"]), offscreen=(64, 64))
     t0 = time.perf_counter()
     perturb_rng = np.random.default_rng([int(inputs["seed"]), _PERTURB_STREAM])
     rollout = execute_plan(scene, plan, options, rng=perturb_rng)
     res = rollout.result
     rec = EpisodeRecord(
-        inputs["task"], inputs["seed"], rollout.outcome, t_plan, time.perf_counter() - t0,
-        res.duration, res.success_time if res.success else None,
-        rollout.arrays if rollout.kept else {}, instruction=text,
-    )  # fmt: skip
+        inputs["task"],
+        inputs["seed"],
+        rollout.outcome,
+        t_plan,
+        time.perf_counter() - t0,
+        res.duration,
+        res.success_time if res.success else None,
+        rollout.arrays if rollout.kept else {},
+        instruction=text,
+    )
     if rollout.kept:
         save_record(rec, folder / ROLLOUT_FILE)
     return _summary(rec, text)
@@ -148,8 +155,9 @@ def build_rollout_set(
     ]
     write_json(Path(root) / INDEX_FILE, {"episodes": index, "failures": failure_summary(index)})
     seconds = time.perf_counter() - t0
-    return RolloutSetReport(index, run.built, run.cached, run.pruned, seconds, run.timings,
-                            run.repaired)  # fmt: skip
+    return RolloutSetReport(
+        index, run.built, run.cached, run.pruned, seconds, run.timings, run.repaired
+    )
 
 
 def rollout_metrics(report: RolloutSetReport, skills) -> dict:

@@ -127,9 +127,15 @@ def _record(task, seed, rollout: Rollout, t_plan, t_exec, keep_all) -> EpisodeRe
     res = rollout.result
     keep = rollout.kept or keep_all
     return EpisodeRecord(
-        task, seed, rollout.outcome, t_plan, t_exec, res.duration,
-        res.success_time if res.success else None, rollout.arrays if keep else {},
-    )  # fmt: skip
+        task,
+        seed,
+        rollout.outcome,
+        t_plan,
+        t_exec,
+        res.duration,
+        res.success_time if res.success else None,
+        rollout.arrays if keep else {},
+    )
 
 
 def run_seed(

@@ -131,8 +131,14 @@ class FrameCache:
     policy's frozen features, and ``image_size`` is the dataset's declared one.
     """
 
-    def __init__(self, images: dict, arrays: dict, tasks: list[str], episode: torch.Tensor,
-                 image_size: tuple[int, int] | None = None):  # fmt: skip
+    def __init__(
+        self,
+        images: dict,
+        arrays: dict,
+        tasks: list[str],
+        episode: torch.Tensor,
+        image_size: tuple[int, int] | None = None,
+    ):
         self.images = images  # key -> (N, 3, H, W) uint8
         self.arrays = arrays  # key -> (N, ...) tensor
         self.tasks = tasks  # per frame
@@ -306,8 +312,14 @@ class TrainData:
     root: Path | None = None
 
     @classmethod
-    def load(cls, root: str | Path, repo_id: str, *, holdout_every: int,
-             features: str | Path | list | None = None) -> TrainData:  # fmt: skip
+    def load(
+        cls,
+        root: str | Path,
+        repo_id: str,
+        *,
+        holdout_every: int,
+        features: str | Path | list | None = None,
+    ) -> TrainData:
         """Open the dataset at ``root`` with LeRobot and split its episodes.
 
         With ``features`` (a :mod:`~pipeline.train.features` store of this dataset made

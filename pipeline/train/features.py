@@ -106,8 +106,9 @@ class FeatureStore:
             raise IndexError(f"{self.folder}: rows {idx.min()}..{idx.max()} of {len(self)}")
         out = np.empty((idx.size, *self.shape[1:]), dtype=np.float32)
         for j, i in enumerate(idx.tolist()):
-            got = os.preadv(self._fd, [memoryview(out[j]).cast("B")],
-                            self._offset + i * self._row_bytes)  # fmt: skip
+            got = os.preadv(
+                self._fd, [memoryview(out[j]).cast("B")], self._offset + i * self._row_bytes
+            )
             if got != self._row_bytes:
                 raise OSError(f"{self.folder / ARRAY_FILE}: row {i} is truncated")
         return torch.from_numpy(out)
@@ -147,8 +148,10 @@ def open_store(folder, dataset_root: str | Path) -> FeatureStore | StoreChain | 
     for i, (f, meta) in enumerate(zip(folders, metas, strict=True)):
         want = [store_id(m) for m in metas[:i]]
         if meta.get("extends", []) != want:
-            raise ValueError(f"{f}: extends {meta.get('extends', [])}, the stores before it are "
-                             f"{want}: give the chain in order, from the first store")  # fmt: skip
+            raise ValueError(
+                f"{f}: extends {meta.get('extends', [])}, the stores before it are "
+                f"{want}: give the chain in order, from the first store"
+            )
     if not metas[-1]["frozen"]:
         return None
     stores = [FeatureStore(f, m) for f, m in zip(folders, metas, strict=True)]
@@ -164,9 +167,11 @@ class StoreChain:
         self.fingerprint = stores[0].fingerprint
         for st in stores[1:]:
             if st.fingerprint != self.fingerprint or st.shape[1:] != stores[0].shape[1:]:
-                raise ValueError(f"{st.folder}: features of {st.fingerprint!r} {st.shape[1:]}, "
-                                 f"{stores[0].folder} has {self.fingerprint!r} "
-                                 f"{stores[0].shape[1:]}")  # fmt: skip
+                raise ValueError(
+                    f"{st.folder}: features of {st.fingerprint!r} {st.shape[1:]}, "
+                    f"{stores[0].folder} has {self.fingerprint!r} "
+                    f"{stores[0].shape[1:]}"
+                )
         self.offsets = np.cumsum([0] + [len(st) for st in stores])
         self.shape = (int(self.offsets[-1]), *stores[0].shape[1:])
 
@@ -266,8 +271,10 @@ def build_feature_store(
         if first_row and (
             first_row >= len(episode) or episode[first_row] == episode[first_row - 1]
         ):
-            raise ValueError(f"{dataset_root}: row {first_row}, after the stores it extends, is "
-                             "not the first row of an appended episode")  # fmt: skip
+            raise ValueError(
+                f"{dataset_root}: row {first_row}, after the stores it extends, is "
+                "not the first row of an appended episode"
+            )
         episodes = torch.unique(episode[first_row:]).tolist()
         writer = _Writer(tmp / ARRAY_FILE, len(episode) - first_row)
         device = next(iter(policy.parameters())).device
@@ -286,8 +293,13 @@ def build_feature_store(
             pending = [(base[n:], wrist[n:])] if n < len(base) else []
             n_pending = len(base) - n
 
-        for images in tqdm(episode_frames(ds, cols, episode, episodes), total=len(episodes),
-                           desc="features", unit="episode", disable=not progress):  # fmt: skip
+        for images in tqdm(
+            episode_frames(ds, cols, episode, episodes),
+            total=len(episodes),
+            desc="features",
+            unit="episode",
+            disable=not progress,
+        ):
             base, wrist = images
             pending.append((base, wrist))
             n_pending += len(base)
@@ -296,8 +308,16 @@ def build_feature_store(
         if n_pending:
             flush(n_pending)
         writer.close()
-        _write_meta(tmp, {**meta, "frozen": True, "fingerprint": fingerprint,
-                          "n_frames": writer.written, "row": list(writer.row)})  # fmt: skip
+        _write_meta(
+            tmp,
+            {
+                **meta,
+                "frozen": True,
+                "fingerprint": fingerprint,
+                "n_frames": writer.written,
+                "row": list(writer.row),
+            },
+        )
         replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -108,8 +108,9 @@ def chunk_errors(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray) -> dict:
     }
 
 
-def position_gain(pred: np.ndarray, expert: np.ndarray, keep: np.ndarray,
-                  min_move: float = 0.05) -> dict:  # fmt: skip
+def position_gain(
+    pred: np.ndarray, expert: np.ndarray, keep: np.ndarray, min_move: float = 0.05
+) -> dict:
     """The module doc's ``pos_gain`` (None where no window moves ``min_move`` m)."""
     n = np.arange(len(pred))
     last = keep.shape[1] - 1 - np.argmax(keep[:, ::-1], axis=1)  # last kept entry
@@ -118,8 +119,10 @@ def position_gain(pred: np.ndarray, expert: np.ndarray, keep: np.ndarray,
     norm2 = np.einsum("ij,ij->i", d_e, d_e)
     moving = keep[:, 0] & (norm2 > min_move**2)
     gain = np.einsum("ij,ij->i", d_p, d_e)[moving] / norm2[moving]
-    return {"pos_gain": float(np.median(gain)) if gain.size else None,
-            "pos_gain_windows": int(gain.size)}  # fmt: skip
+    return {
+        "pos_gain": float(np.median(gain)) if gain.size else None,
+        "pos_gain_windows": int(gain.size),
+    }
 
 
 def gripper_events(pred: np.ndarray, expert: np.ndarray, pad: np.ndarray, tol: int = 1) -> dict:
@@ -178,8 +181,11 @@ def offline_eval(
     out["episodes"] = [int(e) for e in episodes]
     near = rows[_event_windows(expert, pad)]
     if near.size:
-        out.update(occlusion(policy, processor, data, near, batch_size=batch_size, seed=seed,
-                             num_steps=num_steps))  # fmt: skip
+        out.update(
+            occlusion(
+                policy, processor, data, near, batch_size=batch_size, seed=seed, num_steps=num_steps
+            )
+        )
     return out
 
 
@@ -239,8 +245,11 @@ def occlusion(policy, processor, data: TrainData, rows, **kwargs) -> dict:
         blank = feats if feats.ndim >= 2 and feats.shape[1] == 2 else None
     keys = ("pos_l2_m", "joint_err_rad", "grip_event_recall")
     out = {}
-    views = (("near", data.cache), ("blank_base", _Blanked(data.cache, 0, hook, blank)),
-             ("blank_wrist", _Blanked(data.cache, 1, hook, blank)))  # fmt: skip
+    views = (
+        ("near", data.cache),
+        ("blank_base", _Blanked(data.cache, 0, hook, blank)),
+        ("blank_wrist", _Blanked(data.cache, 1, hook, blank)),
+    )
     with torch.no_grad():
         for name, cache in views:
             view = SimpleNamespace(cache=cache)

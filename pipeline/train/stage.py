@@ -52,8 +52,12 @@ def train_stage(cfg, out: Path, tracker=None, *, features: Path | list[Path] | N
     policy = make_policy(name, kwargs, processor)
     with _store(cfg, policy, features, out) as store:
         t0 = time.perf_counter()
-        data = TrainData.load(cfg.paths.dataset, cfg.dataset.repo_id,
-                              holdout_every=settings.holdout_every, features=store)  # fmt: skip
+        data = TrainData.load(
+            cfg.paths.dataset,
+            cfg.dataset.repo_id,
+            holdout_every=settings.holdout_every,
+            features=store,
+        )
         load_seconds = time.perf_counter() - t0
         return _train_and_evaluate(policy, processor, data, settings, out, tracker) | {
             "load_seconds": round(load_seconds, 3)

@@ -37,6 +37,8 @@ def rollout_shards(tmp_path_factory):
     from pipeline.data.frames import read_frames_shard
 
     parent = tmp_path_factory.mktemp("rollouts")
-    folders = [make_shard(parent, task="grasp_bottle", seed=20000 + i, n=n, size=SIZE)[0]
-               for i, n in enumerate((5, 3))]  # fmt: skip
+    folders = [
+        make_shard(parent, task="grasp_bottle", seed=20000 + i, n=n, size=SIZE)[0]
+        for i, n in enumerate((5, 3))
+    ]
     return [read_frames_shard(f) for f in folders]

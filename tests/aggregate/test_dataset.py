@@ -24,8 +24,9 @@ def _column(ds, key):
 def round1(expert_root, rollout_shards, tmp_path_factory):
     before = _files(expert_root)
     out = tmp_path_factory.mktemp("agg") / "round1"
-    figures = append_round(expert_root, rollout_shards, out, repo_id=REPO, round_index=1,
-                           progress=False)  # fmt: skip
+    figures = append_round(
+        expert_root, rollout_shards, out, repo_id=REPO, round_index=1, progress=False
+    )
     assert _files(expert_root) == before  # the expert dataset is read, never written
     return out, figures
 
@@ -34,19 +35,34 @@ def test_round_one_is_the_expert_episodes_then_the_rollouts_with_their_source(
     expert_root, rollout_shards, round1
 ):
     out, figures = round1
-    assert figures == {"episodes": 5, "frames": 26, "expert_frames": 18, "added_episodes": 2,
-                       "added_frames": 8}  # fmt: skip
+    assert figures == {
+        "episodes": 5,
+        "frames": 26,
+        "expert_frames": 18,
+        "added_episodes": 2,
+        "added_frames": 8,
+    }
     ds, expert = load_dataset(out, REPO), load_dataset(expert_root, REPO)
     source = _column(ds, C.SOURCE).reshape(-1)
     assert source.tolist() == [0] * 18 + [1] * 8
     for key in (C.OBS_STATE, C.ACTION, C.TARGET_CHUNK, C.TARGET_CHUNK_PAD, C.ANCHOR_POSE):
         got = _column(ds, key)
         assert np.array_equal(got[:18], _column(expert, key)), key
-        want = np.concatenate([getattr(s.windows, {C.OBS_STATE: "state", C.ACTION: "action",
-                                                    C.TARGET_CHUNK: "chunk",
-                                                    C.TARGET_CHUNK_PAD: "chunk_is_pad",
-                                                    C.ANCHOR_POSE: "base_pose"}[key])
-                               for s in rollout_shards])  # fmt: skip
+        want = np.concatenate(
+            [
+                getattr(
+                    s.windows,
+                    {
+                        C.OBS_STATE: "state",
+                        C.ACTION: "action",
+                        C.TARGET_CHUNK: "chunk",
+                        C.TARGET_CHUNK_PAD: "chunk_is_pad",
+                        C.ANCHOR_POSE: "base_pose",
+                    }[key],
+                )
+                for s in rollout_shards
+            ]
+        )
         assert np.array_equal(got[18:], want), key
     frame = ds[18]  # the first appended frame decodes from the appended video
     assert frame[C.OBS_IMAGE_BASE].shape == (3, 32, 32)
@@ -76,8 +92,9 @@ def test_the_union_gets_exact_stats_of_every_frame(round1):
 
 def test_a_second_round_appends_to_the_first(round1, rollout_shards, tmp_path):
     out, _ = round1
-    figures = append_round(out, rollout_shards[1:], tmp_path / "round2", repo_id=REPO,
-                           round_index=2, progress=False)  # fmt: skip
+    figures = append_round(
+        out, rollout_shards[1:], tmp_path / "round2", repo_id=REPO, round_index=2, progress=False
+    )
     assert figures["episodes"] == 6 and figures["frames"] == 29
     source = _column(load_dataset(tmp_path / "round2", REPO), C.SOURCE).reshape(-1)
     assert source.tolist() == [0] * 18 + [1] * 8 + [2] * 3
@@ -92,8 +109,14 @@ def test_a_failed_append_keeps_what_was_there(expert_root, rollout_shards, tmp_p
     (out / "keep.txt").write_text("previous")
     wrong = read_frames_shard(make_shard(tmp_path / "s", seed=9, n=2, size=16)[0])
     with pytest.raises(ValueError):  # LeRobot refuses a 16 x 16 frame in a 32 x 32 dataset
-        append_round(expert_root, [rollout_shards[0], wrong], out, repo_id=REPO, round_index=1,
-                     progress=False)  # fmt: skip
+        append_round(
+            expert_root,
+            [rollout_shards[0], wrong],
+            out,
+            repo_id=REPO,
+            round_index=1,
+            progress=False,
+        )
     assert (out / "keep.txt").read_text() == "previous"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["round1", "s"]  # no temporary left
     with pytest.raises(ValueError, match="round must be >= 1"):

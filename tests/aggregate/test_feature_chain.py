@@ -23,8 +23,9 @@ def chain(expert_root, rollout_shards, tmp_path_factory):
     base = tmp / "base"
     F.build_feature_store(expert_root, REPO, _policy(), base, batch_size=5, progress=False)
     ext = tmp / "ext"
-    figures = F.build_feature_store(union, REPO, _policy(), ext, batch_size=5, progress=False,
-                                    extends=[base])  # fmt: skip
+    figures = F.build_feature_store(
+        union, REPO, _policy(), ext, batch_size=5, progress=False, extends=[base]
+    )
     whole = tmp / "whole"
     F.build_feature_store(union, REPO, _policy(), whole, batch_size=5, progress=False)
     return union, base, ext, whole, figures

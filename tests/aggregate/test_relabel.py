@@ -32,12 +32,17 @@ def grasp():
 
 def _info(layout, obj_pos, tcp, closed: bool) -> StepInfo:
     zero = np.zeros(3)
-    objects = {a.instance_id: ObjectState(np.asarray(a.pose.pos, float), np.array([1.0, 0, 0, 0]),
-                                          zero, 0.0) for a in layout.assets}  # fmt: skip
+    objects = {
+        a.instance_id: ObjectState(
+            np.asarray(a.pose.pos, float), np.array([1.0, 0, 0, 0]), zero, 0.0
+        )
+        for a in layout.assets
+    }
     obj = layout.held_id or layout.target_id
     objects[obj] = ObjectState(np.asarray(obj_pos, float), np.array([1.0, 0, 0, 0]), zero, 0.0)
-    return StepInfo(0.0, 1.0 if closed else 0.0, np.zeros(3), np.asarray(tcp, float), objects,
-                    {}, {})  # fmt: skip
+    return StepInfo(
+        0.0, 1.0 if closed else 0.0, np.zeros(3), np.asarray(tcp, float), objects, {}, {}
+    )
 
 
 def test_on_the_plans_own_states_the_relabel_is_the_plan_ahead(grasp):

@@ -10,10 +10,13 @@ from pipeline.aggregate.rollouts import CUT_S, WindowRecorder, condition_of
 
 def _recorder(n: int, t0: float = 0.0) -> WindowRecorder:
     rec = WindowRecorder.__new__(WindowRecorder)  # the bookkeeping only, no episode
-    row = {"state": np.zeros(8, np.float32), "base_pose": np.zeros(4, np.float32),
-           "action": np.zeros(8, np.float32),
-           "chunk": np.zeros((C.CHUNK_LEN, 8), np.float32),
-           "chunk_is_pad": np.zeros(C.CHUNK_LEN, bool)}  # fmt: skip
+    row = {
+        "state": np.zeros(8, np.float32),
+        "base_pose": np.zeros(4, np.float32),
+        "action": np.zeros(8, np.float32),
+        "chunk": np.zeros((C.CHUNK_LEN, 8), np.float32),
+        "chunk_is_pad": np.zeros(C.CHUNK_LEN, bool),
+    }
     rec.t0, rec.rows, rec.stop_t = t0, [dict(row) for _ in range(n)], None
     return rec
 

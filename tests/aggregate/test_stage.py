@@ -22,12 +22,22 @@ def test_a_round_is_reused_only_with_its_key_and_every_part_present(tmp_path):
 
 
 def test_the_round_summary_counts_how_rollouts_ended():
-    rec = {"skill": "store_block", "success": False, "collision": False, "unrecoverable": None,
-           "n_windows": 10, "n_recorded": 12}  # fmt: skip
-    records = [{**rec, "success": True}, rec, {**rec, "collision": True, "skill": "water_plant"},
-               {**rec, "crashed": True, "n_windows": 0, "n_recorded": 0},
-               {**rec, "replan": {"pos_m": 0.1, "joint_rad": 0.2, "grip_agree": 1.0}},
-               {**rec, "replan": {"error": "goal unreachable"}}]  # fmt: skip
+    rec = {
+        "skill": "store_block",
+        "success": False,
+        "collision": False,
+        "unrecoverable": None,
+        "n_windows": 10,
+        "n_recorded": 12,
+    }
+    records = [
+        {**rec, "success": True},
+        rec,
+        {**rec, "collision": True, "skill": "water_plant"},
+        {**rec, "crashed": True, "n_windows": 0, "n_recorded": 0},
+        {**rec, "replan": {"pos_m": 0.1, "joint_rad": 0.2, "grip_agree": 1.0}},
+        {**rec, "replan": {"error": "goal unreachable"}},
+    ]
     out = round_summary(records)
     assert out["rollouts"] == 6 and out["successes"] == 1 and out["success_rate"] == 0.1667
     assert out["collisions"] == 1 and out["crashed"] == 1

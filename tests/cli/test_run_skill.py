@@ -27,8 +27,22 @@ def ckpt(tmp_path_factory):
 
 def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):
     out = tmp_path / "out"
-    code = run_skill.main(["--bundle", str(bundle), "--task", "grasp_rect_block", "--seed", "0",
-                           "--condition", "C1", "--timeout", "1.5", "--out", str(out)])  # fmt: skip
+    code = run_skill.main(
+        [
+            "--bundle",
+            str(bundle),
+            "--task",
+            "grasp_rect_block",
+            "--seed",
+            "0",
+            "--condition",
+            "C1",
+            "--timeout",
+            "1.5",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 1  # an untrained policy does not grasp in 1.5 s
     rec = json.loads((out / "result.json").read_text())
     assert rec["method"] == "mpar" and rec["condition"] == "C1" and not rec["success"]
@@ -38,8 +52,20 @@ def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):
 
 def test_oracle_episode_from_the_bundle_succeeds(bundle, tmp_path):
     out = tmp_path / "oracle"
-    code = run_skill.main(["--bundle", str(bundle), "--task", "grasp_rect_block", "--source",
-                           "oracle", "--condition", "C2", "--out", str(out)])  # fmt: skip
+    code = run_skill.main(
+        [
+            "--bundle",
+            str(bundle),
+            "--task",
+            "grasp_rect_block",
+            "--source",
+            "oracle",
+            "--condition",
+            "C2",
+            "--out",
+            str(out),
+        ]
+    )
     rec = json.loads((out / "result.json").read_text())
     assert code == 0 and rec["success"] and rec["metrics"]["handoffs"] > 3
 
@@ -51,8 +77,20 @@ def test_bad_bundle_is_a_clear_error(tmp_path, capsys):
 
 def test_an_episode_runs_with_the_stock_policy(bundle, ckpt, tmp_path):
     out = tmp_path / "out"
-    code = run_skill.main(["--bundle", str(bundle), "--lerobot-policy", str(ckpt), "--task",
-                           "grasp_rect_block", "--timeout", "1.0", "--out", str(out)])  # fmt: skip
+    code = run_skill.main(
+        [
+            "--bundle",
+            str(bundle),
+            "--lerobot-policy",
+            str(ckpt),
+            "--task",
+            "grasp_rect_block",
+            "--timeout",
+            "1.0",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 1  # an untrained policy does not grasp in 1 s
     rec = json.loads((out / "result.json").read_text())
     assert rec["method"] == "mpar" and not rec["success"]

@@ -46,8 +46,12 @@ def test_bad_arguments_exit_2_saying_why(capsys, argv, message):
 def test_defaults():
     args = serve.parser().parse_args(["--bundle", "x.tar"])
     assert (args.host, args.port, args.device, args.seed, args.num_steps) == (
-        "127.0.0.1", 8000, "cpu", 0, None,
-    )  # fmt: skip
+        "127.0.0.1",
+        8000,
+        "cpu",
+        0,
+        None,
+    )
     assert not args.no_strict_versions
     assert (
         serve.parser().parse_args(["--bundle", "b", "--lerobot-policy", "p"]).lerobot_policy == "p"

@@ -265,7 +265,7 @@ def test_round_robin_interleaves_skills_so_a_budget_thins_each_alike(tmp_path):
     order = [s.name for s in round_robin(shards)]
     assert order == [
         "grasp_bottle/0", "water_plant/10", "grasp_bottle/1", "water_plant/11", "grasp_bottle/2",
-    ]  # fmt: skip
+    ]
     kept = select_episodes(round_robin(shards), 8)
     assert [s.name for s in kept] == ["grasp_bottle/0", "water_plant/10"]
 

@@ -8,12 +8,23 @@ from pipeline.eval.aggregation_report import aggregation_section
 
 
 def _round(r: int, wins: int) -> dict:
-    return {"round": r, "rollouts": 4, "successes": wins, "collisions": 1, "unrecoverable": 1,
-            "windows": 120, "dropped_windows": 3,
-            "by_skill": {"grasp_bottle": [wins, 2], "store_block": [0, 2]},
-            "replan_checks": 2, "replan_pos_m_p50": 0.0937, "replan_joint_rad_p50": 0.1488,
-            "replan_grip_agree_mean": 0.9, "offline_pos_l2_m": 0.05,
-            "offline_near_pos_l2_m": 0.021, "offline_grip_event_recall": 0.6789}  # fmt: skip
+    return {
+        "round": r,
+        "rollouts": 4,
+        "successes": wins,
+        "collisions": 1,
+        "unrecoverable": 1,
+        "windows": 120,
+        "dropped_windows": 3,
+        "by_skill": {"grasp_bottle": [wins, 2], "store_block": [0, 2]},
+        "replan_checks": 2,
+        "replan_pos_m_p50": 0.0937,
+        "replan_joint_rad_p50": 0.1488,
+        "replan_grip_agree_mean": 0.9,
+        "offline_pos_l2_m": 0.05,
+        "offline_near_pos_l2_m": 0.021,
+        "offline_grip_event_recall": 0.6789,
+    }
 
 
 def test_each_round_is_a_row_and_the_plot_is_copied_beside_the_report(tmp_path):

@@ -34,9 +34,11 @@ def test_closest_final_and_the_first_close():
 
 
 def test_the_chunks_close_count_and_last_reach():
-    chunks = [ChunkRecord(0.0, 0.5, True, "", 1.0, grip=(0.0,) * 10, reach=0.8),
-              ChunkRecord(1.0, 1.5, False, "", 1.0, grip=(0.0,) * 9 + (0.9,), reach=0.3),
-              ChunkRecord(2.0, 2.5, True, "", 1.0, grip=(1.0,) * 10, reach=0.0123)]  # fmt: skip
+    chunks = [
+        ChunkRecord(0.0, 0.5, True, "", 1.0, grip=(0.0,) * 10, reach=0.8),
+        ChunkRecord(1.0, 1.5, False, "", 1.0, grip=(0.0,) * 9 + (0.9,), reach=0.3),
+        ChunkRecord(2.0, 2.5, True, "", 1.0, grip=(1.0,) * 10, reach=0.0123),
+    ]
     a = approach([0, 0, 0], _trajectory([[0.1, 0.0, 0.0]], [0.0]), chunks)
     assert a["close_chunks"] == 2 and a["last_reach"] == pytest.approx(0.0123)
 
@@ -52,8 +54,14 @@ def test_mismatched_records_are_refused():
 
 
 def test_the_index_entry_carries_the_approach():
-    record = {"task": "grasp_rect_block", "seed": 1, "success": False, "metrics": {},
-              "approach": {"closest": 0.2}, "chunks": [1, 2]}  # fmt: skip
+    record = {
+        "task": "grasp_rect_block",
+        "seed": 1,
+        "success": False,
+        "metrics": {},
+        "approach": {"closest": 0.2},
+        "chunks": [1, 2],
+    }
     entry = summary(record)
     assert entry["approach"] == {"closest": 0.2} and "chunks" not in entry
 
@@ -68,8 +76,10 @@ def _chunk(x: float, close_from: int | None) -> np.ndarray:
 
 def test_the_shadow_errors_compare_both_chunks_at_the_tcps_distance():
     traj = {"t": [0.0, 1.0, 2.0], "tcp": [[0.5, 0, 1], [0.15, 0, 1], [0.02, 0, 1]]}
-    records = [ShadowRecord(0.0, _chunk(0.0, None), _chunk(0.1, None)),
-               ShadowRecord(2.0, _chunk(0.0, None), _chunk(0.0, 4))]  # fmt: skip
+    records = [
+        ShadowRecord(0.0, _chunk(0.0, None), _chunk(0.1, None)),
+        ShadowRecord(2.0, _chunk(0.0, None), _chunk(0.0, 4)),
+    ]
     first, second = shadow_errors(records, traj, goal_tcp=[0, 0, 1])
     assert first["dist"] == pytest.approx(0.5) and first["pos"] == pytest.approx(0.1)
     assert first["grip"] == 1.0 and first["close"] is None and first["expert_close"] is None
@@ -104,9 +114,20 @@ def test_the_stock_source_checks_its_checkpoint_and_keys_trials_by_its_digest(tm
     def jobs(folder):
         ev = load_config(["eval.source=lerobot", f"eval.lerobot_policy={folder}"]).eval
         path, sha = lerobot_checkpoint(ev)
-        return trial_jobs(["grasp_bottle"], [7000], ["C0"], ["mpar"], tmp_path / "eval",
-                          source="lerobot", runtime={}, bundle=None, bundle_sha=None,
-                          timeout=1.0, lerobot=path, lerobot_sha=sha)  # fmt: skip
+        return trial_jobs(
+            ["grasp_bottle"],
+            [7000],
+            ["C0"],
+            ["mpar"],
+            tmp_path / "eval",
+            source="lerobot",
+            runtime={},
+            bundle=None,
+            bundle_sha=None,
+            timeout=1.0,
+            lerobot=path,
+            lerobot_sha=sha,
+        )
 
     (a,) = jobs(_fake_checkpoint(tmp_path / "a"))
     assert a.inputs["lerobot_policy"] == str(tmp_path / "a") and len(a.inputs["lerobot_sha"]) == 64
@@ -114,8 +135,18 @@ def test_the_stock_source_checks_its_checkpoint_and_keys_trials_by_its_digest(tm
     (other,) = jobs(_fake_checkpoint(tmp_path / "c", b"other weights"))
     assert moved.hash == a.hash != other.hash
     with pytest.raises(ValueError, match="needs the checkpoint"):
-        trial_jobs(["grasp_bottle"], [7000], ["C0"], ["mpar"], tmp_path, source="lerobot",
-                   runtime={}, bundle=None, bundle_sha=None, timeout=1.0)  # fmt: skip
+        trial_jobs(
+            ["grasp_bottle"],
+            [7000],
+            ["C0"],
+            ["mpar"],
+            tmp_path,
+            source="lerobot",
+            runtime={},
+            bundle=None,
+            bundle_sha=None,
+            timeout=1.0,
+        )
 
 
 def test_a_rejected_handoffs_failure_says_so_before_the_tasks_own_reason():

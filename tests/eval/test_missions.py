@@ -13,11 +13,19 @@ from pipeline.eval.mission_tables import ablation_table, cross_site_table, missi
 from pipeline.infra.executor import SerialExecutor
 from pipeline.scenegraph.mission_set import build_mission_set
 
-OVERRIDES = ["preset=smoke", "eval.source=oracle", "eval.tasks=[store_block]",
-             "eval.methods=[mpar]", "eval.conditions=[C0]", "eval.timeout=20",
-             "eval.missions.source=oracle",
-             "eval.missions.variants=[full,-R]", "eval.missions.ablation_families=[water_plant]",
-             "eval.missions.ablation_per_family=1", "mission.seeds_per_family=1"]  # fmt: skip
+OVERRIDES = [
+    "preset=smoke",
+    "eval.source=oracle",
+    "eval.tasks=[store_block]",
+    "eval.methods=[mpar]",
+    "eval.conditions=[C0]",
+    "eval.timeout=20",
+    "eval.missions.source=oracle",
+    "eval.missions.variants=[full,-R]",
+    "eval.missions.ablation_families=[water_plant]",
+    "eval.missions.ablation_per_family=1",
+    "mission.seeds_per_family=1",
+]
 
 
 @pytest.fixture(scope="module")
@@ -63,47 +71,83 @@ def test_the_report_lays_out_tables_one_and_four(evaluated):
 
 def test_a_second_run_reuses_every_shard(evaluated):
     cfg, base, root, _, _, _ = evaluated
-    metrics, _ = run_evaluation(cfg, root, base / "report2", SerialExecutor(), None,
-                                base / "missions")  # fmt: skip
+    metrics, _ = run_evaluation(
+        cfg, root, base / "report2", SerialExecutor(), None, base / "missions"
+    )
     assert metrics["n_built"] == 0 and metrics["n_cached"] == 1 + 2
 
 
 def test_tables_count_stages_per_entry_and_crashes_are_failures():
     entries = [
-        {"mission": "water_plant", "seed": 1, "variant": "full", "success": True,
-         "interface_success": True, "nav_collision": False, "failure": None,
-         "counts": {"grounding": [2, 2], "transfer": [2, 2], "handoff": [2, 2], "local": [2, 2]}},
-        {"mission": "water_plant", "seed": 1, "variant": "-G", "success": False,
-         "interface_success": False, "nav_collision": False,
-         "failure": ["grounding", "bottle: resolved bottle_1; the mission means bottle_0"],
-         "counts": {"grounding": [1, 2], "transfer": [0, 0]}},
-        {"mission": "water_plant", "seed": 2, "variant": "full", "success": False,
-         "interface_success": False, "nav_collision": False, "failure": ["crash", "boom"],
-         "counts": {}},
-    ]  # fmt: skip
+        {
+            "mission": "water_plant",
+            "seed": 1,
+            "variant": "full",
+            "success": True,
+            "interface_success": True,
+            "nav_collision": False,
+            "failure": None,
+            "counts": {"grounding": [2, 2], "transfer": [2, 2], "handoff": [2, 2], "local": [2, 2]},
+        },
+        {
+            "mission": "water_plant",
+            "seed": 1,
+            "variant": "-G",
+            "success": False,
+            "interface_success": False,
+            "nav_collision": False,
+            "failure": ["grounding", "bottle: resolved bottle_1; the mission means bottle_0"],
+            "counts": {"grounding": [1, 2], "transfer": [0, 0]},
+        },
+        {
+            "mission": "water_plant",
+            "seed": 2,
+            "variant": "full",
+            "success": False,
+            "interface_success": False,
+            "nav_collision": False,
+            "failure": ["crash", "boom"],
+            "counts": {},
+        },
+    ]
     t4 = ablation_table(entries, ["water_plant"], ["full", "-G"])
     assert t4["full"]["interface"] == (1, 1) and t4["-G"]["interface"] == (0, 1)
     assert t4["full"]["grounding"] == (2, 2) and t4["-G"]["grounding"] == (1, 2)  # seed 1 only
     assert t4["-G"]["transfer"] == (0, 0) and t4["-G"]["mission"] == (0, 1)
     t1 = cross_site_table(entries, ["water_plant"])
     assert (t1["overall"]["ours"].successes, t1["overall"]["ours"].trials) == (1, 2)
-    assert mission_failures(entries) == {"-G": {"grounding: wrong_instance": 1},
-                                         "full": {"crash: crash": 1}}  # fmt: skip
-    job = M.ShardJob("r", "missions/water_plant/3/full", "h",
-                     {"mission": "water_plant", "seed": 3, "variant": "full", "source": "oracle"},
-                     M.run_mission_trial)  # fmt: skip
+    assert mission_failures(entries) == {
+        "-G": {"grounding: wrong_instance": 1},
+        "full": {"crash: crash": 1},
+    }
+    job = M.ShardJob(
+        "r",
+        "missions/water_plant/3/full",
+        "h",
+        {"mission": "water_plant", "seed": 3, "variant": "full", "source": "oracle"},
+        M.run_mission_trial,
+    )
     crashed = M.crashed_mission(job, "timed out after 600 s")
     assert crashed["failure"] == ["crash", "timed out after 600 s"] and not crashed["success"]
     with pytest.raises(ValueError, match="needs the runtime bundle"):
-        M.mission_jobs([], ".", ".", load_config(["preset=smoke"]).eval.missions, runtime={},
-                       bundle=None, bundle_sha=None)  # fmt: skip
+        M.mission_jobs(
+            [],
+            ".",
+            ".",
+            load_config(["preset=smoke"]).eval.missions,
+            runtime={},
+            bundle=None,
+            bundle_sha=None,
+        )
 
 
 def test_interface_success_is_the_interface_stages_and_navigation_only():
     from pipeline.eval.mission_tables import interface_ok
 
-    local_crash = {"counts": {"grounding": [3, 3], "transfer": [1, 1], "handoff": [1, 1],
-                              "local": [0, 1]}, "nav_collision": False}  # fmt: skip
+    local_crash = {
+        "counts": {"grounding": [3, 3], "transfer": [1, 1], "handoff": [1, 1], "local": [0, 1]},
+        "nav_collision": False,
+    }
     assert interface_ok(local_crash)  # the skill collided, the interface did its part
     assert not interface_ok({**local_crash, "nav_collision": True})
     assert not interface_ok({"counts": {"grounding": [2, 3]}, "nav_collision": False})
@@ -112,11 +156,21 @@ def test_interface_success_is_the_interface_stages_and_navigation_only():
 
 def test_every_scene_runs_the_full_system_and_the_first_ones_the_ablations():
     cfg = load_config(OVERRIDES).eval.missions
-    entries = [{"mission": m, "seed": s, "stage": f"{m}/{s}/scene.usda", "graph": f"g/{m}_{s}.json",
-                "expected": {}} for m, s in (("water_plant", 1), ("water_plant", 2),
-                                             ("store_fan_block", 1))]  # fmt: skip
+    entries = [
+        {
+            "mission": m,
+            "seed": s,
+            "stage": f"{m}/{s}/scene.usda",
+            "graph": f"g/{m}_{s}.json",
+            "expected": {},
+        }
+        for m, s in (("water_plant", 1), ("water_plant", 2), ("store_fan_block", 1))
+    ]
     jobs = M.mission_jobs(entries, ".", ".", cfg, runtime={}, bundle=None, bundle_sha=None)
-    assert [j.key for j in jobs] == ["missions/water_plant/1/full", "missions/water_plant/1/-R",
-                                     "missions/water_plant/2/full",
-                                     "missions/store_fan_block/1/full"]  # fmt: skip
+    assert [j.key for j in jobs] == [
+        "missions/water_plant/1/full",
+        "missions/water_plant/1/-R",
+        "missions/water_plant/2/full",
+        "missions/store_fan_block/1/full",
+    ]
     assert [j.inputs["video"] for j in jobs] == [True, False, False, True]  # one per family

@@ -59,7 +59,10 @@ def test_a_mission_layout_gives_its_predicates_in_milestone_order():
     seq = milestone_sequence(mission_layout("water_then_discard", 0))
     assert seq.names == ["grasp_bottle", "water_plant", "discard_bottle"]
     assert [type(p).__name__ for p in seq.predicates] == [
-        "GraspPredicate", "WateringPredicate", "DiscardPredicate"]  # fmt: skip
+        "GraspPredicate",
+        "WateringPredicate",
+        "DiscardPredicate",
+    ]
 
 
 def test_jobs_are_keyed_by_the_checkpoint_bytes(tmp_path):
@@ -69,8 +72,16 @@ def test_jobs_are_keyed_by_the_checkpoint_bytes(tmp_path):
     entries = [{"mission": "store_rect_block", "seed": 9000, "stage": "s/9000/scene.usda"}]
 
     def jobs():
-        return whole_task_jobs(entries, Path("m"), tmp_path / "eval", policy_dir=str(ckpt),
-                               runtime={}, method="mpar", condition="C0", timeout=60.0)  # fmt: skip
+        return whole_task_jobs(
+            entries,
+            Path("m"),
+            tmp_path / "eval",
+            policy_dir=str(ckpt),
+            runtime={},
+            method="mpar",
+            condition="C0",
+            timeout=60.0,
+        )
 
     first = jobs()
     assert [j.key for j in first] == ["whole_task/store_rect_block/9000"]

@@ -13,25 +13,43 @@ METHODS = ("nominal_time", "mpar")
 
 
 def _entry(task, seed, method, success, closest, t_close):
-    return {"task": task, "seed": seed, "condition": "C0", "method": method, "success": success,
-            "reason": "success" if success else "gripper not commanded closed (g=0.00)",
-            "failure": None if success else "gripper_not_closed", "collision": False,
-            "metrics": {}, "approach": {"closest": closest, "t_closest": 3.0,
-                                        "final": closest, "t_close": t_close,
-                                        "close_dist": t_close and closest,
-                                        "close_chunks": 2 if t_close else 0,
-                                        "last_reach": 0.015}}  # fmt: skip
+    return {
+        "task": task,
+        "seed": seed,
+        "condition": "C0",
+        "method": method,
+        "success": success,
+        "reason": "success" if success else "gripper not commanded closed (g=0.00)",
+        "failure": None if success else "gripper_not_closed",
+        "collision": False,
+        "metrics": {},
+        "approach": {
+            "closest": closest,
+            "t_closest": 3.0,
+            "final": closest,
+            "t_close": t_close,
+            "close_dist": t_close and closest,
+            "close_chunks": 2 if t_close else 0,
+            "last_reach": 0.015,
+        },
+    }
 
 
 @pytest.fixture
 def entries():
-    return [_entry("grasp_rect_block", 0, "mpar", False, 0.22, None),
-            _entry("grasp_rect_block", 1, "mpar", False, 0.03, 4.0),
-            _entry("grasp_rect_block", 2, "mpar", True, 0.01, 3.5),
-            _entry("grasp_rect_block", 0, "nominal_time", False, 0.30, None),
-            _entry("store_block", 0, "mpar", True, 0.02, 2.0),
-            {**_entry("store_block", 0, "nominal_time", False, 0.0, None), "approach": None,
-             "failure": "crash", "reason": "crashed: timeout"}]  # fmt: skip
+    return [
+        _entry("grasp_rect_block", 0, "mpar", False, 0.22, None),
+        _entry("grasp_rect_block", 1, "mpar", False, 0.03, 4.0),
+        _entry("grasp_rect_block", 2, "mpar", True, 0.01, 3.5),
+        _entry("grasp_rect_block", 0, "nominal_time", False, 0.30, None),
+        _entry("store_block", 0, "mpar", True, 0.02, 2.0),
+        {
+            **_entry("store_block", 0, "nominal_time", False, 0.0, None),
+            "approach": None,
+            "failure": "crash",
+            "reason": "crashed: timeout",
+        },
+    ]
 
 
 def test_approach_table_counts_the_short_and_never_closed_failures(entries):
@@ -45,12 +63,24 @@ def test_approach_table_counts_the_short_and_never_closed_failures(entries):
 
 
 def test_the_report_has_the_approach_table_and_plot(entries, tmp_path):
-    info = {"methods": list(METHODS), "conditions": ["C0"], "source": "policy",
-            "trials_per_cell": 1, "preset": "test"}  # fmt: skip
+    info = {
+        "methods": list(METHODS),
+        "conditions": ["C0"],
+        "source": "policy",
+        "trials_per_cell": 1,
+        "preset": "test",
+    }
     tasks = ("grasp_rect_block", "store_block")
     success = success_table(entries, METHODS, tasks, ["C0"])
-    path = write_report(tmp_path, entries, success, None, failure_counts(entries),
-                        collision_runs(entries, METHODS), info)  # fmt: skip
+    path = write_report(
+        tmp_path,
+        entries,
+        success,
+        None,
+        failure_counts(entries),
+        collision_runs(entries, METHODS),
+        info,
+    )
     text = path.read_text()
     assert "| Grasp Rect | MPAR | 2 | 1 | 1 | 12.5 | 1.0 |" in text
     assert "The 3 failed trials" in text  # the crash has no approach record
@@ -65,14 +95,26 @@ def test_the_diagnostic_pools_the_bins_of_every_trial_of_a_method(entries, tmp_p
     from pipeline.eval.local_skills import shadow_bins
 
     def errs(*rows):  # (dist, pos, grip, expert closes, policy closes)
-        return [{"dist": d, "pos": p, "joint": 0.1, "grip": g,
-                 "expert_close": 3 if ec else None, "close": 5 if pc else None}
-                for d, p, g, ec, pc in rows]  # fmt: skip
+        return [
+            {
+                "dist": d,
+                "pos": p,
+                "joint": 0.1,
+                "grip": g,
+                "expert_close": 3 if ec else None,
+                "close": 5 if pc else None,
+            }
+            for d, p, g, ec, pc in rows
+        ]
 
-    shadowed = [{**entries[0], "shadow": shadow_bins(errs((0.3, 0.02, 1.0, 0, 0)))},
-                {**entries[1], "shadow": shadow_bins(errs((0.03, 0.10, 0.5, 1, 0),
-                                                          (0.04, 0.06, 0.7, 1, 1)))},
-                {**entries[3], "shadow": shadow_bins(errs((0.5, 0.2, 1.0, 0, 0)))}]  # fmt: skip
+    shadowed = [
+        {**entries[0], "shadow": shadow_bins(errs((0.3, 0.02, 1.0, 0, 0)))},
+        {
+            **entries[1],
+            "shadow": shadow_bins(errs((0.03, 0.10, 0.5, 1, 0), (0.04, 0.06, 0.7, 1, 1))),
+        },
+        {**entries[3], "shadow": shadow_bins(errs((0.5, 0.2, 1.0, 0, 0)))},
+    ]
     pooled = diagnostic.pool(shadowed, "mpar")
     assert [b["n"] for b in pooled] == [2, 0, 0, 1, 0]
     assert pooled[0]["pos_sum"] == pytest.approx(0.16) and pooled[0]["both_close"] == 1
@@ -89,9 +131,11 @@ def test_the_diagnostic_pools_the_bins_of_every_trial_of_a_method(entries, tmp_p
 def test_realization_times_are_pooled_with_each_episodes_first_chunk_apart(entries):
     from pipeline.eval import diagnostic
 
-    timed = [{**entries[1], "realize_ms": [300.0, 10.0, 30.0]},
-             {**entries[2], "realize_ms": [250.0, 20.0]},
-             {**entries[3], "realize_ms": [5.0]}]  # fmt: skip
+    timed = [
+        {**entries[1], "realize_ms": [300.0, 10.0, 30.0]},
+        {**entries[2], "realize_ms": [250.0, 20.0]},
+        {**entries[3], "realize_ms": [5.0]},
+    ]
     text = "\n".join(diagnostic.realization_markdown(timed, METHODS))
     assert "| MPAR | 3 | 20.0 | 29.0 | 30.0 | 275.0 | 300.0 |" in text
     assert "| Nominal-time | 0 | - | - | - | 5.0 | 5.0 |" in text

@@ -9,8 +9,19 @@ import pytest
 from tests.imports import pipeline_imports
 
 INFRA_DIR = Path(__file__).resolve().parents[2] / "pipeline" / "infra"
-DOMAIN = ("scene", "planning", "sim", "tasks", "policy", "runtime", "scenegraph", "eval",
-          "aggregate", "train", "data")  # fmt: skip
+DOMAIN = (
+    "scene",
+    "planning",
+    "sim",
+    "tasks",
+    "policy",
+    "runtime",
+    "scenegraph",
+    "eval",
+    "aggregate",
+    "train",
+    "data",
+)
 MODULES = sorted(p.stem for p in INFRA_DIR.glob("*.py") if p.stem != "__init__")
 
 

@@ -200,8 +200,13 @@ def test_params_changed_names_what_differs_from_the_committed_params(tmp_path):
 
     subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(to_dict(CFG)))
-    env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@x", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@x", "PATH": os.environ["PATH"]}  # fmt: skip
+    env = {
+        "GIT_AUTHOR_NAME": "t",
+        "GIT_AUTHOR_EMAIL": "t@x",
+        "GIT_COMMITTER_NAME": "t",
+        "GIT_COMMITTER_EMAIL": "t@x",
+        "PATH": os.environ["PATH"],
+    }
     subprocess.run(["git", "add", "params.yaml"], cwd=tmp_path, check=True)
     subprocess.run(["git", "commit", "-qm", "p"], cwd=tmp_path, check=True, env=env)
     assert tracking.changed_params(CFG, tmp_path) == ""

@@ -61,9 +61,15 @@ def test_yaw_arm_corridor_and_clearance_checks():
     )
     arm_bounds = ArmBounds((-1, -1, -1), (1.5, 1, 1), (0.8, 1, 1))
     rep = check_feasibility(
-        base, BaseBounds(), yaw=yaw, arm=arm, arm_bounds=arm_bounds,
-        corridor=corridor, scene=scene, clearance=ClearanceBounds(0.05),
-    )  # fmt: skip
+        base,
+        BaseBounds(),
+        yaw=yaw,
+        arm=arm,
+        arm_bounds=arm_bounds,
+        corridor=corridor,
+        scene=scene,
+        clearance=ClearanceBounds(0.05),
+    )
     bad = {c.name for c in rep.violated}
     assert bad == {"yaw_rate", "joint1_upper", "joint1_rate", "corridor", "clearance"}
     assert rep["corridor"].excess == pytest.approx(0.5) and rep["corridor"].time == pytest.approx(

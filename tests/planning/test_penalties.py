@@ -109,9 +109,13 @@ def test_base_and_arm_penalty_builders():
     pens = P.base_penalties(BaseBounds(body_rate_max=2.0), weight=3.0)
     names = [type(p).__name__ for p in pens]
     assert names == [
-        "VelocityPenalty", "AccelerationPenalty", "ThrustPenalty", "TiltPenalty",
-        "BodyRatePenalty", "YawRatePenalty",
-    ]  # fmt: skip
+        "VelocityPenalty",
+        "AccelerationPenalty",
+        "ThrustPenalty",
+        "TiltPenalty",
+        "BodyRatePenalty",
+        "YawRatePenalty",
+    ]
     assert all(p.weight == 3.0 for p in pens)
     assert (
         len(P.base_penalties(BaseBounds(thrust_min=None, thrust_max=None, tilt_max=None), yaw=None))

@@ -27,13 +27,27 @@ def tiny_config(**overrides):
     from lerobot.policies.act.configuration_act import ACTConfig
 
     image = PolicyFeature(FeatureType.VISUAL, (3, SIZE, SIZE))
-    inputs = {C.OBS_IMAGE_BASE: image, C.OBS_IMAGE_WRIST: image,
-              C.OBS_STATE: PolicyFeature(FeatureType.STATE, (C.STATE_DIM,))}  # fmt: skip
-    kw = dict(input_features=inputs,
-              output_features={C.ACTION: PolicyFeature(FeatureType.ACTION, (C.ACTION_DIM,))},
-              chunk_size=10, n_action_steps=10, dim_model=32, n_heads=2, dim_feedforward=64,
-              n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
-              pretrained_backbone_weights=None, device="cpu", push_to_hub=False)  # fmt: skip
+    inputs = {
+        C.OBS_IMAGE_BASE: image,
+        C.OBS_IMAGE_WRIST: image,
+        C.OBS_STATE: PolicyFeature(FeatureType.STATE, (C.STATE_DIM,)),
+    }
+    kw = dict(
+        input_features=inputs,
+        output_features={C.ACTION: PolicyFeature(FeatureType.ACTION, (C.ACTION_DIM,))},
+        chunk_size=10,
+        n_action_steps=10,
+        dim_model=32,
+        n_heads=2,
+        dim_feedforward=64,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=1,
+        latent_dim=8,
+        pretrained_backbone_weights=None,
+        device="cpu",
+        push_to_hub=False,
+    )
     kw.update(overrides)
     return ACTConfig(**kw)
 
@@ -46,9 +60,11 @@ def stats() -> dict:
         C.OBS_IMAGE_BASE: img,
         C.OBS_IMAGE_WRIST: dict(img),
         C.OBS_STATE: {"mean": torch.zeros(C.STATE_DIM), "std": torch.full((C.STATE_DIM,), 0.5)},
-        C.ACTION: {"mean": torch.tensor(ACTION_MEAN, dtype=torch.float32),
-                   "std": torch.tensor(ACTION_STD, dtype=torch.float32)},
-    }  # fmt: skip
+        C.ACTION: {
+            "mean": torch.tensor(ACTION_MEAN, dtype=torch.float32),
+            "std": torch.tensor(ACTION_STD, dtype=torch.float32),
+        },
+    }
 
 
 def save_tiny_act(folder: Path, seed: int = 0, **overrides) -> Path:

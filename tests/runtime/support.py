@@ -54,12 +54,14 @@ def hold_at(path: WholeBodyPath, s: float) -> HoldTrajectory:
     return HoldTrajectory(q[:3], float(q[3]), q[4:], 0.0)
 
 
-def limits(scene: SceneGeometry | None = None, v_max: float = 1.0, a_max: float = 2.0,
-           rate: float = 1.0) -> Limits:  # fmt: skip
+def limits(
+    scene: SceneGeometry | None = None, v_max: float = 1.0, a_max: float = 2.0, rate: float = 1.0
+) -> Limits:
     p = DEFAULT_PARAMS
     body = tuple(s for s in p.collision_spheres if s.body == "base")
-    base = BaseBounds.from_params(p, v_max=v_max, a_max=a_max, tilt_max=0.5, body_rate_max=2.0,
-                                  yaw_rate_max=1.0)  # fmt: skip
+    base = BaseBounds.from_params(
+        p, v_max=v_max, a_max=a_max, tilt_max=0.5, body_rate_max=2.0, yaw_rate_max=1.0
+    )
     return Limits(
         base,
         ArmBounds.from_limits(p.joint_limits, 0.0, rate),
@@ -83,12 +85,14 @@ def table_below(path: WholeBodyPath, gap: float, margin: float = 0.008):
 
     params, sets = planning_params(DEFAULT_PARAMS)
     q = path.evaluate(np.linspace(path.s0, path.s_end, 60))
-    far = SceneGeometry([OrientedBox.from_pose((0.4, 0.0, -5.0), (1, 0, 0, 0), (3.0, 3.0, 0.4),
-                                               "table")])  # fmt: skip
+    far = SceneGeometry(
+        [OrientedBox.from_pose((0.4, 0.0, -5.0), (1, 0, 0, 0), (3.0, 3.0, 0.4), "table")]
+    )
     d = clearances(far, params, q[:, :3], np.zeros((60, 3)), q[:, 3], q[:, 4:7])
     lift = float(d[:, list(sets.gripper), 0].min()) - gap
-    table = SceneGeometry([OrientedBox.from_pose((0.4, 0.0, -5.0 + lift), (1, 0, 0, 0),
-                                                 (3.0, 3.0, 0.4), "table")])  # fmt: skip
+    table = SceneGeometry(
+        [OrientedBox.from_pose((0.4, 0.0, -5.0 + lift), (1, 0, 0, 0), (3.0, 3.0, 0.4), "table")]
+    )
     from pipeline.runtime.envelope import SkillEnvelope
 
     return SkillEnvelope(params, (CollisionGroup("support/gripper", table, sets.gripper, margin),))

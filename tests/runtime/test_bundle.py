@@ -46,9 +46,14 @@ def test_the_bundle_holds_the_policy_stats_robot_and_runtime_and_lists_every_fil
     m = built.manifest
     paths = {f.path for f in m.files}
     assert paths == {
-        "policy/config.json", "policy/model.safetensors", "policy/processor.json",
-        "stats.json", "runtime.json", "robot/uam.xml", "robot/params.json",
-    }  # fmt: skip
+        "policy/config.json",
+        "policy/model.safetensors",
+        "policy/processor.json",
+        "stats.json",
+        "runtime.json",
+        "robot/uam.xml",
+        "robot/params.json",
+    }
     assert not {OPTIM_JSON, OPTIM_TENSORS, TRAINER_STATE} & {Path(p).name for p in paths}
     for f in m.files:
         assert f.size == (built.dir / f.path).stat().st_size
@@ -193,9 +198,12 @@ def _member(name: str, kind=tarfile.REGTYPE, link: str = "") -> tarfile.TarInfo:
 def test_an_unsafe_tar_member_is_refused_before_anything_is_written(tmp_path, member, message):
     tar = _tar_with(
         tmp_path / "bad.tar",
-        [(_member("bundle", tarfile.DIRTYPE), b""), (_member("bundle/manifest.json"), b"{}"),
-         (member, b"payload")],
-    )  # fmt: skip
+        [
+            (_member("bundle", tarfile.DIRTYPE), b""),
+            (_member("bundle/manifest.json"), b"{}"),
+            (member, b"payload"),
+        ],
+    )
     with pytest.raises(BundleError, match=message):
         load_bundle(tar)
     assert not (tmp_path / "x").exists()
@@ -330,14 +338,18 @@ def test_bad_inputs_are_refused_naming_them(tmp_path, inputs):
         )
     with pytest.raises(BundleError, match=r"stats .*missing\.json: not found"):
         B.build_bundle(
-            tmp_path / "b", policy_dir=inputs.policy_dir, stats_path=tmp_path / "missing.json",
+            tmp_path / "b",
+            policy_dir=inputs.policy_dir,
+            stats_path=tmp_path / "missing.json",
             runtime={},
-        )  # fmt: skip
+        )
     with pytest.raises(BundleError, match="runtime: not JSON-serialisable"):
         B.build_bundle(
-            tmp_path / "b", policy_dir=inputs.policy_dir, stats_path=inputs.stats_path,
+            tmp_path / "b",
+            policy_dir=inputs.policy_dir,
+            stats_path=inputs.stats_path,
             runtime={"x": float("nan")},
-        )  # fmt: skip
+        )
     assert list(tmp_path.iterdir()) == []
 
 

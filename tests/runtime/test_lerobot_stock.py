@@ -49,8 +49,10 @@ def _stock_sequence(ckpt, obs) -> np.ndarray:
     cfg = PreTrainedConfig.from_pretrained(ckpt)
     policy = ACTPolicy.from_pretrained(ckpt, config=cfg)
     pre, post = make_pre_post_processors(cfg, pretrained_path=str(ckpt))
-    batch = {k: torch.tensor(obs[k]).permute(2, 0, 1)[None].float() / 255.0
-             for k in (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)}  # fmt: skip
+    batch = {
+        k: torch.tensor(obs[k]).permute(2, 0, 1)[None].float() / 255.0
+        for k in (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
+    }
     batch[C.OBS_STATE] = torch.tensor(obs[C.OBS_STATE])[None]
     batch["task"] = [obs["prompt"]]
     with torch.no_grad():
@@ -139,8 +141,9 @@ def test_an_rtc_prefix_is_blended_in_after_the_stock_prediction(inference):
     obs = observation(3)
     fresh = inference.infer(observation(3, seed=1))
     prefix = fresh[I.ACTIONS] + np.array([0.1, -0.1, 0.05, 0.0, 0.2, -0.2, 0.1, 0.3])
-    out = inference.infer({**obs, "seed": 1, "rtc.prefix": prefix, "rtc.prefix_len": 3,
-                           "rtc.soft_len": 0})  # fmt: skip
+    out = inference.infer(
+        {**obs, "seed": 1, "rtc.prefix": prefix, "rtc.prefix_len": 3, "rtc.soft_len": 0}
+    )
     np.testing.assert_allclose(out[I.ACTIONS][:3], prefix[:3], atol=1e-5)
     np.testing.assert_allclose(out[I.ACTIONS][3:], fresh[I.ACTIONS][3:], atol=1e-5)
     theta = obs[C.OBS_STATE][:3]
@@ -231,20 +234,30 @@ def test_lerobot_train_on_an_exported_dataset_gives_a_checkpoint_the_runtime_ser
     from pipeline.data.lerobot_export import export_dataset
     from tests.data.test_frames import make_shard
 
-    shards = [make_shard(tmp_path / "shards", task=t, seed=s, n=n, size=SIZE)[0]
-              for s, (t, n) in enumerate((("grasp_bottle", 12), ("water_plant", 9)))]  # fmt: skip
+    shards = [
+        make_shard(tmp_path / "shards", task=t, seed=s, n=n, size=SIZE)[0]
+        for s, (t, n) in enumerate((("grasp_bottle", 12), ("water_plant", 9)))
+    ]
     export_dataset(shards, tmp_path / "dataset", repo_id="local/uam-tiny", progress=False)
     out = tmp_path / "act"
-    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", *TRAIN_ARGS,
-           "--dataset.repo_id=local/uam-tiny", f"--dataset.root={tmp_path / 'dataset'}",
-           f"--output_dir={out}", "--job_name=act_tiny"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "lerobot.scripts.lerobot_train",
+        *TRAIN_ARGS,
+        "--dataset.repo_id=local/uam-tiny",
+        f"--dataset.root={tmp_path / 'dataset'}",
+        f"--output_dir={out}",
+        "--job_name=act_tiny",
+    ]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
     inference = LeRobotInference.from_pretrained(ckpt, seed=0)
     stats = json.loads((tmp_path / "dataset" / "meta" / "stats.json").read_text())
     post = inference.post.steps[0]  # the unnormaliser, with the dataset's action stats
-    np.testing.assert_allclose(np.asarray(post.stats[C.ACTION]["mean"]), stats[C.ACTION]["mean"],
-                               rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        np.asarray(post.stats[C.ACTION]["mean"]), stats[C.ACTION]["mean"], rtol=1e-6
+    )
     out = inference.infer(observation(0))
     assert out[I.ACTIONS].shape == (10, 8) and np.all(np.isfinite(out[I.ACTIONS]))

@@ -76,8 +76,9 @@ def test_the_bridge_is_c2_at_both_ends(rate):
     t_b, s_join = 0.4, 0.9 + rate * 0.4
     base, yaw, arm = M._bridge_pieces(path, cmd, s_join, t_b, rate)
     q = [path.evaluate(np.array([s_join]), d)[0] for d in range(3)]
-    for d, (start, end) in enumerate([(cmd.pos, q[0][:3]), (cmd.vel, rate * q[1][:3]),
-                                      (cmd.acc, rate**2 * q[2][:3])]):  # fmt: skip
+    for d, (start, end) in enumerate(
+        [(cmd.pos, q[0][:3]), (cmd.vel, rate * q[1][:3]), (cmd.acc, rate**2 * q[2][:3])]
+    ):
         np.testing.assert_allclose(base.evaluate(np.array([0.0]), d)[0], start, atol=1e-10)
         np.testing.assert_allclose(base.evaluate(np.array([t_b]), d)[0], end, atol=1e-9)
     np.testing.assert_allclose(arm.evaluate(np.array([t_b]), 1)[0], rate * q[1][4:], atol=1e-9)
@@ -130,8 +131,9 @@ def test_nominal_time_takes_over_at_the_elapsed_phase():
 
 def test_gripper_triggers_on_retimed_progress():
     path = make_path()
-    res = _takeover()(_chunk(), 0.0, 0.6, _measured(hold_at(path, 0.25).command(0.6)),
-                      hold_at(path, 0.25))  # fmt: skip
+    res = _takeover()(
+        _chunk(), 0.0, 0.6, _measured(hold_at(path, 0.25).command(0.6)), hold_at(path, 0.25)
+    )
     traj = res.trajectory
     times = np.arange(res.t_h, traj.t_end, 0.002)
     phases = np.array([traj.phase_at(t) for t in times])
@@ -189,8 +191,9 @@ def test_dense_check_before_commitment_and_unsafe_publication():
     tk = M.Takeover(M.TakeoverSettings(), opt, check)
     res = tk(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
     assert not res.accepted and res.reason.startswith("dense check") and not res.feasibility.ok
-    loose = M.Takeover(dataclasses.replace(M.TakeoverSettings(), check_before_commit=False),
-                       opt, check)  # fmt: skip
+    loose = M.Takeover(
+        dataclasses.replace(M.TakeoverSettings(), check_before_commit=False), opt, check
+    )
     res = loose(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
     assert res.accepted and res.unsafe
 

@@ -102,8 +102,14 @@ def test_bad_input_is_refused_with_the_problem_named():
     with pytest.raises(ValueError, match="NaN"):
         WholeBodyPath(np.full((3, 3), np.nan), np.zeros(3), np.zeros((3, 3)), np.zeros(3), t_obs=0)
     with pytest.raises(ValueError, match="increasing"):
-        WholeBodyPath(np.zeros((3, 3)), np.zeros(3), np.zeros((3, 3)), np.zeros(3), t_obs=0,
-                      phases=[0.0, 0.0, 1.0])  # fmt: skip
+        WholeBodyPath(
+            np.zeros((3, 3)),
+            np.zeros(3),
+            np.zeros((3, 3)),
+            np.zeros(3),
+            t_obs=0,
+            phases=[0.0, 0.0, 1.0],
+        )
     with pytest.raises(ValueError, match=r"DisagreementScales\.pos"):
         DisagreementScales(pos=0.0)
     with pytest.raises(ValueError, match="order"):

@@ -137,8 +137,14 @@ def test_the_whole_body_term_lifts_the_gripper_out_of_the_table():
 
     def lowest(r):
         t = np.linspace(0.0, r.base.total_duration, 400)
-        d = clearances(group.scene, env.params, r.base.evaluate(t), r.base.evaluate(t, 2),
-                       r.yaw.evaluate(t)[:, 0], r.arm.evaluate(t))  # fmt: skip
+        d = clearances(
+            group.scene,
+            env.params,
+            r.base.evaluate(t),
+            r.base.evaluate(t, 2),
+            r.yaw.evaluate(t)[:, 0],
+            r.arm.evaluate(t),
+        )
         return float(d[:, list(group.spheres), :].min())
 
     free = _problem(path=path).solve()  # without the envelope the realization follows it in
@@ -180,5 +186,7 @@ def test_the_rest_at_the_path_end_is_held_inside_the_joint_limits():
     real = _problem(path=path).solve()
     end = real.arm.evaluate(np.array([real.arm.total_duration]))[0]
     assert end[2] == pytest.approx(lim.arm.upper[2])
-    assert np.all(real.arm.evaluate(np.linspace(0, real.arm.total_duration, 200))[:, 2]
-                  < lim.arm.upper[2] + 0.05)  # fmt: skip
+    assert np.all(
+        real.arm.evaluate(np.linspace(0, real.arm.total_duration, 200))[:, 2]
+        < lim.arm.upper[2] + 0.05
+    )

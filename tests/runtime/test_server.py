@@ -237,9 +237,17 @@ def _fuzz_messages(rng: np.random.Generator) -> list[tuple[str, str | bytes]]:
             obs[key] = junk[int(rng.integers(len(junk)))]
         msg = pack(obs) if rng.random() < 0.8 else pack(junk[int(rng.integers(len(junk)))])
         out.append(("structure", msg))
-    wrong = [np.zeros((64, 64, 3), np.float32), np.zeros((3, 64, 64), np.uint8),
-             np.zeros((64, 64), np.uint8), np.zeros(9), np.zeros((2, 4)), np.full(8, np.nan),
-             np.zeros(8, np.int32), np.zeros((0,)), np.array(1.0)]  # fmt: skip
+    wrong = [
+        np.zeros((64, 64, 3), np.float32),
+        np.zeros((3, 64, 64), np.uint8),
+        np.zeros((64, 64), np.uint8),
+        np.zeros(9),
+        np.zeros((2, 4)),
+        np.full(8, np.nan),
+        np.zeros(8, np.int32),
+        np.zeros((0,)),
+        np.array(1.0),
+    ]
     for _ in range(40):
         key = keys[int(rng.integers(4))]  # an image, the state or the anchor
         if rng.random() < 0.5:
@@ -247,8 +255,12 @@ def _fuzz_messages(rng: np.random.Generator) -> list[tuple[str, str | bytes]]:
         else:  # a hand-made array spec with a wrong dtype, shape or data length
             dtype = ["<f4", "|u1", "|O", "<c8", "<U4", "banana", 7][int(rng.integers(7))]
             n = int(rng.integers(0, 64))
-            value = {b"__ndarray__": True, b"data": rng.bytes(n), b"dtype": dtype,
-                     b"shape": [int(rng.integers(0, 9)), int(rng.integers(0, 9))]}  # fmt: skip
+            value = {
+                b"__ndarray__": True,
+                b"data": rng.bytes(n),
+                b"dtype": dtype,
+                b"shape": [int(rng.integers(0, 9)), int(rng.integers(0, 9))],
+            }
         out.append(("array", msgpack_numpy.packb(valid | {key: value})))
     for _ in range(15):
         shape = [int(v) for v in rng.integers(2**20, 2**40, size=int(rng.integers(2, 5)))]

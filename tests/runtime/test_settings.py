@@ -49,9 +49,17 @@ def test_a_bundle_without_the_new_keys_is_a_clear_error(runtime):
 def test_the_check_fraction_is_validated():
     from pipeline.config.schema import ConfigError, LimitsConfig
 
-    good = dict(v_max=1.0, a_max=1.0, tilt_max=0.4, body_rate_max=1.0, yaw_rate_max=1.0,
-                joint_rate_fraction=1.0, opt_tighten=0.1, clearance=0.03,
-                whole_body=True)  # fmt: skip
+    good = dict(
+        v_max=1.0,
+        a_max=1.0,
+        tilt_max=0.4,
+        body_rate_max=1.0,
+        yaw_rate_max=1.0,
+        joint_rate_fraction=1.0,
+        opt_tighten=0.1,
+        clearance=0.03,
+        whole_body=True,
+    )
     LimitsConfig(**good, whole_body_check=0.5)
     with pytest.raises(ConfigError, match="whole_body_check"):
         LimitsConfig(**good, whole_body_check=1.5)

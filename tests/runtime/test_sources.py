@@ -32,8 +32,9 @@ def _state_at(plan, t: float) -> WholeBodyState:
     ref = plan.sample_times([t])
     quat = rot_to_quat(rot_z(float(ref["yaw"][0])))
     omega = np.array([0.0, 0.0, float(ref["yaw_rate"][0])])
-    return WholeBodyState(ref["pos"][0], quat, ref["vel"][0], omega, ref["theta"][0],
-                          ref["theta_dot"][0])  # fmt: skip
+    return WholeBodyState(
+        ref["pos"][0], quat, ref["vel"][0], omega, ref["theta"][0], ref["theta_dot"][0]
+    )
 
 
 def test_the_oracle_chunk_is_the_plan_ahead_of_the_matched_progress(plan):

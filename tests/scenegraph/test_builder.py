@@ -111,8 +111,13 @@ def test_left_of_in_the_start_frame_agrees_with_the_referring_frame(scene):
     y = view_frame_xy(layout, [a.pose.pos for a in resting])[:, 1]
     for i, a in enumerate(resting):
         for j, b in enumerate(resting):
-            got = holds("left_of", graph.node(a.instance_id), graph.node(b.instance_id),
-                        graph.settings, graph.start)  # fmt: skip
+            got = holds(
+                "left_of",
+                graph.node(a.instance_id),
+                graph.node(b.instance_id),
+                graph.settings,
+                graph.start,
+            )
             assert got == (y[i] > y[j] + graph.settings.lateral_margin)
 
 

@@ -118,8 +118,11 @@ def _expected(mission: str, layout: SceneLayout) -> list[tuple]:
     for m in MISSION_SPECS[mission].milestones:
         site = ids[m.receptacle] if m.receptacle else obj
         rec = ids[m.receptacle] if m.receptacle else None
-        out += [("navigate", m.skill, site, None), ("execute_vla", m.skill, obj, rec),
-                ("recover", "retreat", site, None)]  # fmt: skip
+        out += [
+            ("navigate", m.skill, site, None),
+            ("execute_vla", m.skill, obj, rec),
+            ("recover", "retreat", site, None),
+        ]
     return out
 
 
@@ -136,8 +139,11 @@ def _steps(plan: MissionPlan, graph) -> list[tuple]:
 @pytest.mark.parametrize("seed", SEEDS)
 def test_every_family_and_phrasing_composes_its_plan(missions, mission, seed):
     layout, graph = missions[(mission, seed, False)]
-    names = {k: _name(layout, c) for k, c in (("pot", "plant_pot"), ("bin", "trash_bin"),
-             ("box", "storage_box")) if any(a.category == c for a in layout.assets)}  # fmt: skip
+    names = {
+        k: _name(layout, c)
+        for k, c in (("pot", "plant_pot"), ("bin", "trash_bin"), ("box", "storage_box"))
+        if any(a.category == c for a in layout.assets)
+    }
     names["obj"] = _name(layout, layout.asset(layout.target_id).category)
     for text in PHRASINGS[mission]:
         plan = RuleComposer().compose(text.format(**names), graph)
@@ -168,13 +174,18 @@ def test_the_vla_instructions_follow_the_skill_templates(missions):
     plan = RuleComposer().compose("water the plant with the red bottle, then bin it", graph)
     texts = [s.instruction for _, s in plan.executions]
     pot, bin_ = _name(layout, "plant_pot"), _name(layout, "trash_bin")
-    assert texts == ["pick up the red bottle", f"water the plant in {pot} with the red bottle",
-                     f"throw the red bottle into {bin_}"]  # fmt: skip
+    assert texts == [
+        "pick up the red bottle",
+        f"water the plant in {pot} with the red bottle",
+        f"throw the red bottle into {bin_}",
+    ]
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-@pytest.mark.parametrize("words, relation", [("left of", "left_of"), ("to the right of",
-                         "right_of"), ("next to", "near")])  # fmt: skip
+@pytest.mark.parametrize(
+    "words, relation",
+    [("left of", "left_of"), ("to the right of", "right_of"), ("next to", "near")],
+)
 def test_relational_references_become_queries_and_ground_or_name_candidates(
     missions, seed, words, relation
 ):
@@ -186,8 +197,12 @@ def test_relational_references_become_queries_and_ground_or_name_candidates(
         text = (
             f"water the plant with the bottle {words} the {anchor.color} {NOUNS[anchor.category]}"
         )
-        want = Query("bottle", (), [(relation, Query(anchor.category, {"colour": anchor.color}))],
-                     "start" if relation != "near" else "world")  # fmt: skip
+        want = Query(
+            "bottle",
+            (),
+            [(relation, Query(anchor.category, {"colour": anchor.color}))],
+            "start" if relation != "near" else "world",
+        )
         assert recognise(text).object.query() == want
         matches = [n.id for n in resolve(graph, want)]
         if len(matches) == 1:
@@ -207,12 +222,16 @@ def test_relational_references_become_queries_and_ground_or_name_candidates(
 def test_the_bin_by_the_table_grounds_and_the_bin_by_the_shelf_does_not(missions):
     layout, graph = missions[("water_then_discard", 0, False)]
     bin_id = next(a.instance_id for a in layout.assets if a.category == "trash_bin")
-    plan = RuleComposer().compose("water the plant with the red bottle, then drop it into "
-                                  "the bin by the table", graph)  # fmt: skip
+    plan = RuleComposer().compose(
+        "water the plant with the red bottle, then drop it into the bin by the table", graph
+    )
     assert plan.steps[-3].target == Query("trash_bin", (), [("near", "table")])
     assert ground_plan(plan, graph)[(len(plan.steps) - 3, "target")] == bin_id
-    with pytest.raises(CompositionError, match=r"the receptacle 'the trash bin near the shelf'.*"
-                       r"\('near', 'shelf'\) eliminated them") as info:  # fmt: skip
+    with pytest.raises(
+        CompositionError,
+        match=r"the receptacle 'the trash bin near the shelf'.*"
+        r"\('near', 'shelf'\) eliminated them",
+    ) as info:
         RuleComposer().compose("discard the red bottle into the bin by the shelf", graph)
     assert info.value.reason == "none"
 
@@ -472,8 +491,9 @@ def test_the_llm_composer_without_an_endpoint(missions, monkeypatch):
         with pytest.raises(ComposerUnavailable, match="no LLM endpoint configured"):
             composer.compose("water the plant", graph)
     monkeypatch.delenv("NO_SUCH_KEY_VAR", raising=False)
-    keyless = LlmComposer({"base_url": "http://127.0.0.1:9", "model": "m",
-                           "api_key_env": "NO_SUCH_KEY_VAR"})  # fmt: skip
+    keyless = LlmComposer(
+        {"base_url": "http://127.0.0.1:9", "model": "m", "api_key_env": "NO_SUCH_KEY_VAR"}
+    )
     assert not keyless.available and "NO_SUCH_KEY_VAR" in keyless.unavailable_reason
     with pytest.raises(CompositionError, match="unknown keys"):
         LlmComposer({"url": "http://x"})

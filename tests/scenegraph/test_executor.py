@@ -34,28 +34,46 @@ def world(tmp_path_factory):
     plan = RuleComposer().compose(text, graph)
     expected = {target.category: target.instance_id, **receptacle_ids(layout)}
     runtime = runtime_settings(load_config([]).runtime)
-    return SimpleNamespace(layout=layout, scene=scene, graph=graph, plan=plan, expected=expected,
-                           runtime=runtime)  # fmt: skip
+    return SimpleNamespace(
+        layout=layout, scene=scene, graph=graph, plan=plan, expected=expected, runtime=runtime
+    )
 
 
 def _executor(world, **settings):
     w = world
-    return X.MissionExecutor(w.scene, w.graph, w.runtime, X.OracleSkills(w.runtime),
-                             X.ExecutorSettings(**settings))  # fmt: skip
+    return X.MissionExecutor(
+        w.scene, w.graph, w.runtime, X.OracleSkills(w.runtime), X.ExecutorSettings(**settings)
+    )
 
 
 def test_the_full_system_reaches_every_stage_and_the_mission_succeeds(world):
     layout, plan, expected = world.layout, world.plan, world.expected
     res = _executor(world).run(plan, SEED, expected)
     stages = [(r.stage, r.step) for r in res.records]
-    assert stages == [("grounding", -1), ("grounding", -1), ("transfer", 0), ("handoff", 0),
-                      ("local", 1), ("recover", 2), ("transfer", 3), ("handoff", 3),
-                      ("local", 4), ("recover", 5)]  # fmt: skip
+    assert stages == [
+        ("grounding", -1),
+        ("grounding", -1),
+        ("transfer", 0),
+        ("handoff", 0),
+        ("local", 1),
+        ("recover", 2),
+        ("transfer", 3),
+        ("handoff", 3),
+        ("local", 4),
+        ("recover", 5),
+    ]
     assert res.success and res.interface_success and res.milestones == [True, True]
     assert res.failure is None and not (res.collision or res.nav_collision or res.payload_loss)
-    assert res.counts() == {s: (n, n) for s, n in
-                            [("grounding", 2), ("transfer", 2), ("handoff", 2), ("local", 2),
-                             ("recover", 2)]}  # fmt: skip
+    assert res.counts() == {
+        s: (n, n)
+        for s, n in [
+            ("grounding", 2),
+            ("transfer", 2),
+            ("handoff", 2),
+            ("local", 2),
+            ("recover", 2),
+        ]
+    }
     cross = res.routes[1]
     assert cross["kind"] == "topology" and not cross["blocked"] and len(cross["cells"]) >= 3
     assert len(cross["region"]) > 1  # a region of handoffs, not one point
@@ -116,8 +134,9 @@ def test_without_the_region_the_handoff_set_is_the_nominal_point(world, monkeypa
 
 def test_bad_references_and_empty_regions_are_rejected_with_the_reason(world, monkeypatch):
     plan, expected = world.plan, world.expected
-    ghost = plan_for(MISSION, Query("bottle", {"colour": "purple"}),
-                     {"plant_pot": Query("plant_pot")})  # fmt: skip
+    ghost = plan_for(
+        MISSION, Query("bottle", {"colour": "purple"}), {"plant_pot": Query("plant_pot")}
+    )
     res = _executor(world).run(ghost, SEED, expected)
     assert res.duration == 0.0 and not res.success
     assert res.failure[0] == "grounding" and "none has colour='purple'" in res.failure[1]

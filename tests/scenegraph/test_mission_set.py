@@ -14,8 +14,10 @@ def test_a_set_is_written_whole_and_a_rebuild_replaces_it(tmp_path):
     root = tmp_path / "missions"
     cfg = MissionConfig(("store_fan_block",), 2, 5)
     index = build_mission_set(cfg, root)
-    assert [(e["mission"], e["seed"]) for e in index] == [("store_fan_block", 5),
-                                                         ("store_fan_block", 6)]  # fmt: skip
+    assert [(e["mission"], e["seed"]) for e in index] == [
+        ("store_fan_block", 5),
+        ("store_fan_block", 6),
+    ]
     assert read_mission_set(root) == index
     names = [p.name for p in graph_paths(root)]
     assert names == ["store_fan_block_5.json", "store_fan_block_6.json"]

@@ -33,27 +33,50 @@ def water_then_discard() -> dict:
         "instruction": "water the plant with the red bottle, then throw it away",
         "steps": [
             {"step": "navigate", "target": RED, "purpose": "grasp_bottle"},
-            {"step": "execute_vla", "skill": "grasp_bottle", "target": RED, "receptacle": None,
-             "instruction": "pick up the red bottle"},
+            {
+                "step": "execute_vla",
+                "skill": "grasp_bottle",
+                "target": RED,
+                "receptacle": None,
+                "instruction": "pick up the red bottle",
+            },
             {"step": "recover", "kind": "retreat", "target": RED},
             {"step": "navigate", "target": POT, "purpose": "water_plant"},
             {"step": "recover", "kind": "rehover"},
-            {"step": "execute_vla", "skill": "water_plant", "target": RED, "receptacle": POT,
-             "instruction": "water the plant in the flower pot with the red bottle"},
+            {
+                "step": "execute_vla",
+                "skill": "water_plant",
+                "target": RED,
+                "receptacle": POT,
+                "instruction": "water the plant in the flower pot with the red bottle",
+            },
             {"step": "recover", "kind": "retreat"},
             {"step": "navigate", "target": BIN, "purpose": "discard_bottle"},
-            {"step": "execute_vla", "skill": "discard_bottle", "target": RED, "receptacle": BIN,
-             "instruction": "throw the red bottle into the trash bin"},
+            {
+                "step": "execute_vla",
+                "skill": "discard_bottle",
+                "target": RED,
+                "receptacle": BIN,
+                "instruction": "throw the red bottle into the trash bin",
+            },
         ],
-    }  # fmt: skip
+    }
     return json.loads(json.dumps(data))  # no shared sub-objects
 
 
 def test_a_valid_plan_round_trips_and_claims_its_milestones():
     plan = MissionPlan.from_json(water_then_discard())
-    assert [s.step for s in plan.steps] == ["navigate", "execute_vla", "recover", "navigate",
-                                             "recover", "execute_vla", "recover", "navigate",
-                                             "execute_vla"]  # fmt: skip
+    assert [s.step for s in plan.steps] == [
+        "navigate",
+        "execute_vla",
+        "recover",
+        "navigate",
+        "recover",
+        "execute_vla",
+        "recover",
+        "navigate",
+        "execute_vla",
+    ]
     assert plan.steps[1].target == Query("bottle", {"colour": "red"}, [("on", "table")])
     assert plan.steps[5].site == Query("plant_pot")  # held target: go to the receptacle
     assert MissionPlan.from_json(plan.to_json()) == plan

@@ -183,9 +183,12 @@ def test_bad_nodes_and_templates_are_clear_errors(sets):
     layout, graph, _ = sets[("water_plant", 0)]
     with pytest.raises(ValueError, match="needs a 'pour' template, not 'release'"):
         interaction_candidates(
-            graph, "water_plant", layout.target_id, layout.receptacle_id,
+            graph,
+            "water_plant",
+            layout.target_id,
+            layout.receptacle_id,
             template=TEMPLATES["release"],
-        )  # fmt: skip
+        )
     with pytest.raises(ValueError, match="is held, a grasp needs it resting"):
         graph_layout(graph, "grasp_bottle", layout.target_id)
     with pytest.raises(ValueError, match="does not fit the skill"):

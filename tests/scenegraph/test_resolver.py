@@ -118,8 +118,11 @@ def test_left_right_in_a_viewer_frame(scene):
     viewer = Viewer(layout.uam.pos, layout.uam.yaw)
     a = resting[0]
     for name in ("left_of", "right_of"):
-        qs = [Query(a.category, relations=[(name, b.instance_id)], frame=f) for b in resting
-              for f in ("start", viewer)]  # fmt: skip
+        qs = [
+            Query(a.category, relations=[(name, b.instance_id)], frame=f)
+            for b in resting
+            for f in ("start", viewer)
+        ]
         for q1, q2 in zip(qs[::2], qs[1::2], strict=True):
             assert resolve(graph, q1) == resolve(graph, q2)
 

@@ -29,9 +29,13 @@ END = RestPose((2.0, 1.0, 1.2), -3.0, (0.9, 1.2, -0.3))  # yaw -3 is 0.28 rad pa
 
 def _fd(ref, t: float, h: float = 1e-5) -> dict[str, np.ndarray]:
     a, b = ref(t - h), ref(t + h)
-    return {"vel": (b.pos - a.pos) / (2 * h), "acc": (b.vel - a.vel) / (2 * h),
-            "jerk": (b.acc - a.acc) / (2 * h), "yaw_rate": (b.yaw - a.yaw) / (2 * h),
-            "theta_dot": (b.theta - a.theta) / (2 * h)}  # fmt: skip
+    return {
+        "vel": (b.pos - a.pos) / (2 * h),
+        "acc": (b.vel - a.vel) / (2 * h),
+        "jerk": (b.acc - a.acc) / (2 * h),
+        "yaw_rate": (b.yaw - a.yaw) / (2 * h),
+        "theta_dot": (b.theta - a.theta) / (2 * h),
+    }
 
 
 def _check_rates(ref, times) -> None:

@@ -87,10 +87,15 @@ def test_a_mujoco_warning_is_its_own_rejection_reason(tmp_path):
 
 def _result(**kw) -> EpisodeResult:
     base = dict(
-        success=False, success_time=None, collision=False, collision_time=None,
-        collision_pair=None, duration=3.0, reason="gripper not commanded closed (g=0.00)",
+        success=False,
+        success_time=None,
+        collision=False,
+        collision_time=None,
+        collision_pair=None,
+        duration=3.0,
+        reason="gripper not commanded closed (g=0.00)",
         trace=Trace(),
-    )  # fmt: skip
+    )
     return EpisodeResult(**{**base, **kw})
 
 

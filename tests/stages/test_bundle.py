@@ -36,8 +36,10 @@ def test_the_stage_writes_a_bundle_and_its_tar_that_verify(smoke_run):
             assert bundle.stats_path.read_bytes() == stats.read_bytes()
             graphs = sorted((smoke_run.root / SMOKE.paths.missions / "graphs").glob("*.json"))
             assert [p.name for p in bundle.scene_graph_paths] == [p.name for p in graphs] != []
-            assert all(a.read_bytes() == b.read_bytes()
-                       for a, b in zip(bundle.scene_graph_paths, graphs, strict=True))  # fmt: skip
+            assert all(
+                a.read_bytes() == b.read_bytes()
+                for a, b in zip(bundle.scene_graph_paths, graphs, strict=True)
+            )
             assert load_graph(bundle.scene_graph_paths[0]).objects  # the codec reads them
 
 

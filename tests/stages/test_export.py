@@ -43,8 +43,9 @@ def test_the_dataset_holds_every_rendered_window_and_loads_in_stock_lerobot(smok
             assert np.abs(got - img / 255.0).mean() < 0.08  # AV1 is lossy
         assert np.array_equal(sample[C.OBS_STATE].numpy(), shard.windows.state[i])
         assert np.array_equal(sample[C.TARGET_CHUNK].numpy(), shard.windows.chunk[i])
-        again = chunk_from_stock(sample[C.ACTION].numpy(), sample[C.ANCHOR_POSE].numpy(),
-                                 sample[C.OBS_STATE].numpy())  # fmt: skip
+        again = chunk_from_stock(
+            sample[C.ACTION].numpy(), sample[C.ANCHOR_POSE].numpy(), sample[C.OBS_STATE].numpy()
+        )
         assert np.array_equal(again, shard.windows.chunk[i])
         assert np.array_equal(sample["action_is_pad"].numpy(), shard.windows.chunk_is_pad[i])
 

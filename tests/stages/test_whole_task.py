@@ -31,8 +31,9 @@ def test_complete_missions_are_recorded_rendered_and_exported(smoke_run):
 def test_the_whole_task_policy_trains_with_the_same_recipe(smoke_run):
     final = smoke_run.root / SMOKE.paths.whole_task_policy / FINAL_DIR
     _, processor = load_policy(final)
-    stats = json.loads((smoke_run.root / SMOKE.paths.whole_task / "dataset" / "meta"
-                        / "stats.json").read_text())  # fmt: skip
+    stats = json.loads(
+        (smoke_run.root / SMOKE.paths.whole_task / "dataset" / "meta" / "stats.json").read_text()
+    )
     assert processor.chunk_q99.tolist() == stats[C.TARGET_CHUNK]["q99"]
     train = json.loads((smoke_run.root / "metrics" / "whole_task_train.json").read_text())
     local = json.loads((smoke_run.root / "metrics" / "train.json").read_text())

@@ -32,8 +32,9 @@ def _policy(seed: int = 0) -> Fingerprinted:
 @pytest.fixture(scope="module")
 def store(dataset_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("store") / "features"
-    figures = F.build_feature_store(dataset_root, REPO, _policy(), out, batch_size=5,
-                                    progress=False)  # fmt: skip
+    figures = F.build_feature_store(
+        dataset_root, REPO, _policy(), out, batch_size=5, progress=False
+    )
     return out, figures
 
 
@@ -97,8 +98,9 @@ def test_a_policy_without_frozen_vision_gets_a_store_that_says_so(dataset_root, 
 
 def test_a_frozen_policy_without_a_fingerprint_is_refused(dataset_root, tmp_path):
     with pytest.raises(ValueError, match="no vision_fingerprint"):
-        F.build_feature_store(dataset_root, REPO, ToyFeaturePolicy(), tmp_path / "f",
-                              progress=False)  # fmt: skip
+        F.build_feature_store(
+            dataset_root, REPO, ToyFeaturePolicy(), tmp_path / "f", progress=False
+        )
     assert [p.name for p in tmp_path.iterdir()] == []  # no temporary folder left
 
 

@@ -47,8 +47,13 @@ def test_the_same_seed_gives_the_same_losses(train_data, processor, tmp_path):
     assert a.losses == b.losses and len(a.losses) == 8
     for k, v in _params(a.policy).items():
         assert torch.equal(v, _params(b.policy)[k]), k
-    c = train(_policy(), processor, train_data, TrainSettings(**{**SETTINGS.to_json(), "seed": 8}),
-              out_dir=tmp_path / "c")  # fmt: skip
+    c = train(
+        _policy(),
+        processor,
+        train_data,
+        TrainSettings(**{**SETTINGS.to_json(), "seed": 8}),
+        out_dir=tmp_path / "c",
+    )
     assert c.losses != a.losses
     assert a.lrs == pytest.approx([SETTINGS.schedule()(s) for s in range(8)], rel=1e-12)
 
@@ -81,8 +86,9 @@ def test_a_policys_own_generator_resumes_too(train_data, processor, tmp_path):
     first = train(_policy(cls), processor, train_data, SETTINGS, out_dir=tmp_path / "r", stop_at=3)
     ckpt = ck.checkpoint_dir(tmp_path / "r", 2)
     assert list(ck.read_trainer_state(ckpt)["rng"][0]["generators"]) == ["train_generator"]
-    second = train(_policy(cls), processor, train_data, SETTINGS, out_dir=tmp_path / "r",
-                   resume_from=ckpt)  # fmt: skip
+    second = train(
+        _policy(cls), processor, train_data, SETTINGS, out_dir=tmp_path / "r", resume_from=ckpt
+    )
     assert first.losses + second.losses == straight.losses
 
 

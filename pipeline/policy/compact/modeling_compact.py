@@ -114,8 +114,9 @@ class CompactPolicy(ChunkPolicy):
         self.config = cfg = config or CompactConfig()
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg.seed)
-            self.vision = VisionBackbone(cfg.image_size, cfg.vision_grid, frozen=cfg.freeze_vision,
-                                         layer=cfg.vision_layer)  # fmt: skip
+            self.vision = VisionBackbone(
+                cfg.image_size, cfg.vision_grid, frozen=cfg.freeze_vision, layer=cfg.vision_layer
+            )
             self.language = LanguageBackbone(
                 rank=cfg.lora_rank,
                 alpha=cfg.lora_alpha,

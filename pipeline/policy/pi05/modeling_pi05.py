@@ -198,9 +198,12 @@ def byte_tokenizer():
         single="<bos> $A", special_tokens=[("<bos>", vocab["<bos>"])]
     )
     return PreTrainedTokenizerFast(
-        tokenizer_object=tok, pad_token="<pad>", eos_token="<eos>", bos_token="<bos>",
+        tokenizer_object=tok,
+        pad_token="<pad>",
+        eos_token="<eos>",
+        bos_token="<bos>",
         unk_token="<unk>",
-    )  # fmt: skip
+    )
 
 
 def load_tokenizer(cfg: Pi05ChunkConfig):
@@ -360,8 +363,12 @@ class PI05ChunkPolicy(ChunkPolicy):
         if len(tasks) != state.shape[0]:
             raise ValueError(f"{len(tasks)} instructions for a batch of {state.shape[0]}")
         step = Pi05PrepareStateTokenizerProcessorStep(max_state_dim=self.config.max_state_dim)
-        out = step({TransitionKey.OBSERVATION: {C.OBS_STATE: state},
-                    TransitionKey.COMPLEMENTARY_DATA: {"task": tasks}})  # fmt: skip
+        out = step(
+            {
+                TransitionKey.OBSERVATION: {C.OBS_STATE: state},
+                TransitionKey.COMPLEMENTARY_DATA: {"task": tasks},
+            }
+        )
         prompts = out[TransitionKey.COMPLEMENTARY_DATA]["task"]
         # LeRobot's TokenizerProcessorStep pads right to max_length and truncates silently;
         # here a prompt that does not fit is an error (truncation would cut "Action: ").
@@ -415,9 +422,14 @@ class PI05ChunkPolicy(ChunkPolicy):
         bsize, k = target.shape[0], self.config.action_dim
         actions = pad_vector(target, self.config.max_action_dim)
         losses = self.inner.model.forward(
-            images, img_masks, tokens, masks, actions, self._noise(bsize, generator),
+            images,
+            img_masks,
+            tokens,
+            masks,
+            actions,
+            self._noise(bsize, generator),
             self._time(bsize, generator),
-        )[:, :, :k]  # fmt: skip
+        )[:, :, :k]
         pad = batch.get(C.TARGET_CHUNK_PAD)
         valid = torch.ones(losses.shape[:2], dtype=torch.bool, device=self.device)
         if pad is not None:
@@ -438,9 +450,16 @@ class PI05ChunkPolicy(ChunkPolicy):
 
     @torch.no_grad()
     def sample_chunk_with_prefix(
-        self, batch, prefix, prefix_len, *, generator=None, num_steps=None, soft_len=None,
+        self,
+        batch,
+        prefix,
+        prefix_len,
+        *,
+        generator=None,
+        num_steps=None,
+        soft_len=None,
         max_guidance=5.0,
-    ) -> torch.Tensor:  # fmt: skip
+    ) -> torch.Tensor:
         """RTC guided inpainting of ``prefix[:, :prefix_len]`` (base doc).
 
         ``soft_len=None`` decays over the whole rest of the chunk (LeRobot's default
@@ -477,9 +496,12 @@ class PI05ChunkPolicy(ChunkPolicy):
                 "eager"
             )
             _, cache = m.paligemma_with_expert.forward(
-                attention_mask=att_4d, position_ids=torch.cumsum(pad_masks, dim=1) - 1,
-                past_key_values=None, inputs_embeds=[embs, None], use_cache=True,
-            )  # fmt: skip
+                attention_mask=att_4d,
+                position_ids=torch.cumsum(pad_masks, dim=1) - 1,
+                past_key_values=None,
+                inputs_embeds=[embs, None],
+                use_cache=True,
+            )
             dt = -1.0 / steps
             for step in range(steps):
                 t = 1.0 + step * dt
@@ -539,8 +561,11 @@ class PI05ChunkPolicy(ChunkPolicy):
                 f"{where}: {len(missing)} missing tensors (e.g. {missing[:3]}), "
                 f"{len(extra)} unexpected (e.g. {extra[:3]}): saved with another config?"
             )
-        bad = [(n, tuple(t.shape), tuple(params[n].shape)) for n, t in tensors.items()
-               if t.shape != params[n].shape]  # fmt: skip
+        bad = [
+            (n, tuple(t.shape), tuple(params[n].shape))
+            for n, t in tensors.items()
+            if t.shape != params[n].shape
+        ]
         if bad:
             raise ValueError(f"{where}: shape mismatch (name, saved, expected) {bad[:3]}")
         with torch.no_grad():
