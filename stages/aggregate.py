@@ -23,6 +23,7 @@ from pathlib import Path
 from pipeline.aggregate.stage import aggregate_stage
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
+from pipeline.runtime import RUNTIME_CODE
 from pipeline.train.stage import FINAL_DIR
 
 STAGE = "aggregate"
@@ -41,14 +42,7 @@ CODE = (
     "pipeline/constants.py",
     "pipeline/mj.py",
     "pipeline/aggregate",
-    "pipeline/runtime",
-    "pipeline/sim",
-    "pipeline/planning",
-    "pipeline/tasks",
-    "pipeline/scene",
-    "pipeline/robot",
-    "pipeline/policy",
-    "pipeline/data",
+    *RUNTIME_CODE,
     "pipeline/train",
 )
 

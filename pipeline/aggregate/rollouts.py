@@ -34,6 +34,7 @@ from pipeline.aggregate.relabel import (
 )
 from pipeline.data.windows import EpisodeWindows
 from pipeline.infra.atomic import write_json
+from pipeline.runtime import RUNTIME_CODE
 
 ROLLOUT_FILE = "rollout.json"
 CUT_S = 0.5  # s of windows dropped before a collision or an unrecoverable state
@@ -43,14 +44,7 @@ _CHECK_STREAM = 0xC8EC  # which window the replan check takes
 ROLLOUT_CODE = (
     "pipeline/aggregate/relabel.py",
     "pipeline/aggregate/rollouts.py",
-    "pipeline/runtime",
-    "pipeline/sim",
-    "pipeline/planning",
-    "pipeline/tasks",
-    "pipeline/scene",
-    "pipeline/robot",
-    "pipeline/policy",
-    "pipeline/data",
+    *RUNTIME_CODE,
 )
 
 

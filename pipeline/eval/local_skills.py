@@ -25,22 +25,13 @@ import numpy as np
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.runtime import RUNTIME_CODE
 
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
 # The code a trial's result depends on (its shard hash): not the tables and the report,
 # so that rewording the report reuses every trial.
-TRIAL_CODE = (
-    "pipeline/runtime",
-    "pipeline/eval/local_skills.py",
-    "pipeline/sim",
-    "pipeline/planning",
-    "pipeline/tasks",
-    "pipeline/scene",
-    "pipeline/robot",
-    "pipeline/policy",
-    "pipeline/data",
-)
+TRIAL_CODE = ("pipeline/eval/local_skills.py", *RUNTIME_CODE)
 # the stage's code (dvc.yaml deps): the trials' and the whole of pipeline/eval
 EVAL_CODE = (*(c for c in TRIAL_CODE if not c.startswith("pipeline/eval/")), "pipeline/eval")
 SOURCES = ("policy", "oracle", "lerobot")  # eval.source: the chunk source of the trials

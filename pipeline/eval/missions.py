@@ -24,6 +24,7 @@ import numpy as np
 
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
+from pipeline.runtime import RUNTIME_CODE
 
 MISSION_FILE = "mission.json"
 PLOT_FILE = "mission.png"
@@ -31,14 +32,7 @@ VIDEO_FILE = "mission.mp4"  # the first full-system trial of each family
 MISSION_TRIAL_CODE = (
     "pipeline/scenegraph",
     "pipeline/eval/missions.py",
-    "pipeline/runtime",
-    "pipeline/sim",
-    "pipeline/planning",
-    "pipeline/tasks",
-    "pipeline/scene",
-    "pipeline/robot",
-    "pipeline/policy",
-    "pipeline/data",
+    *RUNTIME_CODE,
 )
 
 

@@ -27,19 +27,13 @@ import numpy as np
 
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
+from pipeline.runtime import RUNTIME_CODE
 
 TRIAL_FILE = "whole_task.json"
 PREFIX = "whole_task/"
 WHOLE_TASK_TRIAL_CODE = (
     "pipeline/eval/monolithic.py",
-    "pipeline/runtime",
-    "pipeline/sim",
-    "pipeline/planning",
-    "pipeline/tasks",
-    "pipeline/scene",
-    "pipeline/robot",
-    "pipeline/policy",
-    "pipeline/data",
+    *RUNTIME_CODE,
     "pipeline/scenegraph/mission_scene.py",
     "pipeline/scenegraph/mission.py",
 )

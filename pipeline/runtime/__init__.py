@@ -8,7 +8,8 @@ Realization (paper, Sec. V; ``docs/architecture.md``, "The runtime"): ``path``, 
 Serving: ``protocol`` (OpenPI's msgpack-numpy wire format), ``inference``,
 ``lerobot_stock``, ``server``, ``client`` and ``serving`` (what a server serves: a bundle's
 policy for ``uam-serve``, or a bare checkpoint folder).  The bundle: ``bundle``,
-``bundle_manifest`` and ``bundle_tar``.  The command lines are :mod:`pipeline.cli`'s.
+``bundle_manifest``, ``bundle_tar`` and ``bundle_sign``.  The command lines are
+:mod:`pipeline.cli`'s.
 
 It builds on planning, sim, data, robot, scene, tasks, :mod:`pipeline.config.schema`
 (``settings``) and :mod:`pipeline.policy` (the interface in ``inference``, the registry
@@ -20,3 +21,16 @@ nor :mod:`pipeline.data` (a test checks).  torch is imported eagerly only by ``i
 (``bundle`` leaves a checkpoint's training-only files out) and mlflow only through
 :mod:`pipeline.infra.tracking`, lazily.
 """
+
+# The library code a closed-loop episode runs (the runtime and what it builds on, the
+# policies included): the stages' dvc.yaml deps and the trials' shard fingerprints list it
+RUNTIME_CODE = (
+    "pipeline/runtime",
+    "pipeline/sim",
+    "pipeline/planning",
+    "pipeline/tasks",
+    "pipeline/scene",
+    "pipeline/robot",
+    "pipeline/policy",
+    "pipeline/data",
+)
