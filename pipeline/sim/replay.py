@@ -48,6 +48,7 @@ from pipeline.sim.rollouts import ROLLOUT_CODE
 from pipeline.sim.synthesis import load_record
 
 PREVIEW_FILE = "preview.png"  # a contact sheet of the first episode of every skill
+LABEL_BAND_PX = 14  # the contact sheet's label band above each episode's row
 # The code a rendered shard depends on (dvc.yaml lists the same paths as the render deps).
 FRAMES_CODE = (
     *ROLLOUT_CODE,
@@ -176,21 +177,21 @@ def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor)
 
 
 def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:
-    """A PNG grid to look at: per episode (a row), ``per_episode`` windows, base | wrist each."""
+    """A PNG grid to look at: per episode a dark band with its name, then a row of
+    ``per_episode`` windows, base | wrist each (the label never covers a frame)."""
     from PIL import Image, ImageDraw
 
-    rows = []
     if not shards:
         raise ValueError("contact_sheet: no episodes to show")
+    parts = []
     for shard in shards:
         n = len(shard)
         picks = np.unique(np.linspace(0, n - 1, per_episode).round().astype(int))
         cells = [np.concatenate(shard.images(int(i)), axis=1) for i in picks]
         cells += [np.zeros_like(cells[0])] * (per_episode - len(cells))
-        rows.append(np.concatenate(cells, axis=1))
-    sheet = Image.fromarray(np.concatenate(rows, axis=0))
-    draw = ImageDraw.Draw(sheet)
-    h = rows[0].shape[0] if rows else 0
-    for r, shard in enumerate(shards):
-        draw.text((3, r * h + 2), shard.name, fill=(255, 255, 0))
+        row = np.concatenate(cells, axis=1)
+        band = Image.new("RGB", (row.shape[1], LABEL_BAND_PX), (24, 24, 24))
+        ImageDraw.Draw(band).text((4, 2), shard.name, fill=(255, 230, 0))
+        parts += [np.asarray(band), row]
+    sheet = Image.fromarray(np.concatenate(parts, axis=0))
     return write_with(Path(path), lambda tmp: sheet.save(tmp, format="PNG"))
