@@ -18,6 +18,7 @@ stages:
     outs:
       - metrics/check_params.json:
           cache: false
+          persist: true
   scenes:
     cmd: python -m stages.scenes
     deps:

@@ -63,7 +63,9 @@ def test_dvc_yaml_agrees_with_the_config_and_the_stage_module(name):
     outs = _paths(stage["outs"])
     metrics = cfg.paths.metrics_file(name)
     assert set(outs) == {*module.outputs(cfg), metrics}
-    assert outs[metrics] == {"cache": False} and metrics in DVC_YAML["metrics"]
+    # the gate's file persists: DVC must not delete it before a run that may fail
+    want = {"cache": False, "persist": True} if name == "check_params" else {"cache": False}
+    assert outs[metrics] == want and metrics in DVC_YAML["metrics"]
 
 
 @pytest.mark.parametrize("name", sorted(STAGES))
@@ -120,8 +122,9 @@ def test_the_whole_dag_runs_on_smoke_and_a_second_repro_does_nothing(smoke_repo)
 def test_every_stage_is_a_child_run_of_one_pipeline_run(smoke_repo):
     assert smoke_repo.run_key.startswith("dvc:")  # found from the dvc process that ran them
     runs = runs_of(smoke_repo.uri, smoke_repo.run_key)
-    assert set(runs) == {"parent", *STAGES}
-    for name in STAGES:
+    tracked = set(STAGES) - {"check_params"}  # the gate only checks params.yaml: no run
+    assert set(runs) == {"parent", *tracked}
+    for name in tracked:
         assert runs[name].data.tags["git.commit"] == smoke_repo.commit
         assert runs[name].data.tags["mlflow.parentRunId"] == runs["parent"].info.run_id
     assert runs["parent"].data.metrics["plan.n_kept"] >= 5
@@ -131,16 +134,18 @@ def test_every_stage_is_a_child_run_of_one_pipeline_run(smoke_repo):
     assert runs["scenes"].data.metrics["n_scenes"] == 6.0
 
 
-def _changed_after(repo: Path, path: str, old: str, new: str) -> set[str]:
-    """The stages ``dvc status`` reports once ``old`` is ``new`` in ``path`` (restored after)."""
+def _changed_after(repo: Path, path: str, old: str, new: str, gate: bool = False) -> set[str]:
+    """The stages ``dvc status`` reports once ``old`` is ``new`` in ``path`` (restored after);
+    the ``check_params`` gate, which every params.yaml edit changes, only if ``gate``."""
     file = repo / path
     text = file.read_text()
     assert old in text
     file.write_text(text.replace(old, new, 1))
     try:
-        return set(json.loads(dvc(repo, "status", "--json")))
+        changed = set(json.loads(dvc(repo, "status", "--json")))
     finally:
         file.write_text(text)
+    return changed if gate else changed - {"check_params"}
 
 
 def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
@@ -149,6 +154,8 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
         "scenes"
     }
     assert _changed_after(smoke_repo.root, "params.yaml", "settle: 0.5", "settle: 0.6") == {"plan"}
+    settle = _changed_after(smoke_repo.root, "params.yaml", "settle: 0.5", "settle: 0.6", gate=True)
+    assert settle == {"check_params", "plan"}  # the gate first, then only what reads the key
     assert _changed_after(smoke_repo.root, "params.yaml", "width: 64", "width: 96") == {
         "render",
         "whole_task",  # the baseline's frames are rendered the same way
@@ -220,7 +227,10 @@ def test_a_render_change_reruns_in_dvc_repro_and_the_dataset_takes_the_width(smo
     file = repo / "params.yaml"
     file.write_text(file.read_text().replace("width: 64", "width: 48", 1))
     out = dvc(repo, "repro")
-    assert {s for s in STAGES if f"Running stage '{s}'" in out} == RENDER_AND_AFTER
+    assert {s for s in STAGES if f"Running stage '{s}'" in out} == {
+        "check_params",
+        *RENDER_AND_AFTER,
+    }
     info = json.loads((repo / "data/dataset/meta/info.json").read_text())
     assert info["features"]["observation.images.base"]["shape"][:2] == [64, 48]
 

@@ -18,7 +18,11 @@ def test_a_set_is_written_whole_and_a_rebuild_replaces_it(tmp_path):
         ("store_fan_block", 5),
         ("store_fan_block", 6),
     ]
-    assert read_mission_set(root) == index
+    timing = ("stage_seconds", "graph_seconds")  # returned, never written (no wall clock)
+    assert all(set(timing) <= set(e) for e in index)
+    assert read_mission_set(root) == [
+        {k: v for k, v in e.items() if k not in timing} for e in index
+    ]
     names = [p.name for p in graph_paths(root)]
     assert names == ["store_fan_block_5.json", "store_fan_block_6.json"]
     before = (root / index[0]["graph"]).read_bytes()

@@ -44,7 +44,7 @@ def test_every_kept_rollout_is_rendered_at_every_window(smoke_run):
         assert base.std() > 10 and wrist.std() > 10  # a scene, not a blank frame
         assert np.abs(base.astype(int) - wrist.astype(int)).mean() > 10  # two viewpoints
     sheet = Image.open(_frames(smoke_run) / replay.PREVIEW_FILE)
-    assert sheet.size == (4 * 2 * 64, len({e["task"] for e in index}) * 64)
+    assert sheet.size == (4 * 2 * 64, len({e["task"] for e in index}) * (64 + replay.LABEL_BAND_PX))
     metrics = json.loads((smoke_run.root / "metrics" / "render.json").read_text())
     assert metrics["n_windows"] == sum(e["n_windows"] for e in index)
     run = runs_of(smoke_run.uri, smoke_run.run_key)["render"]
