@@ -1,6 +1,8 @@
 """Typed schemas of the Hydra configuration (``configs/``).
 
-One frozen dataclass per config group; :class:`Config` is the whole tree.
+One frozen dataclass per config group; :class:`Config` is the whole tree.  The ``runtime``
+group's classes are :mod:`pipeline.config.runtime_schema`'s, the shared value checks
+:mod:`pipeline.config.checks`'.
 :func:`pipeline.config.validate.build` turns a composed mapping into these
 records, refusing unknown keys and wrong types with the key's dotted path and
 a close-match suggestion.  Cross-field checks live in ``__post_init__`` (the
@@ -15,25 +17,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 from pipeline import constants as C
-from pipeline.config.errors import ConfigError, suggest
+from pipeline.config.checks import known, positive
+from pipeline.config.errors import ConfigError
+from pipeline.config.runtime_schema import RuntimeConfig
 from pipeline.config.seeds import check_disjoint
 
 MAX_IMAGE_SIDE = 4096  # px: MuJoCo's offscreen buffer and the 2-core CPU's sane limit
-
-
-def _positive(owner: str, **values: float) -> None:
-    for name, value in values.items():
-        if value <= 0:
-            raise ConfigError(f"{owner}.{name} must be > 0, got {value!r}")
-
-
-def _known(owner: str, name: str, values: tuple[str, ...], choices: tuple[str, ...]) -> None:
-    for v in values:
-        if v not in choices:
-            raise ConfigError(
-                f"{owner}.{name}: unknown {v!r}{suggest(v, choices)} "
-                f"(choices: {', '.join(choices)})"
-            )
 
 
 @dataclass(frozen=True)
@@ -78,8 +67,8 @@ class TaskConfig:
     def __post_init__(self) -> None:
         if not self.skills:
             raise ConfigError("task.skills must name at least one skill")
-        _known("task", "skills", self.skills, C.SKILLS)
-        _known("task", "missions", self.missions, C.MISSIONS)
+        known("task", "skills", self.skills, C.SKILLS)
+        known("task", "missions", self.missions, C.MISSIONS)
 
 
 @dataclass(frozen=True)
@@ -92,7 +81,7 @@ class SceneConfig:
     max_retries: int
 
     def __post_init__(self) -> None:
-        _positive("scene", n_per_skill=self.n_per_skill, max_retries=self.max_retries)
+        positive("scene", n_per_skill=self.n_per_skill, max_retries=self.max_retries)
         if self.seed_stride < self.n_per_skill:
             raise ConfigError(
                 f"scene.seed_stride ({self.seed_stride}) must be >= scene.n_per_skill "
@@ -115,7 +104,7 @@ class PlannerConfig:
     perturb: float  # m, peak base offset tracked during the approach (DART-style; 0: off)
 
     def __post_init__(self) -> None:
-        _positive("planner", record_every=self.record_every)
+        positive("planner", record_every=self.record_every)
         if self.settle < 0:
             raise ConfigError(f"planner.settle must be >= 0, got {self.settle!r}")
         if not 0 <= self.perturb <= 0.2:
@@ -137,7 +126,7 @@ class RenderConfig:
     height: int
 
     def __post_init__(self) -> None:
-        _positive("render", width=self.width, height=self.height)
+        positive("render", width=self.width, height=self.height)
         for name in ("width", "height"):
             if getattr(self, name) > MAX_IMAGE_SIDE:
                 raise ConfigError(
@@ -158,7 +147,7 @@ class DatasetConfig:
         if self.repo_id.count("/") != 1 or not all(self.repo_id.split("/")):
             raise ConfigError(f"dataset.repo_id must look like 'owner/name', got {self.repo_id!r}")
         if self.target_windows is not None:
-            _positive("dataset", target_windows=self.target_windows)
+            positive("dataset", target_windows=self.target_windows)
         if abs(self.fps * C.CHUNK_DT - 1.0) > 1e-9:
             raise ConfigError(
                 f"dataset.fps must be {round(1 / C.CHUNK_DT)} (one frame per {C.CHUNK_DT} s "
@@ -203,7 +192,7 @@ class PolicyConfig:
                 f"policy.lora_rank_language must be >= {1 if self.name == 'pi05' else 0} for "
                 f"{self.name} (compact: 0 freezes MiniLM), got {self.lora_rank_language}"
             )
-        _positive(
+        positive(
             "policy",
             lora_rank_action_expert=self.lora_rank_action_expert,
             flow_steps=self.flow_steps,
@@ -253,8 +242,8 @@ class TrainConfig:
     event_repeat: int  # each window before a grasp or release this many times per epoch
 
     def __post_init__(self) -> None:
-        _positive("train", steps=self.steps, batch_size=self.batch_size, lr_peak=self.lr_peak)
-        _positive("train", log_every=self.log_every, event_repeat=self.event_repeat)
+        positive("train", steps=self.steps, batch_size=self.batch_size, lr_peak=self.lr_peak)
+        positive("train", log_every=self.log_every, event_repeat=self.event_repeat)
         if self.warmup_steps >= self.steps:
             raise ConfigError(
                 f"train.warmup_steps ({self.warmup_steps}) must be < train.steps ({self.steps})"
@@ -267,133 +256,6 @@ class TrainConfig:
             raise ConfigError(
                 f"train.holdout_every must be 0 (none) or >= 2, got {self.holdout_every}"
             )
-
-
-@dataclass(frozen=True)
-class ProjectionConfig:
-    """MPAR's projection window W(s_nom) and acceptance rule (eq. 3)."""
-
-    back: float
-    ahead: float
-    min_improvement: float
-    max_disagreement: float
-
-
-@dataclass(frozen=True)
-class BridgeConfig:
-    """Candidate C2 bridge durations (s) and join progress rates (Sec. V-B)."""
-
-    durations: tuple[float, ...]
-    rates: tuple[float, ...]
-    min_suffix: float
-
-    def __post_init__(self) -> None:
-        if not self.durations or not self.rates or min(self.durations + self.rates) <= 0:
-            raise ConfigError("runtime.bridge: durations and rates must be non-empty and > 0")
-
-
-@dataclass(frozen=True)
-class RealizeConfig:
-    """Size and main weights of the progress-parameterised MINCO realization (eq. 5-6)."""
-
-    intervals: int
-    max_iter: int
-    cross_track: float
-    along_track: float
-
-    def __post_init__(self) -> None:
-        _positive("runtime.realize", intervals=self.intervals, max_iter=self.max_iter)
-        if self.cross_track < self.along_track:
-            raise ConfigError("runtime.realize.cross_track must be >= along_track (Sec. V-C)")
-
-
-@dataclass(frozen=True)
-class LimitsConfig:
-    """Platform limits of J_feas and the dense check; the optimiser uses them tightened."""
-
-    v_max: float
-    a_max: float
-    tilt_max: float
-    body_rate_max: float
-    yaw_rate_max: float
-    joint_rate_fraction: float
-    opt_tighten: float
-    clearance: float
-    whole_body: bool  # also the links, gripper and a held object against the skill's groups
-    whole_body_check: float  # the dense check keeps this fraction of the expert's margins
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.whole_body_check <= 1:
-            raise ConfigError(
-                f"runtime.limits.whole_body_check must be in [0, 1], got {self.whole_body_check}"
-            )
-        _positive(
-            "runtime.limits",
-            v_max=self.v_max,
-            a_max=self.a_max,
-            tilt_max=self.tilt_max,
-            body_rate_max=self.body_rate_max,
-            yaw_rate_max=self.yaw_rate_max,
-            joint_rate_fraction=self.joint_rate_fraction,
-        )
-        if not 0 <= self.opt_tighten < 0.5:
-            raise ConfigError(
-                f"runtime.limits.opt_tighten must be in [0, 0.5), got {self.opt_tighten}"
-            )
-
-
-@dataclass(frozen=True)
-class LatencyConfig:
-    """C0's native latency model and C3's command hold (Sec. VII-C)."""
-
-    native: Literal["distribution", "measured"]
-    native_median: float
-    native_log_sd: float
-    native_min: float
-    hold: float
-    hold_window: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class OracleConfig:
-    """Noise (standard deviations) of the oracle chunk source, in the trained form."""
-
-    noise_pos: float
-    noise_yaw: float
-    noise_joint: float
-
-
-@dataclass(frozen=True)
-class RuntimeConfig:
-    """Closed-loop realization of asynchronous action chunks (paper, Sec. V).
-
-    ``realization`` is the method a bundle deploys (MPAR by default); the evaluate
-    stage compares all three.  ``t_target`` / ``t_lead`` schedule the handoff.
-    """
-
-    realization: Literal["mpar", "nominal_time", "rtc_direct"]
-    chunk_len: int
-    chunk_dt: float
-    t_target: float
-    t_lead: float
-    rtc_exec_horizon: int
-    obs_period: float
-    projection: ProjectionConfig
-    bridge: BridgeConfig
-    realize: RealizeConfig
-    limits: LimitsConfig
-    latency: LatencyConfig
-    oracle: OracleConfig
-
-    def __post_init__(self) -> None:
-        if self.chunk_len != C.CHUNK_LEN or self.chunk_dt != C.CHUNK_DT:
-            raise ConfigError(
-                f"runtime.chunk_len/chunk_dt must be the data contract's {C.CHUNK_LEN} and "
-                f"{C.CHUNK_DT}, got {self.chunk_len} and {self.chunk_dt}"
-            )
-        _positive("runtime", t_target=self.t_target, t_lead=self.t_lead, obs_period=self.obs_period)
-        if not 1 <= self.rtc_exec_horizon <= C.CHUNK_LEN:
-            raise ConfigError(f"runtime.rtc_exec_horizon must be in [1, {C.CHUNK_LEN}]")
 
 
 VARIANTS = ("full", "-G", "-R", "-H")  # the scene-graph executor's variants (Table IV)
@@ -422,14 +284,14 @@ class MissionEvalConfig:
     skill_timeout: float
 
     def __post_init__(self) -> None:
-        _positive(
+        positive(
             "eval.missions",
             skill_timeout=self.skill_timeout,
             baseline_timeout=self.baseline_timeout,
             ablation_per_family=self.ablation_per_family,
         )
-        _known("eval.missions", "variants", self.variants, VARIANTS)
-        _known("eval.missions", "ablation_families", self.ablation_families, C.MISSIONS)
+        known("eval.missions", "variants", self.variants, VARIANTS)
+        known("eval.missions", "ablation_families", self.ablation_families, C.MISSIONS)
         if "full" not in self.variants:
             raise ConfigError("eval.missions.variants must include 'full' (Table I runs it)")
 
@@ -457,10 +319,10 @@ class EvalConfig:
     missions: MissionEvalConfig
 
     def __post_init__(self) -> None:
-        _positive("eval", trials_per_cell=self.trials_per_cell, timeout=self.timeout)
-        _known("eval", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
-        _known("eval", "tasks", self.tasks, C.SKILLS)
-        _known("eval", "methods", self.methods, ("rtc_direct", "nominal_time", "mpar"))
+        positive("eval", trials_per_cell=self.trials_per_cell, timeout=self.timeout)
+        known("eval", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
+        known("eval", "tasks", self.tasks, C.SKILLS)
+        known("eval", "methods", self.methods, ("rtc_direct", "nominal_time", "mpar"))
         if not self.conditions or not self.tasks or not self.methods:
             raise ConfigError("eval: conditions, tasks and methods must not be empty")
         if self.source == "lerobot" and not self.lerobot_policy:
@@ -483,8 +345,8 @@ class MissionConfig:
     seed_base: int
 
     def __post_init__(self) -> None:
-        _positive("mission", seeds_per_family=self.seeds_per_family)
-        _known("mission", "families", self.families, C.MISSIONS)
+        positive("mission", seeds_per_family=self.seeds_per_family)
+        known("mission", "families", self.families, C.MISSIONS)
         if not self.families or len(set(self.families)) != len(self.families):
             raise ConfigError("mission.families must be a non-empty list without repeats")
         if self.seed_base < 0:
@@ -511,10 +373,10 @@ class WholeTaskConfig:
     train_steps: int | None  # None: train.steps
 
     def __post_init__(self) -> None:
-        _positive("whole_task", seeds_per_family=self.seeds_per_family)
+        positive("whole_task", seeds_per_family=self.seeds_per_family)
         if self.train_steps is not None:
-            _positive("whole_task", train_steps=self.train_steps)
-        _known("whole_task", "families", self.families, C.MISSIONS)
+            positive("whole_task", train_steps=self.train_steps)
+        known("whole_task", "families", self.families, C.MISSIONS)
         if not self.families or self.seed_base < 0 or not self.repo_id:
             raise ConfigError("whole_task: families, seed_base >= 0 and repo_id are required")
 
@@ -542,8 +404,8 @@ class AggregateConfig:
     replan_check_every: int
 
     def __post_init__(self) -> None:
-        _positive("aggregate", episodes_per_skill=self.episodes_per_skill, timeout=self.timeout)
-        _known("aggregate", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
+        positive("aggregate", episodes_per_skill=self.episodes_per_skill, timeout=self.timeout)
+        known("aggregate", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
         if self.rounds < 0 or self.seed_base < 0 or self.replan_check_every < 0:
             raise ConfigError("aggregate: rounds, seed_base and replan_check_every must be >= 0")
         if not self.conditions:
@@ -575,7 +437,7 @@ class ExecutorConfig:
     ray_address: str | None
 
     def __post_init__(self) -> None:
-        _positive("executor", workers=self.workers, task_timeout_s=self.task_timeout_s)
+        positive("executor", workers=self.workers, task_timeout_s=self.task_timeout_s)
 
 
 @dataclass(frozen=True)
@@ -587,8 +449,8 @@ class DemoConfig:
     cruise_speed: float
 
     def __post_init__(self) -> None:
-        _known("demo", "task", (self.task,), C.SKILLS)
-        _positive("demo", cruise_speed=self.cruise_speed)
+        known("demo", "task", (self.task,), C.SKILLS)
+        positive("demo", cruise_speed=self.cruise_speed)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
-from pipeline.config.schema import LimitsConfig
+from pipeline.config.runtime_schema import LimitsConfig
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
 from pipeline.planning.obstacles import static_scene
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams

@@ -47,7 +47,8 @@ def test_a_bundle_without_the_new_keys_is_a_clear_error(runtime):
 
 
 def test_the_check_fraction_is_validated():
-    from pipeline.config.schema import ConfigError, LimitsConfig
+    from pipeline.config.errors import ConfigError
+    from pipeline.config.runtime_schema import LimitsConfig
 
     good = dict(
         v_max=1.0,
