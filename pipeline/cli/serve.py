@@ -23,13 +23,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 from collections.abc import Sequence
 
 from pipeline.cli import fail
 from pipeline.runtime.bundle import BundleError, load_bundle
 from pipeline.runtime.bundle_sign import verify_bundle
-from pipeline.runtime.server import TOKEN_ENV, check_binding
+from pipeline.runtime.server import TOKEN_ENV, server_token
 from pipeline.runtime.serving import make_server
 
 PROG = "uam-serve"
@@ -101,9 +100,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if args.require_signature and not args.pubkey:
         return fail(PROG, "--require-signature needs --pubkey (the key to trust)")
-    token = args.token or os.environ.get(TOKEN_ENV) or None
     try:
-        check_binding(args.host, token)
+        token = server_token(args.host, args.token)
     except ValueError as exc:
         return fail(PROG, str(exc))
     try:

@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 
-from pipeline.runtime.server import TOKEN_ENV, PolicyServer, check_binding
+from pipeline.runtime.server import TOKEN_ENV, PolicyServer, server_token
 from pipeline.runtime.serving import checkpoint_inference
 
 PROG = "python -m pipeline.cli.serve_checkpoint"
@@ -46,9 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    token = args.token or os.environ.get(TOKEN_ENV) or None
     try:
-        check_binding(args.host, token)
+        token = server_token(args.host, args.token)
     except ValueError as exc:
         log.error("%s", exc)
         return 2

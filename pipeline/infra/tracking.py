@@ -33,6 +33,7 @@ The only module that imports ``mlflow`` (lazily, inside functions).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import subprocess
 import uuid
@@ -40,6 +41,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlparse
+
+import yaml
 
 from pipeline.config import Config, config_hash, flatten, select, to_dict
 from pipeline.infra.proc import dvc_ancestor, start_time
@@ -186,8 +189,6 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
 def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[str]:
     """Log on ``parent`` the metrics files of the stages it has no child run of (module
     doc); returns those stages."""
-    import json
-
     from mlflow.entities import Metric
 
     query = f"tags.`mlflow.parentRunId` = '{parent}'"
@@ -217,8 +218,6 @@ def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[st
 def changed_params(cfg: Config, root: Path) -> str:
     """``key=value; ...`` of the params that differ from the committed ``params.yaml`` (""
     outside git, or when none differ); at most 5,000 characters."""
-    import yaml
-
     try:
         out = subprocess.run(
             ["git", "show", "HEAD:params.yaml"],

@@ -343,19 +343,18 @@ def load_bundle(path: str | Path, *, strict_versions: bool = True) -> Bundle:
     """
     path = Path(path)
     if path.is_dir():
-        return dataclasses.replace(_verified(path, str(path), strict_versions), source=path)
+        return _verified(path, str(path), strict_versions, path)
     if not path.is_file():
         raise BundleError(f"{path}: no such bundle folder or tar file")
     root = _extract_cached(path)
     label = f"{path}:{root.name}"
     try:
-        bundle = _verified(root, label, strict_versions)
+        return _verified(root, label, strict_versions, path)
     except BundleError:  # the cached copy may have been altered since: extract it again
-        bundle = _verified(_extract_cached(path, fresh=True), label, strict_versions)
-    return dataclasses.replace(bundle, source=path)
+        return _verified(_extract_cached(path, fresh=True), label, strict_versions, path)
 
 
-def _verified(root: Path, label: str, strict_versions: bool) -> Bundle:
+def _verified(root: Path, label: str, strict_versions: bool, source: Path) -> Bundle:
     manifest = BundleManifest.read(root, f"{label}/{MANIFEST_FILE}")
     missing = [r for r in REQUIRED if not isinstance(manifest.contents.get(r), str)]
     if missing:
@@ -365,4 +364,4 @@ def _verified(root: Path, label: str, strict_versions: bool) -> Bundle:
         raise BundleError(f"{label}/{MANIFEST_FILE}: no files listed under {policy}")
     verify_tree(root, manifest, label)
     check_versions(manifest.versions, f"{label}/{MANIFEST_FILE}", strict=strict_versions)
-    return Bundle(root, manifest)
+    return Bundle(root, manifest, source)

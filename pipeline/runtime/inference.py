@@ -83,6 +83,7 @@ BOUNDS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     RTC_PREFIX: ((-2 * _ANGLE,) * 3 + (-10.0,) + (-_POS,) * 3 + (-_YAW,),
                  (2 * _ANGLE,) * 3 + (10.0,) + (_POS,) * 3 + (_YAW,)),
 }  # fmt: skip
+_BOUND_ARRAYS = {k: (np.asarray(lo), np.asarray(hi)) for k, (lo, hi) in BOUNDS.items()}
 
 
 def float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -95,8 +96,8 @@ def float_array(obs: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"{key}: shape {value.shape}, expected {shape}")
     if not np.all(np.isfinite(value)):
         raise ValueError(f"{key}: contains NaN or inf")
-    if key in BOUNDS:
-        lo, hi = (np.asarray(b) for b in BOUNDS[key])
+    if key in _BOUND_ARRAYS:  # built once: this runs on every observation
+        lo, hi = _BOUND_ARRAYS[key]
         bad = np.argwhere((value < lo) | (value > hi))
         if bad.size:
             idx = tuple(int(i) for i in bad[0])

@@ -45,6 +45,7 @@ import hmac
 import http
 import ipaddress
 import logging
+import os
 import signal
 import threading
 import time
@@ -85,6 +86,14 @@ def check_binding(host: str, token: str | None) -> None:
             f"binding {host!r} beyond loopback needs a token (--token, or ${TOKEN_ENV}): "
             "without one anybody who reaches the port can drive the robot"
         )
+
+
+def server_token(host: str, given: str | None) -> str | None:
+    """The token a server on ``host`` uses: ``given``, else ``$UAM_SERVE_TOKEN``, else none;
+    ValueError where :func:`check_binding` refuses it (a command checks before loading)."""
+    token = given or os.environ.get(TOKEN_ENV) or None
+    check_binding(host, token)
+    return token
 
 
 def _authorized(request: Request, token: str | None) -> bool:

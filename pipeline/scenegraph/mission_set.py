@@ -41,6 +41,9 @@ MISSION_CODE = (  # library code the stage depends on (dvc.yaml: the same deps)
 )
 
 
+_TIMING_KEYS = ("stage_seconds", "graph_seconds")  # in the returned entries only, not on disk
+
+
 def build_mission_set(cfg, root: str | Path) -> list[dict]:
     """Write the mission scenes and graphs of ``cfg`` (a MissionConfig) to ``root``; the
     index entries, with each scene's ``stage_seconds`` and ``graph_seconds`` (not written)."""
@@ -84,9 +87,6 @@ def build_mission_set(cfg, root: str | Path) -> list[dict]:
     write_json(tmp / INDEX_FILE, {"version": 1, "missions": saved})  # no wall clock on disk
     replace_dir(tmp, root)
     return index
-
-
-_TIMING_KEYS = ("stage_seconds", "graph_seconds")  # in the returned entries only
 
 
 def read_mission_set(root: str | Path) -> list[dict]:
