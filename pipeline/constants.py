@@ -17,6 +17,10 @@ OBS_STATE = "observation.state"
 ACTION = "action"  # per frame: the world-frame target at t + CHUNK_DT (WORLD_ACTION_NAMES)
 # Project features that stock LeRobot policies ignore (neither observation.* nor action.*):
 TARGET_CHUNK = "target.action_chunk"  # (CHUNK_LEN, ACTION_DIM) the paper's a_{t,0..9}, trained form
+# (stored flat, CHUNK_LEN * ACTION_DIM values; meta/stats.json has its per-entry stats there)
+# meta/stats.json only: the chunk's non-padded entries per action dimension (ACTION_DIM,),
+# what the policy's quantile normalisation uses (pipeline/data/lerobot_export.py)
+TARGET_CHUNK_STATS = "target.action_chunk.per_action"
 TARGET_CHUNK_PAD = "target.action_chunk_is_pad"  # (CHUNK_LEN,) bool, True = held final state
 ANCHOR_POSE = "anchor.base_pose"  # (4,) measured [x, y, z, psi] at t: the chunk's one anchor
 SOURCE = "source"  # (1,) int64 per frame of an aggregated dataset: 0 expert, r aggregation round r

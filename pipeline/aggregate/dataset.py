@@ -27,8 +27,8 @@ import numpy as np
 
 from pipeline import constants as C
 from pipeline.data.frames import FramesShard
-from pipeline.data.lerobot_export import add_episodes, load_dataset
-from pipeline.data.stats import exact_stats, write_stats
+from pipeline.data.lerobot_export import add_episodes, quiet_encoders, write_exact_stats
+from pipeline.data.lerobot_read import load_dataset, no_backend_fallback_warning
 from pipeline.infra.atomic import replace_dir
 from pipeline.infra.progress import quiet
 
@@ -59,6 +59,7 @@ def append_round(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    quiet_encoders()
     try:
         with SuppressProgressBars():
             _start_from(Path(previous), tmp, repo_id)
@@ -98,7 +99,8 @@ def _start_from(previous: Path, tmp: Path, repo_id: str) -> None:
     from lerobot.datasets.dataset_tools import add_features
 
     zeros = np.zeros((int(ds.meta.total_frames), 1), dtype=np.int64)
-    add_features(ds, {C.SOURCE: (zeros, dict(SOURCE_FEATURE))}, output_dir=tmp, repo_id=repo_id)
+    with no_backend_fallback_warning():  # add_features opens the copy with no backend
+        add_features(ds, {C.SOURCE: (zeros, dict(SOURCE_FEATURE))}, output_dir=tmp, repo_id=repo_id)
     _add_source_episode_stats(tmp)
 
 
@@ -130,23 +132,9 @@ def _add_source_episode_stats(root: Path) -> None:
 
 def write_union_stats(root: Path, repo_id: str) -> dict:
     """Exact stats of every frame of the dataset at ``root`` into its ``meta/stats.json``."""
+    write_exact_stats(root, repo_id)
     ds = load_dataset(root, repo_id)
-    cols = ds.hf_dataset.with_format("numpy")[:]
-
-    def col(key: str) -> np.ndarray:
-        return np.stack(np.asarray(cols[key]))
-
-    chunk, pad = col(C.TARGET_CHUNK), col(C.TARGET_CHUNK_PAD).astype(bool)
-    write_stats(
-        root,
-        {
-            C.OBS_STATE: exact_stats(col(C.OBS_STATE), C.OBS_STATE),
-            C.ACTION: exact_stats(col(C.ACTION), C.ACTION),
-            C.TARGET_CHUNK: exact_stats(chunk[~pad], C.TARGET_CHUNK),
-            C.ANCHOR_POSE: exact_stats(col(C.ANCHOR_POSE), C.ANCHOR_POSE),
-        },
-    )
-    source = col(C.SOURCE).reshape(-1)
+    source = np.asarray(ds.hf_dataset.with_format("numpy")[C.SOURCE]).reshape(-1)
     return {
         "episodes": int(ds.meta.total_episodes),
         "frames": int(ds.meta.total_frames),

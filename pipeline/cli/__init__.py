@@ -4,9 +4,10 @@ Each module here is one command, runnable as ``python -m pipeline.cli.<name>`` a
 in ``[project.scripts]`` of ``pyproject.toml`` where it has a ``uam-*`` name: ``demo``
 (``uam-demo``), ``compare`` (``uam-compare``), ``serve`` (``uam-serve``), ``run_skill``
 (``uam-run-skill``), ``run_mission`` (``uam-run-mission``), ``expert_demo``
-(``uam-expert-demo``), ``publish`` (``uam-publish``), ``bundle`` (``uam-bundle``: sign and
-verify bundles) and ``serve_checkpoint`` (a bare
-checkpoint folder behind the policy server, ``python -m`` only).  A module holds its
+(``uam-expert-demo``), ``publish`` (``uam-publish``), ``stats`` (``uam-stats``: a dataset's
+exact statistics again), ``bundle`` (``uam-bundle``: sign and verify bundles) and
+``serve_checkpoint`` (a bare checkpoint folder behind the policy server, ``python -m``
+only).  A module holds its
 parser and ``main(argv=None) -> int``, which parses the arguments, calls library
 functions, prints their results and returns the exit status; anything that computes,
 builds, writes files or runs trials is a library function outside this package.

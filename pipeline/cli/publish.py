@@ -28,7 +28,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("root", type=Path, help="the exported LeRobot dataset folder")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--to", type=Path, metavar="DIR", help="copy the dataset folder to DIR")
-    where.add_argument("--hf-dataset", type=Path, metavar="DIR", help="save the frame table")
+    where.add_argument(
+        "--hf-dataset", type=Path, metavar="DIR", help="save the whole dataset as a datasets table"
+    )
     where.add_argument("--hub", metavar="REPO_ID", help="push to the Hugging Face Hub")
     p.add_argument("--token", default=os.environ.get("HF_TOKEN"), help="default: env HF_TOKEN")
     p.add_argument("--overwrite", action="store_true", help="replace an existing DIR")

@@ -9,7 +9,12 @@ frame timestamps are the window times).  Features (:func:`dataset_features`):
   processor (:func:`pipeline.data.encoding.chunk_from_stock`) re-anchors that chunk into
   ``target.action_chunk`` bit for bit;
 * ``target.action_chunk``, ``target.action_chunk_is_pad``, ``anchor.base_pose``: the
-  trained form, kept under prefixes that ``dataset_to_policy_features`` skips.
+  trained form, kept under prefixes that ``dataset_to_policy_features`` skips.  The chunk
+  (CHUNK_LEN x ACTION_DIM) is stored flat, as CHUNK_LEN * ACTION_DIM named values
+  ``k<k>.<action>`` in row-major order (:func:`pipeline.data.lerobot_read.chunk_of` gives it its shape back): a 2-D
+  feature becomes a ``datasets`` Array2D, which pandas reads as an extension dtype that
+  LeRobot's own dataset tools (``lerobot-edit-dataset`` delete_episodes, split) cannot
+  index.
 
 ``meta/stats.json`` gets exact statistics (:mod:`pipeline.data.stats`) for the state,
 the action, the anchor and the chunk (over its non-padded entries only); LeRobot's
@@ -22,7 +27,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib
-import json
 import logging
 import os
 import shutil
@@ -36,11 +40,13 @@ from tqdm.auto import tqdm
 
 from pipeline import constants as C
 from pipeline.data.frames import FramesShard, read_frames_shard
+from pipeline.data.lerobot_read import chunk_of, dataset_columns, load_dataset
 from pipeline.data.stats import exact_stats, write_stats
 from pipeline.infra.atomic import replace_dir, temp_sibling
 from pipeline.infra.progress import quiet
 
-IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
+# the stored (flat) chunk's value names, entry k's ACTION_NAMES in turn (module doc)
+CHUNK_NAMES = [f"k{k}.{a}" for k in range(C.CHUNK_LEN) for a in C.ACTION_NAMES]
 # Streaming encodes during add_frame (no PNG round trip): measured faster on this CPU.
 STREAMING_ENCODING = True
 
@@ -59,8 +65,8 @@ def dataset_features(width: int, height: int) -> dict:
         C.ACTION: {"dtype": "float32", "shape": (8,), "names": list(C.WORLD_ACTION_NAMES)},
         C.TARGET_CHUNK: {
             "dtype": "float32",
-            "shape": (C.CHUNK_LEN, C.ACTION_DIM),
-            "names": ["k", "action"],  # per axis, like the images; action axis = ACTION_NAMES
+            "shape": (C.CHUNK_LEN * C.ACTION_DIM,),
+            "names": CHUNK_NAMES,
         },
         C.TARGET_CHUNK_PAD: {
             "dtype": "bool",
@@ -126,15 +132,48 @@ def round_robin(shards: Sequence[FramesShard]) -> list[FramesShard]:
 
 
 def exact_feature_stats(shards: Sequence[FramesShard]) -> dict[str, dict[str, np.ndarray]]:
-    """Exact stats of state, action, anchor and the non-padded chunk entries of ``shards``."""
+    """Exact stats of the windows of ``shards`` (:func:`window_stats`)."""
     fields = ("state", "action", "base_pose", "chunk", "chunk_is_pad")
     cat = {f: np.concatenate([getattr(s.windows, f) for s in shards]) for f in fields}
+    return window_stats(cat["state"], cat["action"], cat["chunk"], cat["chunk_is_pad"], cat["base_pose"])
+
+
+def window_stats(state, action, chunk, chunk_is_pad, base_pose) -> dict[str, dict[str, np.ndarray]]:
+    """Exact stats of the per-frame features, chunks (N, CHUNK_LEN, ACTION_DIM) included.
+
+    The stored chunk's entry is per stored value (CHUNK_LEN * ACTION_DIM, every frame, as
+    LeRobot computes it for a flat feature, so LeRobot's own aggregation of per-episode
+    stats stays consistent); :data:`~pipeline.constants.TARGET_CHUNK_STATS` is per action
+    dimension over the non-padded entries only, the policy's normalisation.
+    """
+    chunk, pad = np.asarray(chunk), np.asarray(chunk_is_pad, dtype=bool)
     return {
-        C.OBS_STATE: exact_stats(cat["state"], C.OBS_STATE),
-        C.ACTION: exact_stats(cat["action"], C.ACTION),
-        C.TARGET_CHUNK: exact_stats(cat["chunk"][~cat["chunk_is_pad"]], C.TARGET_CHUNK),
-        C.ANCHOR_POSE: exact_stats(cat["base_pose"], C.ANCHOR_POSE),
+        C.OBS_STATE: exact_stats(state, C.OBS_STATE),
+        C.ACTION: exact_stats(action, C.ACTION),
+        C.TARGET_CHUNK: exact_stats(chunk.reshape(len(chunk), -1), C.TARGET_CHUNK),
+        C.TARGET_CHUNK_STATS: exact_stats(chunk[~pad], C.TARGET_CHUNK_STATS),
+        C.ANCHOR_POSE: exact_stats(base_pose, C.ANCHOR_POSE),
     }
+
+
+def write_exact_stats(root: str | Path, repo_id: str) -> Path:
+    """Recompute :func:`window_stats` of every frame of the dataset at ``root`` into its
+    ``meta/stats.json`` (other features' entries, the images', are kept): after an
+    aggregation round, or after a stock LeRobot tool rewrote the statistics."""
+    ds = load_dataset(root, repo_id)
+    cols, _ = dataset_columns(ds)
+
+    def col(key: str) -> np.ndarray:
+        return np.stack(np.asarray(cols[key]))
+
+    stats = window_stats(
+        col(C.OBS_STATE),
+        col(C.ACTION),
+        chunk_of(col(C.TARGET_CHUNK)),
+        col(C.TARGET_CHUNK_PAD),
+        col(C.ANCHOR_POSE),
+    )
+    return write_stats(root, stats)
 
 
 def export_dataset(
@@ -237,11 +276,24 @@ def _only_codec_logged(vcodec: str):
 SVT_LOG_LEVEL = "1"  # SVT-AV1's levels: 0 fatal, 1 error, 2 warning, 3 info (its default)
 
 
+def quiet_encoders() -> None:
+    """Keep the video encoders and muxer of this process to errors.
+
+    SVT-AV1 reads ``SVT_LOG`` at each encoder's start: errors only, not an info line per
+    setting and a warning per video (a user's own ``SVT_LOG`` wins).  LeRobot's encoder
+    threads hand FFmpeg's log back to FFmpeg's own printer after each video, which then
+    prints the MP4 muxer's "Starting second pass: moving the moov atom" twice an episode:
+    FFmpeg's level goes to errors.
+    """
+    import av
+
+    os.environ.setdefault("SVT_LOG", SVT_LOG_LEVEL)
+    av.logging.set_libav_level(av.logging.ERROR)
+
+
 def _write_lerobot(shards, tmp: Path, *, repo_id, fps, vcodec, progress, streaming) -> None:
     """Create, fill and finalize the LeRobot dataset in ``tmp`` (a path that must not exist)."""
-    # SVT-AV1 reads SVT_LOG at each encoder's start: errors only, not an info line per
-    # setting and a warning per video (a user's own SVT_LOG wins)
-    os.environ.setdefault("SVT_LOG", SVT_LOG_LEVEL)
+    quiet_encoders()
     from lerobot.configs import RGBEncoderConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.utils import SuppressProgressBars
@@ -293,7 +345,7 @@ def add_episode(ds, shard: FramesShard, bar=None, extra: dict | None = None) -> 
                 C.OBS_IMAGE_WRIST: wrist,
                 C.OBS_STATE: w.state[i],
                 C.ACTION: w.action[i],
-                C.TARGET_CHUNK: w.chunk[i],
+                C.TARGET_CHUNK: w.chunk[i].reshape(-1),  # stored flat (module doc)
                 C.TARGET_CHUNK_PAD: w.chunk_is_pad[i],
                 C.ANCHOR_POSE: w.base_pose[i],
                 "task": shard.instruction,
@@ -313,23 +365,3 @@ def abandon(ds) -> None:
         ds.writer.clear_episode_buffer(delete_images=True)
     with contextlib.suppress(Exception):
         ds.finalize()  # idempotent; otherwise the writer's __del__ would do it at random later
-
-
-def read_info(root: str | Path) -> dict:
-    """``meta/info.json`` of a dataset."""
-    return json.loads((Path(root) / "meta" / "info.json").read_text(encoding="utf-8"))
-
-
-def load_dataset(root: str | Path, repo_id: str, chunk: bool = False, **kwargs):
-    """A stock ``LeRobotDataset`` of the local dataset at ``root`` (PyAV video decoding).
-
-    With ``chunk=True``, ``action`` is gathered at k / fps for k = 0..CHUNK_LEN-1 (with
-    LeRobot's ``action_is_pad``), the input of ``encoding.chunk_from_stock``.
-    """
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    if chunk:
-        fps = read_info(root)["fps"]
-        kwargs.setdefault("delta_timestamps", {C.ACTION: [k / fps for k in range(C.CHUNK_LEN)]})
-    kwargs.setdefault("video_backend", "pyav")
-    return LeRobotDataset(repo_id, root=Path(root), **kwargs)

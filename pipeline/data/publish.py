@@ -1,8 +1,9 @@
 """Publishing an exported dataset: a local copy, a Hugging Face ``datasets`` table, the Hub.
 
 * :func:`publish_local` copies the dataset folder atomically (temporary sibling, rename).
-* :func:`export_hf_dataset` writes the frame table (numeric columns, task strings,
-  episode/frame indices; no decoded images) with ``datasets``' ``save_to_disk``.
+* :func:`export_hf_dataset` writes the whole dataset as one ``datasets`` table (the
+  per-frame columns, task strings and both cameras' decoded frames as ``datasets.Image``)
+  with ``datasets``' ``save_to_disk``.
 * :func:`push_to_hub` loads the local dataset and calls LeRobot's own ``push_to_hub``;
   any network, HTTP or auth failure becomes a one-line :class:`PublishError`, and the
   local dataset is verified unchanged (a manifest of sizes and SHA-256 before and after).
@@ -28,6 +29,9 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
+
+from pipeline.data.lerobot_read import IMAGE_KEYS, dataset_columns, episode_frames, load_dataset
 from pipeline.infra.atomic import replace_dir
 
 
@@ -53,30 +57,51 @@ def publish_local(root: str | Path, dest: str | Path, *, overwrite: bool = False
     return dest
 
 
-def export_hf_dataset(root: str | Path, dest: str | Path, *, overwrite: bool = False) -> Path:
-    """The frame table of the dataset at ``root`` as a ``datasets.Dataset`` saved at ``dest``.
+def export_hf_dataset(
+    root: str | Path, dest: str | Path, *, overwrite: bool = False, repo_id: str = "local/dataset"
+) -> Path:
+    """The whole dataset at ``root`` as one ``datasets.Dataset`` saved at ``dest``.
 
-    Columns: every parquet column (state, action, chunk, anchor, timestamp, indices)
-    plus ``task`` (the instruction string of each frame).  Written atomically.
+    A row per frame: every per-frame column (state, action, chunk, anchor, timestamp,
+    indices), ``task`` (the frame's instruction) and each camera's frame as a
+    ``datasets.Image`` (the video decoded with PyAV, as ``LeRobotDataset`` serves it, stored
+    as PNG).  Written atomically.
     """
     import datasets
-    import pyarrow as pa
-    import pyarrow.parquet as pq
 
     root, dest = _check_root(root), Path(dest)
-    files = sorted((root / "data").glob("*/*.parquet"))
-    if not files:
-        raise FileNotFoundError(f"{root}: no parquet files under data/")
-    table = pa.concat_tables([pq.read_table(f) for f in files])
-    tasks = pq.read_table(root / "meta" / "tasks.parquet").to_pandas()
-    by_index = {int(i): str(t) for t, i in zip(tasks.index, tasks["task_index"], strict=True)}
-    task = [by_index[int(i)] for i in table.column("task_index").to_pylist()]
-    ds = datasets.Dataset(table).add_column("task", task)
+    ds = load_dataset(root, repo_id)
+    cols, episode = dataset_columns(ds)
+    names = {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
+    table = ds.hf_dataset.with_format(None)
+    features = datasets.Features(
+        {
+            **table.features,
+            "task": datasets.Value("string"),
+            **{key: datasets.Image() for key in IMAGE_KEYS},
+        }
+    )
+
+    def rows():
+        frames = episode_frames(ds, cols, episode)
+        for ep_frames, ep in zip(frames, np.unique(episode).tolist(), strict=True):
+            for j, i in enumerate(np.flatnonzero(episode == ep).tolist()):
+                row = table[i]
+                row["task"] = names[int(row["task_index"])]
+                for key, images in zip(IMAGE_KEYS, ep_frames, strict=True):
+                    row[key] = images[j].permute(1, 2, 0).numpy()  # (H, W, 3) uint8
+                yield row
+
     bars = datasets.utils.logging.is_progress_bar_enabled()
-    datasets.utils.logging.disable_progress_bar()  # the "Saving the dataset" bar
+    datasets.utils.logging.disable_progress_bar()  # the "Generating" and "Saving" bars
     try:
         with _atomic_dest(root, dest, overwrite) as tmp:
-            ds.save_to_disk(str(tmp))
+            cache = tmp.with_name(tmp.name + ".cache")
+            try:
+                out = datasets.Dataset.from_generator(rows, features=features, cache_dir=str(cache))
+                out.save_to_disk(str(tmp))
+            finally:
+                shutil.rmtree(cache, ignore_errors=True)
     finally:
         if bars:
             datasets.utils.logging.enable_progress_bar()
@@ -96,8 +121,6 @@ def push_to_hub(
     import requests
     from huggingface_hub import constants
     from huggingface_hub.errors import HfHubHTTPError, LocalTokenNotFoundError
-
-    from pipeline.data.lerobot_export import load_dataset
 
     root = _check_root(root)
     before = dataset_manifest(root)

@@ -3,8 +3,10 @@
 Quantile normalisation maps q01 -> -1 and q99 -> +1 per dimension (paper, Sec. IV;
 LeRobot's ``NormalizationMode.QUANTILES``), with the statistics the export stage
 computed exactly over the trained representation (``meta/stats.json``:
-``observation.state`` and ``target.action_chunk``).  Values outside [q01, q99]
-map outside [-1, 1]; nothing is clipped.  A dimension whose q99 - q01 is below
+``observation.state`` and ``target.action_chunk.per_action``, the chunk's non-padded
+entries per action dimension; the processor's own JSON keeps them as
+``target.action_chunk``).  Values outside [q01, q99] map outside [-1, 1]; nothing is
+clipped.  A dimension whose q99 - q01 is below
 :data:`MIN_RANGE` (e.g. a constant one) uses that range instead, so a tiny
 spread never turns into a huge scale.
 
@@ -68,8 +70,11 @@ class ChunkProcessor:
             raise ValueError(f"image_size must be two positive ints (H, W), got {size}")
 
     @classmethod
-    def from_stats(cls, stats: dict, image_size, where: str = "stats") -> ChunkProcessor:
-        """From a ``meta/stats.json`` mapping (feature -> stat -> list)."""
+    def from_stats(
+        cls, stats: dict, image_size, where: str = "stats", chunk_key: str = C.TARGET_CHUNK
+    ) -> ChunkProcessor:
+        """From a mapping feature -> stat -> list: the processor's own JSON, or with
+        ``chunk_key=TARGET_CHUNK_STATS`` a dataset's ``meta/stats.json``."""
         try:
             size = (int(image_size[0]), int(image_size[1]))
         except (TypeError, ValueError, IndexError):
@@ -77,8 +82,8 @@ class ChunkProcessor:
         return cls(
             _vec(stats, C.OBS_STATE, "q01", C.STATE_DIM, where),
             _vec(stats, C.OBS_STATE, "q99", C.STATE_DIM, where),
-            _vec(stats, C.TARGET_CHUNK, "q01", C.ACTION_DIM, where),
-            _vec(stats, C.TARGET_CHUNK, "q99", C.ACTION_DIM, where),
+            _vec(stats, chunk_key, "q01", C.ACTION_DIM, where),
+            _vec(stats, chunk_key, "q99", C.ACTION_DIM, where),
             size,
         )
 
@@ -96,7 +101,12 @@ class ChunkProcessor:
             h, w = info["features"][C.OBS_IMAGE_BASE]["shape"][:2]
         except KeyError:
             raise ValueError(f"{info_path}: no {C.OBS_IMAGE_BASE!r} feature") from None
-        return cls.from_stats(stats, (h, w), where=str(stats_path))
+        if C.TARGET_CHUNK_STATS not in stats:
+            raise ValueError(
+                f"{stats_path}: no {C.TARGET_CHUNK_STATS!r} statistics (a stock LeRobot tool "
+                f"rewrote the file?): restore them with `uam-stats {root}`"
+            )
+        return cls.from_stats(stats, (h, w), str(stats_path), C.TARGET_CHUNK_STATS)
 
     # -- normalisation (numpy or torch, any leading shape) ---------------------------
     @staticmethod

@@ -11,9 +11,10 @@
   offline figures of every round compare with the train stage's; every aggregated
   episode trains.
 * :class:`FrameCache`: every frame decoded once (one pass per episode and camera through
-  LeRobot's ``decode_video_frames``, :func:`episode_frames`) into uint8 tensors in memory,
-  or, for a frozen-vision policy with a feature store (:mod:`pipeline.train.features`,
-  the ``features`` stage), no frame at all: batches come from it.
+  LeRobot's ``decode_video_frames``, :func:`pipeline.data.lerobot_read.episode_frames`)
+  into uint8 tensors in memory, or, for a frozen-vision policy with a feature store
+  (:mod:`pipeline.train.features`, the ``features`` stage), no frame at all: batches come
+  from it.
   Memory is ``frames x 2 x H x W x 3`` bytes: about 39,000 x 2 x 128 x 128 x 3 = 3.8 GB
   for the default preset, 39,200 x 2 x 224 x 224 x 3 = 11.8 GB for the paper's (plus
   the frozen features when cached: 6.4 GB more for the default's 4 x 4 grids).
@@ -48,10 +49,16 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
+from pipeline.data.lerobot_read import (
+    IMAGE_KEYS,
+    chunk_of,
+    dataset_columns,
+    episode_frames,
+    load_dataset,
+)
 from pipeline.train.features import check_fingerprint, open_store
 
 FEATURES_KEY = "features.vision"
-IMAGE_KEYS = (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST)
 _ARRAY_KEYS = (C.OBS_STATE, C.TARGET_CHUNK, C.TARGET_CHUNK_PAD, C.ANCHOR_POSE)
 _GRIPPER = C.ACTION_NAMES.index("gripper")  # the chunk's close command (absolute in both forms)
 
@@ -92,37 +99,6 @@ def feature_hook(policy):
     return None
 
 
-def dataset_columns(ds) -> tuple[dict, torch.Tensor]:
-    """(every per-frame column as numpy, the (N,) episode index) of a ``LeRobotDataset``."""
-    cols = ds.hf_dataset.with_format("numpy")[:]
-    episode = torch.as_tensor(np.asarray(cols["episode_index"], dtype=np.int64))
-    if not torch.equal(episode, torch.sort(episode, stable=True).values):
-        raise ValueError(f"{ds.root}: frames are not grouped by episode")
-    return cols, episode
-
-
-def episode_frames(ds, cols: dict, episode: torch.Tensor, episodes=None):
-    """Per episode in dataset order (or of ``episodes``), its (base, wrist) frames: (n, 3,
-    H, W) uint8 each.
-
-    One PyAV pass per episode and camera through LeRobot's ``decode_video_frames`` at
-    the frames' timestamps; nothing is kept between episodes.
-    """
-    from lerobot.datasets.video_utils import decode_video_frames
-
-    timestamps = np.asarray(cols["timestamp"])
-    for ep in torch.unique(episode).tolist() if episodes is None else episodes:
-        rows = np.flatnonzero(episode.numpy() == ep)
-        out = []
-        for key in IMAGE_KEYS:
-            start = float(ds.meta.episodes[ep][f"videos/{key}/from_timestamp"])
-            ts = [start + float(t) for t in timestamps[rows]]
-            path = Path(ds.root) / ds.meta.get_video_file_path(ep, key)
-            frames = decode_video_frames(path, ts, ds.tolerance_s, "pyav", return_uint8=True)
-            out.append(frames.reshape(len(rows), *frames.shape[-3:]))
-        yield tuple(out)
-
-
 class FrameCache:
     """A dataset's per-frame arrays, and its frames in memory or their features on disk.
 
@@ -158,7 +134,9 @@ class FrameCache:
         on a :class:`~pipeline.train.features.FeatureStore` never needs a frame).
         """
         cols, episode = dataset_columns(ds)
+        episode = torch.as_tensor(episode)
         arrays = {k: torch.as_tensor(np.asarray(cols[k])) for k in _ARRAY_KEYS}
+        arrays[C.TARGET_CHUNK] = chunk_of(arrays[C.TARGET_CHUNK])  # stored flat
         names = {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
         tasks = [names[int(i)] for i in cols["task_index"]]
         decoded = {}
@@ -327,8 +305,6 @@ class TrainData:
         the stored features.  Otherwise (no store, or one that says the policy is not frozen) every
         frame is decoded into memory once.
         """
-        from pipeline.data.lerobot_export import load_dataset  # lerobot: heavy, on use
-
         ds = load_dataset(root, repo_id)
         store = open_store(features, root) if features is not None else None
         cache = FrameCache.from_dataset(ds, images=store is None)

@@ -3,7 +3,7 @@
 A policy whose vision backbone is frozen (:func:`pipeline.train.data.feature_hook`)
 sees a frame only through the backbone's features, so training needs the features and
 never the images.  :func:`build_feature_store` decodes the dataset's videos one episode
-at a time (:func:`pipeline.train.data.episode_frames`, the frame cache's decoder), runs
+at a time (:func:`pipeline.data.lerobot_read.episode_frames`, the frame cache's decoder), runs
 the hook on batches of ``batch_size`` consecutive frames in dataset order (the batches
 :meth:`~pipeline.train.data.FrameCache.attach_features` forms in memory, so the
 features are the same bit for bit) and appends them to ``features.npy``; no frame
@@ -35,6 +35,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from pipeline.data.lerobot_read import dataset_columns, episode_frames, load_dataset
 from pipeline.infra.atomic import replace_dir, temp_sibling
 
 FORMAT = "uam-feature-store/1"
@@ -246,8 +247,7 @@ def build_feature_store(
     Written into a temporary sibling and renamed into place, so ``out`` is always
     either the previous store or the whole new one.
     """
-    from pipeline.data.lerobot_export import load_dataset  # lerobot: heavy, on use
-    from pipeline.train.data import dataset_columns, episode_frames, feature_hook  # imports us
+    from pipeline.train.data import feature_hook  # it imports this module
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -268,6 +268,7 @@ def build_feature_store(
         fingerprint = policy_fingerprint(policy)
         ds = load_dataset(dataset_root, repo_id)
         cols, episode = dataset_columns(ds)
+        episode = torch.as_tensor(episode)
         if first_row and (
             first_row >= len(episode) or episode[first_row] == episode[first_row - 1]
         ):

@@ -7,7 +7,7 @@ import pytest
 
 from pipeline import constants as C
 from pipeline.aggregate.dataset import append_round
-from pipeline.data.lerobot_export import load_dataset
+from pipeline.data.lerobot_read import chunk_of, load_dataset
 from pipeline.data.stats import exact_stats, read_stats_json
 from tests.aggregate.conftest import REPO
 
@@ -17,7 +17,8 @@ def _files(root):
 
 
 def _column(ds, key):
-    return np.stack(np.asarray(ds.hf_dataset.with_format("numpy")[:][key]))
+    col = np.stack(np.asarray(ds.hf_dataset.with_format("numpy")[:][key]))
+    return chunk_of(col) if key == C.TARGET_CHUNK else col  # the chunk is stored flat
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +87,7 @@ def test_the_union_gets_exact_stats_of_every_frame(round1):
     chunk, pad = _column(ds, C.TARGET_CHUNK), _column(ds, C.TARGET_CHUNK_PAD).astype(bool)
     want = exact_stats(chunk[~pad])
     for stat in ("min", "max", "mean", "q50"):
-        assert np.allclose(stats[C.TARGET_CHUNK][stat], want[stat]), stat
+        assert np.allclose(stats[C.TARGET_CHUNK_STATS][stat], want[stat]), stat
     assert np.allclose(stats[C.OBS_STATE]["q99"], exact_stats(_column(ds, C.OBS_STATE))["q99"])
 
 

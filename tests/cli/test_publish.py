@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from pipeline.cli.publish import main
-from pipeline.data.lerobot_export import load_dataset
+from pipeline.data.lerobot_read import load_dataset
 from pipeline.data.publish import dataset_manifest
 from pipeline.infra.shards import REPO_ROOT
 from tests.data.publish_support import (  # noqa: F401 (fixtures)

@@ -18,10 +18,10 @@ from pipeline.data.frames import png_path, read_frames_shard
 from pipeline.data.lerobot_export import (
     dataset_features,
     export_dataset,
-    load_dataset,
     round_robin,
     select_episodes,
 )
+from pipeline.data.lerobot_read import chunk_of, load_dataset
 from tests.data.test_frames import make_shard
 
 REPO = "local/uam-test"
@@ -97,6 +97,7 @@ def test_stock_dataset_gives_the_windows(exported, source):
                 (C.ANCHOR_POSE, "base_pose"),
             ):
                 got, want = s[key].numpy(), getattr(w, field)[k]
+                got = chunk_of(got) if key == C.TARGET_CHUNK else got  # stored flat
                 assert got.dtype == want.dtype and np.array_equal(got, want), (key, ep, k)
             i += 1
 
@@ -116,7 +117,7 @@ def test_stock_chunk_through_the_processor_is_the_target_chunk(exported):
         chunk = chunk_from_stock(
             s[C.ACTION].numpy(), s[C.ANCHOR_POSE].numpy(), s[C.OBS_STATE].numpy()
         )
-        assert np.array_equal(chunk, s[C.TARGET_CHUNK].numpy()), i
+        assert np.array_equal(chunk, chunk_of(s[C.TARGET_CHUNK].numpy())), i
         assert np.array_equal(s["action_is_pad"].numpy(), s[C.TARGET_CHUNK_PAD].numpy()), i
         n_pad += int(s["action_is_pad"].sum())
     expected = sum(max(0, i + C.CHUNK_LEN - n) for n in LENGTHS for i in range(n))
@@ -132,10 +133,11 @@ def test_stats_are_exact(exported, source):
     arrays = {
         C.OBS_STATE: _cat(source, "state"),
         C.ACTION: _cat(source, "action"),
-        C.TARGET_CHUNK: chunk[~pad],
+        C.TARGET_CHUNK: chunk.reshape(len(chunk), -1),  # the stored (flat) feature's
+        C.TARGET_CHUNK_STATS: chunk[~pad],  # per action dimension, non-padded entries
         C.ANCHOR_POSE: _cat(source, "base_pose"),
     }
-    assert arrays[C.TARGET_CHUNK].shape == (int((~pad).sum()), 8) and pad.any()
+    assert arrays[C.TARGET_CHUNK_STATS].shape == (int((~pad).sum()), 8) and pad.any()
     for key, x in arrays.items():
         x = x.astype(np.float64)
         st = {k: np.array(v) for k, v in stats[key].items()}
@@ -147,7 +149,8 @@ def test_stats_are_exact(exported, source):
         assert all(np.array_equal(st[k], report.stats[key][k]) for k in st)
     assert np.array(stats[C.OBS_IMAGE_BASE]["mean"]).shape == (3, 1, 1)  # LeRobot's, kept
     ds = LeRobotDataset(REPO, root=root, video_backend="pyav")  # the stats LeRobot serves
-    assert np.array_equal(ds.meta.stats[C.TARGET_CHUNK]["q01"], report.stats[C.TARGET_CHUNK]["q01"])
+    for key in (C.TARGET_CHUNK, C.TARGET_CHUNK_STATS):
+        assert np.array_equal(ds.meta.stats[key]["q01"], report.stats[key]["q01"])
 
 
 def test_export_is_deterministic(exported, source, tmp_path):
@@ -273,12 +276,12 @@ def test_round_robin_interleaves_skills_so_a_budget_thins_each_alike(tmp_path):
 def test_the_encoder_prints_no_info_lines_and_the_logged_codec_is_the_files(
     source, tmp_path, capfd, caplog
 ):
-    """SVT-AV1 writes an info line per setting to the process's stderr (C stdio); the export
-    keeps it to warnings, and what LeRobot logs as the codec is the one in the videos."""
+    """SVT-AV1 writes an info line per setting to the process's stderr (C stdio), and FFmpeg's
+    MP4 muxer one per video; the export keeps both to errors, and what LeRobot logs as the codec is the one in the videos."""
     with caplog.at_level("INFO"):
         export_dataset([s[0] for s in source], tmp_path / "d", repo_id=REPO, progress=False)
     err = capfd.readouterr().err
-    assert "Svt[info]" not in err, err[:500]
+    assert "Svt[info]" not in err and "moov atom" not in err, err[:500]
     codecs = [r.getMessage() for r in caplog.records if "video codec" in r.getMessage()]
     info = json.loads((tmp_path / "d" / "meta" / "info.json").read_text())
     video = info["features"][C.OBS_IMAGE_BASE]["info"]["video.codec"]

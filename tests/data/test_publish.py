@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pipeline import constants as C
-from pipeline.data.lerobot_export import load_dataset
+from pipeline.data.lerobot_read import chunk_of, load_dataset
 from pipeline.data.publish import (
     PublishError,
     dataset_manifest,
@@ -53,15 +53,20 @@ def test_hf_dataset_on_disk(dataset, tmp_path):
     assert table.num_rows == 13
     for col in ("task", "episode_index", "frame_index", "index", C.OBS_STATE, C.TARGET_CHUNK):
         assert col in table.column_names, col
-    assert not any(col.startswith("observation.images") for col in table.column_names)
     rows = table.with_format("numpy")[:]  # all rows: column -> np.ndarray
     for ep, shard in enumerate(shards):
         sel = rows["episode_index"] == ep
         assert set(rows["task"][sel].tolist()) == {shard.instruction}
         assert np.array_equal(rows[C.OBS_STATE][sel], shard.windows.state)
-        assert np.array_equal(rows[C.TARGET_CHUNK][sel], shard.windows.chunk)
+        assert np.array_equal(chunk_of(rows[C.TARGET_CHUNK][sel]), shard.windows.chunk)
         assert np.array_equal(rows[C.TARGET_CHUNK_PAD][sel], shard.windows.chunk_is_pad)
         assert np.array_equal(rows["frame_index"][sel], np.arange(len(shard)))
+        for k, i in enumerate(np.flatnonzero(sel).tolist()):  # the frames, decoded (AV1: lossy)
+            for key, want in zip(
+                (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST), shard.images(k), strict=True
+            ):
+                got = np.asarray(table[i][key])  # a PIL image, (H, W, 3) uint8
+                assert got.shape == want.shape and np.abs(got / 255.0 - want / 255.0).mean() < 0.08
     with pytest.raises(FileExistsError):
         export_hf_dataset(root, dest)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hf"]
@@ -81,4 +86,3 @@ def test_push_offline_in_process_raises_publish_error(dataset, monkeypatch):
     assert "OfflineModeIsEnabled" in msg and f"the local dataset at {root} is intact" in msg
     assert dataset_manifest(root) == before
     assert os.environ.get("HF_TOKEN") != "hf_not_a_real_token"  # the token did not leak
-

@@ -161,11 +161,21 @@ def test_bad_stats_are_named():
 def test_from_dataset(tmp_path):
     meta = tmp_path / "meta"
     meta.mkdir()
-    (meta / "stats.json").write_text(json.dumps(_stats()))
+    stats = _stats()  # a dataset's file: per-entry chunk stats, and the per-action ones
+    dataset_stats = {
+        C.OBS_STATE: stats[C.OBS_STATE],
+        C.TARGET_CHUNK: {"q01": [0.0] * 80, "q99": [1.0] * 80},
+        C.TARGET_CHUNK_STATS: stats[C.TARGET_CHUNK],
+    }
+    (meta / "stats.json").write_text(json.dumps(dataset_stats))
     info = {"features": {C.OBS_IMAGE_BASE: {"dtype": "video", "shape": [96, 128, 3]}}}
     (meta / "info.json").write_text(json.dumps(info))
     proc = ChunkProcessor.from_dataset(tmp_path)
     assert proc.image_size == (96, 128)
     assert _same(proc, ChunkProcessor.from_stats(_stats(), (96, 128)))
+    del dataset_stats[C.TARGET_CHUNK_STATS]  # as after a stock tool's rewrite
+    (meta / "stats.json").write_text(json.dumps(dataset_stats))
+    with pytest.raises(ValueError, match=r"per_action.*uam-stats"):
+        ChunkProcessor.from_dataset(tmp_path)
     with pytest.raises(FileNotFoundError, match="export stage"):
         ChunkProcessor.from_dataset(tmp_path / "nothing")

@@ -9,7 +9,7 @@ import numpy as np
 from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.data.frames import read_frames_shard
-from pipeline.data.lerobot_export import load_dataset
+from pipeline.data.lerobot_read import load_dataset
 from pipeline.policy.registry import load_policy
 from pipeline.train.features import open_store
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR

@@ -11,6 +11,7 @@ from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.data.encoding import chunk_from_stock
 from pipeline.data.frames import load_frame_index, read_frames_shard
+from pipeline.data.lerobot_read import chunk_of
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])
@@ -42,7 +43,7 @@ def test_the_dataset_holds_every_rendered_window_and_loads_in_stock_lerobot(smok
             assert got.shape == (64, 64, 3)
             assert np.abs(got - img / 255.0).mean() < 0.08  # AV1 is lossy
         assert np.array_equal(sample[C.OBS_STATE].numpy(), shard.windows.state[i])
-        assert np.array_equal(sample[C.TARGET_CHUNK].numpy(), shard.windows.chunk[i])
+        assert np.array_equal(chunk_of(sample[C.TARGET_CHUNK].numpy()), shard.windows.chunk[i])
         again = chunk_from_stock(
             sample[C.ACTION].numpy(), sample[C.ANCHOR_POSE].numpy(), sample[C.OBS_STATE].numpy()
         )
@@ -57,10 +58,12 @@ def test_stats_are_exact_over_the_trained_representation(smoke_run):
     pad = np.concatenate([s.windows.chunk_is_pad for s in shards])
     valid = chunk[~pad].astype(np.float64)
     stats = json.loads((smoke_run.root / SMOKE.paths.dataset / "meta/stats.json").read_text())
-    got = stats[C.TARGET_CHUNK]
+    got = stats[C.TARGET_CHUNK_STATS]
     for key, q in (("q01", 0.01), ("q10", 0.1), ("q50", 0.5), ("q90", 0.9), ("q99", 0.99)):
         assert np.array_equal(np.array(got[key]), np.quantile(valid, q, axis=0)), key
     assert got["count"] == [len(valid)] and np.array_equal(got["max"], valid.max(axis=0))
+    flat = chunk.reshape(len(chunk), -1).astype(np.float64)  # the stored feature's, per entry
+    assert np.array_equal(stats[C.TARGET_CHUNK]["q50"], np.quantile(flat, 0.5, axis=0))
     metrics = json.loads((smoke_run.root / "metrics" / "export.json").read_text())
     assert metrics["n_windows"] == sum(len(s) for s in shards)
     run = runs_of(smoke_run.uri, smoke_run.run_key)["export"]

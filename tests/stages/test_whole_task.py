@@ -24,7 +24,7 @@ def test_complete_missions_are_recorded_rendered_and_exported(smoke_run):
     assert info["total_frames"] == metrics["n_windows"] > 60  # a whole mission, not one skill
     stats = json.loads((root / "dataset" / "meta" / "stats.json").read_text())
     local = json.loads((smoke_run.root / SMOKE.paths.dataset / "meta" / "stats.json").read_text())
-    chunk = C.TARGET_CHUNK
+    chunk = C.TARGET_CHUNK_STATS
     assert stats[chunk]["q99"] != local[chunk]["q99"]  # its own normalisation
 
 
@@ -34,7 +34,7 @@ def test_the_whole_task_policy_trains_with_the_same_recipe(smoke_run):
     stats = json.loads(
         (smoke_run.root / SMOKE.paths.whole_task / "dataset" / "meta" / "stats.json").read_text()
     )
-    assert processor.chunk_q99.tolist() == stats[C.TARGET_CHUNK]["q99"]
+    assert processor.chunk_q99.tolist() == stats[C.TARGET_CHUNK_STATS]["q99"]
     train = json.loads((smoke_run.root / "metrics" / "whole_task_train.json").read_text())
     local = json.loads((smoke_run.root / "metrics" / "train.json").read_text())
     # the same training figures (one smoke episode leaves none held out for the offline ones)

@@ -59,7 +59,7 @@ def test_the_train_data_rows_follow_the_split(train_data):
 
 
 def test_the_frame_cache_is_what_lerobot_returns(train_data, dataset_root):
-    from pipeline.data.lerobot_export import load_dataset
+    from pipeline.data.lerobot_read import chunk_of, load_dataset
 
     ds = load_dataset(dataset_root, REPO)
     cache = train_data.cache
@@ -72,8 +72,9 @@ def test_the_frame_cache_is_what_lerobot_returns(train_data, dataset_root):
         for key in (C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST):
             assert batch[key].dtype == torch.float32
             assert torch.equal(batch[key][j], item[key]), (key, i)  # bit for bit
-        for key in (C.OBS_STATE, C.TARGET_CHUNK, C.TARGET_CHUNK_PAD, C.ANCHOR_POSE):
+        for key in (C.OBS_STATE, C.TARGET_CHUNK_PAD, C.ANCHOR_POSE):
             assert torch.equal(batch[key][j], item[key]), (key, i)
+        assert torch.equal(batch[C.TARGET_CHUNK][j], chunk_of(item[C.TARGET_CHUNK]))  # stored flat
         assert batch["task"][j] == item["task"]
         assert int(batch["episode_index"][j]) == int(item["episode_index"])
         assert int(batch["index"][j]) == int(item["index"]) == i
