@@ -10,9 +10,10 @@ default (linear) quantiles in float64 over all N rows at once.
 
 Schema (as LeRobot writes it): per feature a dict of ``min``, ``max``, ``mean``,
 ``std`` (population, ddof=0), ``q01``, ``q10``, ``q50``, ``q90``, ``q99`` of shape
-(D,) — the trailing axis; a (10, 8) feature gets (8,) — and ``count`` of shape
-(1,).  LeRobot's own count is the number of frames; here it is the number of rows
-the statistics were taken over (for a masked chunk: the non-padded entries).
+(D,) — the trailing axis of the rows given — and ``count`` of shape (1,).
+LeRobot's own count is the number of frames; here it is the number of rows the
+statistics were taken over (for the chunk's per-action entry: the non-padded
+(window, k) entries, :func:`pipeline.data.lerobot_export.window_stats`).
 """
 
 from __future__ import annotations
