@@ -13,6 +13,7 @@ stages:
       - stages/check_params.py
       - pipeline/constants.py
       - pipeline/config
+      - pipeline/infra
     params:
       - params.yaml:
     outs:

@@ -297,3 +297,36 @@ def test_a_bad_value_stops_dvc_exp_run_at_the_gate_before_any_output_is_deleted(
     finally:
         smoke_dag.sh(root, "git", "checkout", "--", "params.yaml")
     assert "train" not in dvc(root, "status")  # the restored workspace is as it was
+    from mlflow import MlflowClient  # the failed experiment is in MLflow, FAILED, with why
+
+    client = MlflowClient(tracking_uri=smoke_repo.uri)
+    exp_id = client.get_experiment_by_name("uam-pipeline").experiment_id
+    failed = client.search_runs([exp_id], "tags.`pipeline.error` LIKE '%train.steps%'")
+    roles = sorted(r.data.tags["pipeline.role"] for r in failed)
+    assert roles == ["pipeline", "stage"], [r.data.tags for r in failed]
+    for r in failed:
+        assert r.info.status == "FAILED" and r.data.tags.get("dvc.exp_name")
+        assert r.data.tags["pipeline.error"].startswith("check_params: params.yaml: train.steps")
+    parent = next(r for r in failed if r.data.tags["pipeline.role"] == "pipeline")
+    assert parent.data.params["train.steps"] == "abc"
+    assert "train.steps=abc" in parent.data.tags["params.changed"]
+
+
+def test_a_misspelt_key_in_dvc_exp_run_gets_a_suggestion(smoke_repo):
+    """DVC composes params.yaml with Hydra before any stage; hydra_plugins/uam_overrides
+    turns Hydra's "not in struct" into the project's did-you-mean."""
+    import subprocess
+
+    from tests import smoke_dag
+
+    root = smoke_repo.root
+    before = (root / "params.yaml").read_bytes()
+    cmd = [str(smoke_dag.DVC), "exp", "run", "-S", "scene.n_per_skil=3"]
+    done = subprocess.run(
+        cmd, cwd=root, env=smoke_dag.env(), capture_output=True, text=True, timeout=600
+    )
+    said = done.stdout + done.stderr
+    assert done.returncode != 0, said[-2000:]
+    assert "scene.n_per_skil: unknown key (did you mean 'n_per_skill'?)" in said, said[-2000:]
+    assert "not in struct" not in said
+    assert (root / "params.yaml").read_bytes() == before

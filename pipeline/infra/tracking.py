@@ -44,13 +44,16 @@ from urllib.parse import urlparse
 
 import yaml
 
-from pipeline.config import Config, config_hash, flatten, select, to_dict
+from pipeline.config import Config, ConfigError, config_hash, flatten, select, to_dict
+from pipeline.config.schema import TrackingConfig
+from pipeline.config.validate import build
 from pipeline.infra.proc import dvc_ancestor, start_time
 
 ENV_DEFAULTS = {"MLFLOW_DISABLE_TELEMETRY": "true", "DVC_NO_ANALYTICS": "1"}
 RUN_KEY_TAG = "pipeline.run_key"
 ROLE_TAG = "pipeline.role"  # "pipeline" on parent runs, "stage" on child runs
 HOST_TAG, PID_TAG, START_TAG = "process.host", "process.pid", "process.start"
+ERROR_TAG = "pipeline.error"  # on FAILED runs: "<stage>: <what failed>", one line
 
 
 class TrackingError(RuntimeError):
@@ -70,9 +73,11 @@ def repo_root() -> Path:
 
 def tracking_uri(cfg: Config, root: Path | None = None) -> str:
     """The backend URI (see the module doc); raises :class:`TrackingError` for a refused one."""
-    uri = os.environ.get("MLFLOW_TRACKING_URI") or ""
-    if not uri:
-        uri = f"sqlite:///{((root or repo_root()) / cfg.tracking.db).resolve()}"
+    return _uri(cfg.tracking.db, root or repo_root())
+
+
+def _uri(db: str, root: Path) -> str:
+    uri = os.environ.get("MLFLOW_TRACKING_URI") or f"sqlite:///{(root / db).resolve()}"
     check_uri(uri)
     return uri
 
@@ -164,10 +169,11 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
     root = repo_root()
     uri = tracking_uri(cfg, root)
     client = MlflowClient(tracking_uri=uri)
-    exp_id = _experiment(client, cfg, uri)
+    exp_id = _experiment(client, cfg.tracking, uri)
     reap_stale_runs(client, exp_id)
-    tags = _common_tags(cfg)
-    parent = _parent(client, exp_id, cfg, tags)
+    flat = flatten(to_dict(cfg))
+    tags = _tags(flat, cfg.preset, cfg)
+    parent = _parent(client, exp_id, tags, flat, cfg.preset)
     child_tags = {**tags, ROLE_TAG: "stage", "dvc.stage": stage, "mlflow.parentRunId": parent}
     child_tags.update(process_tags())
     stage_params = select(flatten(to_dict(cfg)), params)
@@ -177,13 +183,54 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
     client.update_run(parent, status="RUNNING")
     try:
         yield StageRun(client, run, parent, stage)
-    except BaseException:
-        client.set_terminated(run, "FAILED")
-        client.set_terminated(parent, "FAILED")
+    except BaseException as exc:
+        error = one_line(exc)
+        for rid in (run, parent):
+            client.set_tag(rid, ERROR_TAG, f"{stage}: {error}")
+            client.set_terminated(rid, "FAILED")
         raise
     client.set_terminated(run, "FINISHED")
     log_cached_stages(client, exp_id, parent, Path(cfg.paths.metrics))
     client.set_terminated(parent, "FINISHED")
+
+
+def record_refused_params(stage: str, raw, error: str) -> str | None:
+    """A FAILED pipeline run (and ``stage``'s child run) for a params file the schema
+    refused, so a failed ``dvc exp run`` shows in MLflow with its error; the parent's id.
+
+    ``raw`` is the file's parsed YAML.  Its own ``tracking`` section says where to log,
+    if it is valid and enabled; otherwise nothing is recorded (None).  The params logged
+    are the file's, as strings; ``params.changed`` and the tags are as for any run.
+    """
+    from mlflow import MlflowClient
+
+    if not isinstance(raw, dict):
+        return None
+    try:
+        settings = build(TrackingConfig, raw.get("tracking"), "tracking")
+    except ConfigError:
+        return None
+    if not settings.enabled:
+        return None
+    set_env_defaults()
+    uri = _uri(settings.db, repo_root())
+    client = MlflowClient(tracking_uri=uri)
+    exp_id = _experiment(client, settings, uri)
+    flat = flatten(raw)
+    preset = str(raw.get("preset", "unknown"))
+    tags = _tags(flat, preset, raw)
+    parent = _parent(client, exp_id, tags, flat, preset)
+    child_tags = {**tags, ROLE_TAG: "stage", "dvc.stage": stage, "mlflow.parentRunId": parent}
+    run = client.create_run(exp_id, tags={**child_tags, **process_tags()}, run_name=stage)
+    for rid in (run.info.run_id, parent):
+        client.set_tag(rid, ERROR_TAG, f"{stage}: {error}")
+        client.set_terminated(rid, "FAILED")
+    return parent
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` on one line, at most 1,000 characters (the ``pipeline.error`` tag)."""
+    return " ".join(f"{type(exc).__name__}: {exc}".split())[:1000]
 
 
 def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[str]:
@@ -215,9 +262,9 @@ def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[st
     return cached
 
 
-def changed_params(cfg: Config, root: Path) -> str:
-    """``key=value; ...`` of the params that differ from the committed ``params.yaml`` (""
-    outside git, or when none differ); at most 5,000 characters."""
+def changed_params(now: Mapping, root: Path) -> str:
+    """``key=value; ...`` of the flat params ``now`` that differ from the committed
+    ``params.yaml`` ("" outside git, or when none differ); at most 5,000 characters."""
     try:
         out = subprocess.run(
             ["git", "show", "HEAD:params.yaml"],
@@ -234,7 +281,6 @@ def changed_params(cfg: Config, root: Path) -> str:
         committed = flatten(yaml.safe_load(out.stdout) or {})
     except (yaml.YAMLError, AttributeError):
         return ""
-    now = flatten(to_dict(cfg))
     keys = sorted(k for k in set(now) | set(committed) if now.get(k) != committed.get(k))
     return "; ".join(f"{k}={now.get(k, '-')}" for k in keys)[:5000]
 
@@ -324,17 +370,22 @@ def find_runs(
 
 def artifact_location(uri: str, cfg: Config) -> str | None:
     """``<folder of the sqlite database>/<tracking.artifacts>``; a server decides for itself."""
+    return _artifacts(uri, cfg.tracking)
+
+
+def _artifacts(uri: str, settings) -> str | None:
     if not uri.startswith("sqlite:///"):
         return None
-    return (Path(uri[len("sqlite:///") :]).parent / cfg.tracking.artifacts).as_uri()
+    return (Path(uri[len("sqlite:///") :]).parent / settings.artifacts).as_uri()
 
 
-def _experiment(client, cfg: Config, uri: str) -> str:
-    name = cfg.tracking.experiment
+def _experiment(client, settings, uri: str) -> str:
+    """The id of the experiment ``settings.experiment`` (a ``TrackingConfig``), created if new."""
+    name = settings.experiment
     exp = client.get_experiment_by_name(name)
     if exp is not None:
         return exp.experiment_id
-    location = artifact_location(uri, cfg)
+    location = _artifacts(uri, settings)
     try:
         return client.create_experiment(name, artifact_location=location)
     except Exception:  # created concurrently by another stage process
@@ -344,33 +395,34 @@ def _experiment(client, cfg: Config, uri: str) -> str:
         return exp.experiment_id
 
 
-def _common_tags(cfg: Config) -> dict[str, str]:
+def _tags(flat: Mapping, preset: str, cfg: Config | dict) -> dict[str, str]:
+    """The tags of both runs (module doc) for a configuration and its flat params."""
     commit = git_commit(Path.cwd())  # the checkout running the stage (a temp copy under --queue)
     tags = {
         RUN_KEY_TAG: run_key(),
         "git.commit": commit,
         "mlflow.source.git.commit": commit,
         "config.hash": config_hash(cfg),
-        "preset": cfg.preset,
+        "preset": preset,
     }
     if os.environ.get("DVC_EXP_NAME"):
         tags["dvc.exp_name"] = os.environ["DVC_EXP_NAME"]
-    changed = changed_params(cfg, Path.cwd())
+    changed = changed_params(flat, Path.cwd())
     if changed:
         tags["params.changed"] = changed
     return tags
 
 
-def _parent(client, exp_id: str, cfg: Config, tags: dict[str, str]) -> str:
+def _parent(client, exp_id: str, tags: dict[str, str], flat: Mapping, preset: str) -> str:
     key = tags[RUN_KEY_TAG]
     query = f"tags.`{RUN_KEY_TAG}` = '{key}' and tags.`{ROLE_TAG}` = 'pipeline'"
     found = client.search_runs([exp_id], query, max_results=1)
     if found:
         return found[0].info.run_id
-    name = tags.get("dvc.exp_name") or f"pipeline-{cfg.preset}"
+    name = tags.get("dvc.exp_name") or f"pipeline-{preset}"
     parent_tags = {**tags, ROLE_TAG: "pipeline"}
     parent = client.create_run(exp_id, tags=parent_tags, run_name=name).info.run_id
-    _log_params(client, parent, flatten(to_dict(cfg)))
+    _log_params(client, parent, flat)
     return parent
 
 

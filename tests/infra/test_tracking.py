@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from pipeline.config import config_hash, load_config
+from pipeline.config import config_hash, flatten, load_config, to_dict
 from pipeline.infra import tracking
 from tests.mlflow_query import runs_of
 
@@ -61,6 +61,30 @@ def test_a_failing_stage_marks_its_run_and_the_pipeline_run_failed(tracked, mlfl
         raise RuntimeError("boom")
     runs = runs_of(mlflow_db, f"run:{tracked}")
     assert runs["scenes"].info.status == "FAILED" and runs["parent"].info.status == "FAILED"
+    for run in (runs["scenes"], runs["parent"]):
+        assert run.data.tags[tracking.ERROR_TAG] == "scenes: RuntimeError: boom"
+
+
+def test_a_refused_params_file_is_a_failed_run_with_its_error(tracked, mlflow_db):
+    import yaml
+
+    from pipeline.config import params_text
+
+    raw = yaml.safe_load(params_text(["preset=smoke"]))
+    raw["train"]["steps"] = "abc"
+    parent = tracking.record_refused_params("check_params", raw, "train.steps: expected int")
+    runs = runs_of(mlflow_db, f"run:{tracked}")
+    assert runs["parent"].info.run_id == parent
+    for run in (runs["check_params"], runs["parent"]):
+        assert run.info.status == "FAILED"
+        assert run.data.tags[tracking.ERROR_TAG] == "check_params: train.steps: expected int"
+    assert runs["parent"].data.params["train.steps"] == "abc"
+    assert runs["parent"].data.tags["preset"] == "smoke"
+    raw["tracking"]["enabled"] = False  # tracking off, or a bad tracking section: no run
+    assert tracking.record_refused_params("check_params", raw, "x") is None
+    raw["tracking"] = {"enabled": "yes"}
+    assert tracking.record_refused_params("check_params", raw, "x") is None
+    assert tracking.record_refused_params("check_params", ["not", "a", "mapping"], "x") is None
 
 
 def test_the_dvc_experiment_name_is_a_tag_and_keys_the_pipeline_run(
@@ -196,8 +220,6 @@ def test_params_changed_names_what_differs_from_the_committed_params(tmp_path):
 
     import yaml
 
-    from pipeline.config import to_dict
-
     subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(to_dict(CFG)))
     env = {
@@ -209,7 +231,7 @@ def test_params_changed_names_what_differs_from_the_committed_params(tmp_path):
     }
     subprocess.run(["git", "add", "params.yaml"], cwd=tmp_path, check=True)
     subprocess.run(["git", "commit", "-qm", "p"], cwd=tmp_path, check=True, env=env)
-    assert tracking.changed_params(CFG, tmp_path) == ""
-    other = load_config(["preset=smoke", "train.steps=7", "scene.n_per_skill=2"])
+    assert tracking.changed_params(flatten(to_dict(CFG)), tmp_path) == ""
+    other = flatten(to_dict(load_config(["preset=smoke", "train.steps=7", "scene.n_per_skill=2"])))
     assert tracking.changed_params(other, tmp_path) == "scene.n_per_skill=2; train.steps=7"
     assert tracking.changed_params(other, tmp_path / "nowhere") == ""
