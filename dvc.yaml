@@ -6,6 +6,8 @@
 # config's `paths.*` (tests/test_dvc.py checks all three agree).  The sharded outputs
 # are `persist: true`: finished shards survive an interrupted run and are reused.
 # params.yaml is generated: `python -m pipeline.config --write-params`.
+# Each stage writes metrics/<stage>.json (every figure) and metrics/headline/<stage>.json (a
+# few): the headline files are the `metrics:` DVC shows (`dvc metrics show`, `dvc exp show`).
 stages:
   check_params:
     cmd: python -m stages.check_params
@@ -18,6 +20,9 @@ stages:
       - params.yaml:
     outs:
       - metrics/check_params.json:
+          cache: false
+          persist: true
+      - metrics/headline/check_params.json:
           cache: false
           persist: true
   scenes:
@@ -39,6 +44,8 @@ stages:
       - data/scenes:
           persist: true
       - metrics/scenes.json:
+          cache: false
+      - metrics/headline/scenes.json:
           cache: false
   plan:
     cmd: python -m stages.plan
@@ -68,6 +75,8 @@ stages:
       - data/rollouts:
           persist: true
       - metrics/plan.json:
+          cache: false
+      - metrics/headline/plan.json:
           cache: false
   render:
     cmd: python -m stages.render
@@ -101,6 +110,8 @@ stages:
           persist: true
       - metrics/render.json:
           cache: false
+      - metrics/headline/render.json:
+          cache: false
   export:
     cmd: python -m stages.export
     deps:
@@ -117,6 +128,8 @@ stages:
     outs:
       - data/dataset
       - metrics/export.json:
+          cache: false
+      - metrics/headline/export.json:
           cache: false
   features:
     cmd: python -m stages.features
@@ -137,6 +150,8 @@ stages:
     outs:
       - data/features
       - metrics/features.json:
+          cache: false
+      - metrics/headline/features.json:
           cache: false
   train:
     cmd: python -m stages.train
@@ -186,6 +201,8 @@ stages:
       - models/policy
       - metrics/train.json:
           cache: false
+      - metrics/headline/train.json:
+          cache: false
   missions:
     cmd: python -m stages.missions
     deps:
@@ -205,6 +222,8 @@ stages:
     outs:
       - data/missions
       - metrics/missions.json:
+          cache: false
+      - metrics/headline/missions.json:
           cache: false
   whole_task:
     cmd: python -m stages.whole_task
@@ -282,6 +301,8 @@ stages:
           persist: true
       - metrics/whole_task.json:
           cache: false
+      - metrics/headline/whole_task.json:
+          cache: false
   whole_task_train:
     cmd: python -m stages.whole_task_train
     deps:
@@ -329,6 +350,8 @@ stages:
     outs:
       - models/whole_task_policy
       - metrics/whole_task_train.json:
+          cache: false
+      - metrics/headline/whole_task_train.json:
           cache: false
   aggregate:
     cmd: python -m stages.aggregate
@@ -438,6 +461,8 @@ stages:
       - models/deployed_policy
       - metrics/aggregate.json:
           cache: false
+      - metrics/headline/aggregate.json:
+          cache: false
   bundle:
     cmd: python -m stages.bundle
     deps:
@@ -499,6 +524,8 @@ stages:
       - models/bundle.tar
       - metrics/bundle.json:
           cache: false
+      - metrics/headline/bundle.json:
+          cache: false
   evaluate:
     cmd: python -m stages.evaluate
     deps:
@@ -546,17 +573,19 @@ stages:
       - reports/evaluate
       - metrics/evaluate.json:
           cache: false
+      - metrics/headline/evaluate.json:
+          cache: false
 metrics:
-  - metrics/check_params.json
-  - metrics/scenes.json
-  - metrics/plan.json
-  - metrics/render.json
-  - metrics/export.json
-  - metrics/features.json
-  - metrics/train.json
-  - metrics/aggregate.json
-  - metrics/missions.json
-  - metrics/whole_task.json
-  - metrics/whole_task_train.json
-  - metrics/bundle.json
-  - metrics/evaluate.json
+  - metrics/headline/check_params.json
+  - metrics/headline/scenes.json
+  - metrics/headline/plan.json
+  - metrics/headline/render.json
+  - metrics/headline/export.json
+  - metrics/headline/features.json
+  - metrics/headline/train.json
+  - metrics/headline/aggregate.json
+  - metrics/headline/missions.json
+  - metrics/headline/whole_task.json
+  - metrics/headline/whole_task_train.json
+  - metrics/headline/bundle.json
+  - metrics/headline/evaluate.json

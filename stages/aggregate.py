@@ -38,6 +38,7 @@ PARAMS = (
     "dataset.repo_id",
     "dataset.vcodec",
 )
+HEADLINE = ("round*_success_rate",)  # metrics/headline/aggregate.json (dvc metrics show)
 CODE = (
     "pipeline/constants.py",
     "pipeline/mj.py",
@@ -69,7 +70,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 
 STAGE = "bundle"
 PARAMS = ("runtime", "robot")  # config keys read (dvc.yaml params: their leaf keys)
+HEADLINE = ("tar_bytes",)  # metrics/headline/bundle.json (dvc metrics show)
 CODE = (  # library code (dvc.yaml: the same deps)
     "pipeline/constants.py",
     "pipeline/mj.py",
@@ -92,7 +93,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

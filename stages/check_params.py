@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         record(str(exc))
         return 2
-    write_json(cfg.paths.metrics_file(STAGE), {"params_valid": 1})
+    for path in (cfg.paths.metrics_file(STAGE), cfg.paths.headline_file(STAGE)):
+        write_json(path, {"params_valid": 1})
     return 0
 
 

@@ -30,6 +30,15 @@ from pipeline.train.stage import FINAL_DIR
 
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's
+HEADLINE = (
+    "n_trials",
+    "success_mpar",
+    "success_nominal_time",
+    "success_rtc_direct",
+    "rejection_pct_mpar",
+    "collisions_mpar",
+    "mission_success_full",
+)  # metrics/headline/evaluate.json (dvc metrics show)
 # the bundle loader reads pipeline/train's checkpoint layout: a dependency of the stage
 CODE = (
     "pipeline/constants.py",
@@ -76,7 +85,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

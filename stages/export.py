@@ -22,6 +22,7 @@ from pipeline.infra.workflow import gated, stage_main
 
 STAGE = "export"
 PARAMS = ("dataset",)  # config keys read (dvc.yaml params: their leaf keys)
+HEADLINE = ("n_episodes", "mb_on_disk")  # metrics/headline/export.json (dvc metrics show)
 CODE = ("pipeline/constants.py", "pipeline/data")  # library code (dvc.yaml: the same deps)
 
 
@@ -61,7 +62,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

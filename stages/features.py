@@ -26,6 +26,7 @@ PARAMS = (
     "policy.vision_layer",
     "dataset.repo_id",
 )  # what the features depend on
+HEADLINE = ("n_frames",)  # metrics/headline/features.json (dvc metrics show)
 # only the store and the decoder of pipeline/train: a change to the training loop or the
 # offline evaluation must not recompute the features (about 14 minutes on the default preset)
 CODE = (
@@ -53,7 +54,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from pipeline.scenegraph.mission_set import INDEX_FILE, MISSION_CODE, build_miss
 
 STAGE = "missions"
 PARAMS = ("mission",)  # config keys read (dvc.yaml params: their leaf keys)
+HEADLINE = ("n_missions",)  # metrics/headline/missions.json (dvc metrics show)
 CODE = MISSION_CODE  # library code (dvc.yaml: the same deps)
 
 
@@ -48,7 +49,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from pipeline.sim.rollouts import ROLLOUT_CODE, build_rollout_set, rollout_metri
 
 STAGE = "plan"
 PARAMS = ("planner", "task.skills")  # config keys read (dvc.yaml params: their leaf keys)
+HEADLINE = ("yield", "n_kept")  # metrics/headline/plan.json (dvc metrics show)
 CODE = ROLLOUT_CODE  # library code this stage depends on (dvc.yaml: the same deps)
 
 
@@ -44,7 +45,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from pipeline.sim.replay import FRAMES_CODE, PREVIEW_FILE, build_frame_set
 
 STAGE = "render"
 PARAMS = ("render",)  # config keys read (dvc.yaml params: their leaf keys)
+HEADLINE = ("n_windows",)  # metrics/headline/render.json (dvc metrics show)
 CODE = FRAMES_CODE  # library code this stage depends on (dvc.yaml: the same deps)
 
 
@@ -59,7 +60,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from pipeline.scene.batch import INDEX_FILE, SCENE_CODE, build_scene_set
 
 STAGE = "scenes"
 PARAMS = ("scene", "task.skills")  # config keys read (dvc.yaml params: their leaf keys)
+HEADLINE = ("n_scenes",)  # metrics/headline/scenes.json (dvc metrics show)
 CODE = SCENE_CODE  # library folders this stage depends on (dvc.yaml: the same deps)
 
 
@@ -52,7 +53,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

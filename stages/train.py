@@ -22,6 +22,11 @@ from pipeline.train.stage import train_stage
 
 STAGE = "train"
 PARAMS = ("policy", "train", "dataset.repo_id")  # config keys read (dvc.yaml: leaf keys)
+HEADLINE = (
+    "loss_end",
+    "offline_pos_l2_m",
+    "offline_near_grip_event_recall",
+)  # metrics/headline/train.json (dvc metrics show)
 CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
 
 
@@ -41,7 +46,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

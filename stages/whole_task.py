@@ -35,6 +35,7 @@ PARAMS = (
     "dataset.fps",
     "dataset.vcodec",
 )
+HEADLINE = ("n_episodes", "yield")  # metrics/headline/whole_task.json (dvc metrics show)
 _ALL = tuple(dict.fromkeys((*WHOLE_TASK_CODE, *FRAMES_CODE, "pipeline/data")))
 CODE = tuple(c for c in _ALL if not any(c.startswith(f"{d}/") for d in _ALL))  # no overlaps
 
@@ -79,7 +80,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,10 @@ PARAMS = (
     "whole_task.repo_id",
     "whole_task.train_steps",
 )  # config keys read (dvc.yaml: leaf keys)
+HEADLINE = (
+    "loss_end",
+    "offline_pos_l2_m",
+)  # metrics/headline/whole_task_train.json (dvc metrics show)
 CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
 
 
@@ -50,7 +54,7 @@ def run(cfg, tracker) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return stage_main(STAGE, PARAMS, run, argv)
+    return stage_main(STAGE, PARAMS, run, argv, HEADLINE)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ working tree, reproduced once on the smoke preset.  Tests that edit it restore i
 from __future__ import annotations
 
 import ast
+import fnmatch
 import importlib
 import json
 import shutil
@@ -61,11 +62,12 @@ def test_dvc_yaml_agrees_with_the_config_and_the_stage_module(name):
     else:
         assert set(stage["params"]) == set(select(flat, module.PARAMS))
     outs = _paths(stage["outs"])
-    metrics = cfg.paths.metrics_file(name)
-    assert set(outs) == {*module.outputs(cfg), metrics}
+    metrics, headline = cfg.paths.metrics_file(name), cfg.paths.headline_file(name)
+    assert set(outs) == {*module.outputs(cfg), metrics, headline}
     # the gate's file persists: DVC must not delete it before a run that may fail
     want = {"cache": False, "persist": True} if name == "check_params" else {"cache": False}
-    assert outs[metrics] == want and metrics in DVC_YAML["metrics"]
+    assert outs[metrics] == outs[headline] == want
+    assert headline in DVC_YAML["metrics"] and metrics not in DVC_YAML["metrics"]
 
 
 @pytest.mark.parametrize("name", sorted(STAGES))
@@ -112,8 +114,17 @@ def test_the_whole_dag_runs_on_smoke_and_a_second_repro_does_nothing(smoke_repo)
         assert (smoke_repo.root / "data" / out / "index.json").is_file()
     assert (smoke_repo.root / "data/dataset/meta/info.json").is_file()
     shown = json.loads(dvc(smoke_repo.root, "metrics", "show", "--json"))
-    metrics = shown[""]["data"]["metrics/scenes.json"]["data"]
-    assert metrics["n_scenes"] == 6
+    files = shown[""]["data"]
+    assert sorted(files) == sorted(DVC_YAML["metrics"])  # the headline files only
+    assert files["metrics/headline/scenes.json"]["data"]["n_scenes"] == 6
+    for name in STAGES:  # each headline file: its stage's HEADLINE figures, from the full file
+        module = importlib.import_module(f"stages.{name}")
+        full = json.loads((smoke_repo.root / f"metrics/{name}.json").read_text())
+        short = files[f"metrics/headline/{name}.json"]["data"]
+        assert short and all(full[k] == v for k, v in short.items()), name
+        assert len(short) < len(full) or len(full) <= 3, name
+        for pattern in getattr(module, "HEADLINE", ()):
+            assert any(fnmatch.fnmatchcase(k, pattern) for k in short), (name, pattern)
     again = dvc(smoke_repo.root, "repro")
     assert "Data and pipelines are up to date." in again
     assert "Running stage" not in again
@@ -258,7 +269,7 @@ def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(
     [exp] = [e for e in exps if e.get("name") == "two"]
     data = exp["revs"][0]["data"]
     assert data["params"]["params.yaml"]["data"]["eval"]["trials_per_cell"] == 2
-    after = data["metrics"]["metrics/evaluate.json"]["data"]
+    after = data["metrics"]["metrics/headline/evaluate.json"]["data"]
     assert after["n_trials"] > before["n_trials"]
     from mlflow import MlflowClient
 

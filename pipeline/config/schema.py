@@ -46,8 +46,13 @@ class PathsConfig:
     metrics: str
 
     def metrics_file(self, stage: str) -> str:
-        """``metrics/<stage>.json``: the stage's DVC metrics file."""
+        """``metrics/<stage>.json``: every figure of the stage (the full detail)."""
         return f"{self.metrics}/{stage}.json"
+
+    def headline_file(self, stage: str) -> str:
+        """``metrics/headline/<stage>.json``: the stage's few headline figures, the file
+        DVC shows (dvc.yaml ``metrics:``)."""
+        return f"{self.metrics}/headline/{stage}.json"
 
 
 @dataclass(frozen=True)

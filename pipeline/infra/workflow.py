@@ -1,20 +1,24 @@
 """The scaffolding every ``stages/<name>.py`` shares: config in, metrics and tracking out.
 
+    HEADLINE = ("n_scenes",)              # the figures DVC shows (fnmatch patterns)
     def run(cfg, tracker) -> dict:        # the stage's library call; returns its metrics
         ...
     def main(argv=None) -> int:
-        return stage_main("scenes", PARAMS, run, argv)
+        return stage_main("scenes", PARAMS, run, argv, HEADLINE)
 
 ``stage_main`` reads the configuration (``params.yaml``, as DVC runs it, or a
 Hydra composition when overrides are given), opens the stage's MLflow child
 run, calls the body, adds the wall time and the peak memory of the stage's
 process tree (``peak_memory_mb``, :mod:`pipeline.infra.memwatch`), writes ``metrics/<stage>.json``
-atomically and logs the metrics and the metrics file.
+(every figure) and ``metrics/headline/<stage>.json`` (the ``HEADLINE`` figures and the wall
+time: what ``dvc metrics show`` and ``dvc exp show`` print) atomically, and
+logs the metrics and the full file.
 """
 
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import logging
 import sys
 import time
@@ -52,16 +56,28 @@ def gated(cfg: Config, paths: Sequence[str] = ()) -> list[str]:
     return [*paths, cfg.paths.metrics_file(GATE_STAGE)]
 
 
+ALWAYS_HEADLINE = ("seconds",)  # in every stage's headline file
+
+
+def headline(metrics: dict, patterns: Sequence[str]) -> dict:
+    """The metrics whose names match one of ``patterns`` (``fnmatch``: ``round*_success_rate``)
+    or :data:`ALWAYS_HEADLINE`, in the metrics' order."""
+    keep = (*patterns, *ALWAYS_HEADLINE)
+    return {k: v for k, v in metrics.items() if any(fnmatch.fnmatchcase(k, p) for p in keep)}
+
+
 def stage_main(
     stage: str,
     params: Sequence[str],
     body: Callable[[Config, tracking.StageRun], dict],
     argv: Sequence[str] | None = None,
+    headline_keys: Sequence[str] = (),
 ) -> int:
     """Run one stage (see the module doc); returns the process exit status.
 
     ``params`` are the dotted config prefixes the stage reads (its dvc.yaml
     ``params:`` are their leaf keys); they become the child run's params.
+    ``headline_keys`` are the stage's ``HEADLINE`` patterns (:func:`headline`).
     """
     tracking.set_env_defaults()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -79,6 +95,7 @@ def stage_main(
         if memory.peak_mb is not None:  # the stage's process tree, sampled each second
             metrics["peak_memory_mb"] = memory.peak_mb
         path = write_json(cfg.paths.metrics_file(stage), metrics)
+        write_json(cfg.paths.headline_file(stage), headline(metrics, headline_keys))
         run.log_metrics(metrics)
         run.log_artifact(path)
     logging.getLogger(f"stages.{stage}").info("metrics: %s", metrics)
