@@ -1,10 +1,9 @@
 """The smoke DAG run twice, in two folders, gives the same bytes (slow: two full runs).
 
 Every DVC output is compared by the hash ``dvc.lock`` records, except the metrics files
-(``cache: false``: their wall-clock seconds are their point) and the evaluation's outputs,
-whose trial records and report still carry the wall-clock realization time of each chunk
-(issue 24, open: those timings are to move to the metrics as the plan and render stages'
-did).
+(``cache: false``: their wall-clock seconds are their point).  The evaluation's trial
+records and report hold no wall-clock time either: the realization times per chunk are
+the evaluate stage's metrics only.
 """
 
 from __future__ import annotations
@@ -13,9 +12,6 @@ import pytest
 import yaml
 
 from tests import smoke_dag
-
-WALL_CLOCK = {"data/eval", "reports/evaluate"}  # realization times (module doc)
-
 
 def _outs(repo) -> dict[str, str]:
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
@@ -34,9 +30,11 @@ def test_the_smoke_dag_twice_gives_the_same_outputs(tmp_path):
     a, b = _outs(first.root), _outs(second.root)
     assert set(a) == set(b)
     metrics = {p for p in a if p.startswith("metrics/")}
-    compared = sorted(set(a) - metrics - WALL_CLOCK)
+    compared = sorted(set(a) - metrics)
     assert {
         "data/scenes",
+        "data/eval",
+        "reports/evaluate",
         "data/rollouts",
         "data/frames",
         "data/dataset",

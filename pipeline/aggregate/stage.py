@@ -205,7 +205,7 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     rdir = round_dir(root, r)
     rollouts = rdir / "rollouts"
     jobs = rollout_jobs(cfg, r, rollouts, policy_dir)
-    index, built, cached = collect_shards(
+    index, built, cached, _ = collect_shards(
         jobs, rollouts, executor, crashed_rollout, desc=f"aggregate round {r}", key="rollouts"
     )
     records = [{k: v for k, v in e.items() if k != "key"} for e in index]

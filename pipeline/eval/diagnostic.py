@@ -113,30 +113,29 @@ def plot(entries: Sequence[Mapping], methods: Sequence[str], out: Path) -> Path:
     return path
 
 
-def realization_markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> list[str]:
+def realization_metrics(entries: Sequence[Mapping], methods: Sequence[str]) -> dict:
     """Wall-clock realization time per arriving chunk, pooled per method (issue: p95 20 ms).
 
-    The first chunk of an episode is counted apart: it takes over from the hover, and
-    any one-off cost of an episode (kernels, caches) lands on it.
+    ``entries``: trials with their chunks' ``realize_ms`` (the trial builds' timing, not
+    their records: two runs give the same records).  Per method ``m``:
+    ``realize_trials_<m>`` (trials timed), ``realize_chunks_<m>``, ``realize_p50_ms_<m>``,
+    ``realize_p95_ms_<m>`` and ``realize_max_ms_<m>`` over every chunk but each episode's
+    first, and ``realize_first_p50_ms_<m>``, ``realize_first_max_ms_<m>`` over the first:
+    it takes over from the hover, and any one-off cost of an episode (kernels, caches)
+    lands on it.
     """
-    lines = [
-        "Realization time per arriving chunk (wall clock, one core per trial): pooled "
-        "over the trials of each method, the first chunk of each episode apart.",
-        "",
-        "| Method | chunks | P50 [ms] | P95 [ms] | max [ms] | first chunk P50 [ms] "
-        "| first chunk max [ms] |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    out = {}
     for m in methods:
         times = [e["realize_ms"] for e in entries if e["method"] == m and e.get("realize_ms")]
         rest = np.array([t for ts in times for t in ts[1:]], dtype=float)
         first = np.array([ts[0] for ts in times], dtype=float)
-        if not first.size:
-            continue
+        out[f"realize_trials_{m}"] = len(times)
+        out[f"realize_chunks_{m}"] = int(rest.size)
         if rest.size:
-            body = f"{rest.size} | {np.percentile(rest, 50):.1f} | {np.percentile(rest, 95):.1f} "
-            body += f"| {rest.max():.1f}"
-        else:
-            body = "0 | - | - | -"
-        lines.append(f"| {NAMES.get(m, m)} | {body} | {np.median(first):.1f} | {first.max():.1f} |")
-    return lines
+            out[f"realize_p50_ms_{m}"] = round(float(np.percentile(rest, 50)), 3)
+            out[f"realize_p95_ms_{m}"] = round(float(np.percentile(rest, 95)), 3)
+            out[f"realize_max_ms_{m}"] = round(float(rest.max()), 3)
+        if first.size:
+            out[f"realize_first_p50_ms_{m}"] = round(float(np.median(first)), 3)
+            out[f"realize_first_max_ms_{m}"] = round(float(first.max()), 3)
+    return out

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.eval import diagnostic
 from pipeline.eval.local_skills import _crashed, bundle_runtime, collect, local_jobs, local_results
 from pipeline.eval.missions import crashed_mission, mission_jobs
 from pipeline.eval.monolithic import PREFIX as WHOLE_PREFIX
@@ -71,12 +72,14 @@ def run_evaluation(
                 condition=mcfg.condition,
                 timeout=mcfg.baseline_timeout,
             )
-    index, built, cached = collect(jobs, root, executor, crashed=_crashed_any)
+    index, built, cached, timings = collect(jobs, root, executor, crashed=_crashed_any)
     local = [e for e in index if not e["key"].startswith((MISSION_PREFIX, WHOLE_PREFIX))]
     missions = [e for e in index if e["key"].startswith(MISSION_PREFIX)]
     whole = [e for e in index if e["key"].startswith(WHOLE_PREFIX)]
     metrics, t = local_results(cfg, local)
     metrics.update(n_built=built, n_cached=cached)
+    timed = [{**e, **timings[e["key"]]} for e in local if e["key"] in timings]
+    metrics.update(diagnostic.realization_metrics(timed, cfg.eval.methods))
     extra = []
     report_dir.mkdir(parents=True, exist_ok=True)
     if missions:

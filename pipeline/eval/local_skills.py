@@ -24,8 +24,9 @@ import numpy as np
 
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
 from pipeline.infra.atomic import write_json
-from pipeline.infra.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, collect_shards, shard_hash
 from pipeline.runtime import RUNTIME_CODE
+from pipeline.runtime.metrics import without_wall_clock
 
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
@@ -230,9 +231,10 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
         approach=approach(interaction_goal(layout).tcp_pos, out.trajectory, out.chunks),
     )
     record["trajectory"] = {k: np.asarray(v).tolist() for k, v in out.trajectory.items()}
-    record["realize_ms"] = [round(float(c.realize_ms), 3) for c in out.chunks]
+    record = without_wall_clock(record)  # the same trial gives the same bytes
     write_json(folder / TRIAL_FILE, record)
-    return summary(record)
+    timing = {"realize_ms": [round(float(c.realize_ms), 3) for c in out.chunks]}
+    return {**summary(record), TIMING: timing}  # the stage's metrics only (shards module doc)
 
 
 def summary(record: Mapping) -> dict:
@@ -248,7 +250,6 @@ def summary(record: Mapping) -> dict:
         "collision",
         "approach",
         "shadow",
-        "realize_ms",
     )
     return {**{k: record.get(k) for k in keys}, "metrics": record["metrics"]}
 

@@ -28,6 +28,7 @@ import numpy as np
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
+from pipeline.runtime.metrics import without_wall_clock
 
 TRIAL_FILE = "whole_task.json"
 PREFIX = "whole_task/"
@@ -229,7 +230,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
         "failure": failure,
         "collision": bool(res.collision),
         "duration": res.duration,
-        "metrics": out.metrics.to_dict(),
+        "metrics": without_wall_clock(out.metrics.to_dict()),  # the same bytes every run
         "trajectory": {k: np.asarray(v).tolist() for k, v in out.trajectory.items()},
     }
     write_json(folder / TRIAL_FILE, record)

@@ -261,6 +261,14 @@ def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Pa
     return paths
 
 
+REALIZATION_NOTE = (
+    "Realization times per chunk are wall-clock figures, so they are kept out of this "
+    "report and the trial records, which two runs write byte for byte the same: they are "
+    "the evaluate stage's metrics (`metrics/evaluate.json`, `realize_*`, over the trials "
+    "run this time) and its MLflow run."
+)
+
+
 def write_report(
     out: Path,
     entries,
@@ -318,7 +326,6 @@ def write_report(
         lines += ["", *approach_markdown(entries, methods)]
     if shadowed:
         lines += ["", *diagnostic.markdown(entries, methods)]
-    if any(e.get("realize_ms") for e in entries):
-        lines += ["", *diagnostic.realization_markdown(entries, methods)]
+    lines += ["", REALIZATION_NOTE]
     lines += ["", *(f"![{p.stem}]({p.name})" for p in pngs), "", *extra]
     return write_text(out / "report.md", "\n".join(lines))

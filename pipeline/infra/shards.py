@@ -255,15 +255,17 @@ def collect_shards(
 ):
     """Run (or reuse) every job's shard; a crashed or timed-out one becomes the entry
     ``crashed(job, reason)``, never dropped.  The index goes to ``<root>/<index_file>``
-    under ``key``.  Returns (index entries in job order, built, cached); built and cached
-    are None when some job failed.
+    under ``key``.  Returns (index entries in job order, built, cached, the ``timing`` of
+    each shard built in this run by key); built and cached are None and the timings
+    empty when some job failed.
     """
     from pipeline.infra.executor import TaskFailures
 
     failures: dict[str, str] = {}
+    timings: dict[str, dict] = {}
     try:
         run = run_shards(jobs, root, executor, desc, [index_file])
-        markers, built, cached = run.markers, run.built, run.cached
+        markers, built, cached, timings = run.markers, run.built, run.cached, run.timings
     except TaskFailures as exc:
         failures = {f.id: (f.error or "failed").splitlines()[0] for f in exc.failures}
         markers, built, cached = None, None, None
@@ -279,7 +281,7 @@ def collect_shards(
             entry = dict(marker["result"]) if ok else crashed(job, "no finished shard")
         index.append({"key": job.key, **entry})
     write_json(Path(root) / index_file, {key: index})
-    return index, built, cached
+    return index, built, cached, timings
 
 
 def read_index(root: Path, field: str, stage: str, name: str = "index.json") -> list[dict]:

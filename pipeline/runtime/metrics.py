@@ -56,6 +56,19 @@ class ChunkRecord:
     reach: float = math.nan
 
 
+WALL_CLOCK = ("realize_ms", "realize_p50_ms", "realize_p95_ms")  # measured, not simulated
+
+
+def without_wall_clock(record):
+    """``record`` (nested dicts and lists, e.g. an episode's JSON) without the
+    :data:`WALL_CLOCK` fields, which differ between two runs of the same episode."""
+    if isinstance(record, dict):
+        return {k: without_wall_clock(v) for k, v in record.items() if k not in WALL_CLOCK}
+    if isinstance(record, list):
+        return [without_wall_clock(v) for v in record]
+    return record
+
+
 def arc_split(path, s_star: float, s_tilde: float) -> tuple[float, float]:
     """(skipped, repeated) base arc of one handoff (eq. 4)."""
     arc = path.arc_between(s_star, s_tilde)

@@ -136,9 +136,14 @@ def test_realization_times_are_pooled_with_each_episodes_first_chunk_apart(entri
         {**entries[2], "realize_ms": [250.0, 20.0]},
         {**entries[3], "realize_ms": [5.0]},
     ]
-    text = "\n".join(diagnostic.realization_markdown(timed, METHODS))
-    assert "| MPAR | 3 | 20.0 | 29.0 | 30.0 | 275.0 | 300.0 |" in text
-    assert "| Nominal-time | 0 | - | - | - | 5.0 | 5.0 |" in text
+    got = diagnostic.realization_metrics(timed, METHODS)
+    assert [entries[i]["method"] for i in (1, 2, 3)] == ["mpar", "mpar", "nominal_time"]
+    assert got["realize_trials_mpar"] == 2 and got["realize_chunks_mpar"] == 3
+    assert (got["realize_p50_ms_mpar"], got["realize_p95_ms_mpar"]) == (20.0, 29.0)
+    assert got["realize_max_ms_mpar"] == 30.0
+    assert (got["realize_first_p50_ms_mpar"], got["realize_first_max_ms_mpar"]) == (275.0, 300.0)
+    assert got["realize_chunks_nominal_time"] == 0 and "realize_p50_ms_nominal_time" not in got
+    assert got["realize_first_p50_ms_nominal_time"] == 5.0
 
 
 def test_an_undefined_reduction_reads_n_a_without_a_percent_sign():

@@ -130,3 +130,21 @@ def test_command_stream_switches_at_the_handoff_time():
     c = dataclasses.replace(hold_at(path, 2.0), t_start=1.5)  # a later decision, earlier handoff
     stream.add(c)
     assert stream.items == [a, c]
+
+
+def test_the_wall_clock_fields_come_out_of_an_episode_record_at_every_depth():
+    from pipeline.runtime.metrics import WALL_CLOCK, without_wall_clock
+
+    record = {
+        "metrics": {"realize_p50_ms": 3.0, "realize_p95_ms": 4.0, "phase_p50": 0.1},
+        "chunks": [{"realize_ms": 1.0, "accepted": True}, {"realize_ms": 2.0, "reason": ""}],
+        "success": True,
+    }
+    got = without_wall_clock(record)
+    assert got == {
+        "metrics": {"phase_p50": 0.1},
+        "chunks": [{"accepted": True}, {"reason": ""}],
+        "success": True,
+    }
+    assert record["chunks"][0]["realize_ms"] == 1.0  # a copy: the input is unchanged
+    assert set(WALL_CLOCK) == {"realize_ms", "realize_p50_ms", "realize_p95_ms"}

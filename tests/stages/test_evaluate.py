@@ -62,7 +62,14 @@ def test_metrics_and_report(smoke_run):
     assert "Closest approach of the TCP" in text and (report / "approach.png").is_file()
     assert "Closed-loop diagnostic" in text and "| base error [cm] |" in text
     assert (report / "diagnostic.png").stat().st_size > 1000
-    assert "Realization time per arriving chunk" in text
+    assert "Realization times per chunk are wall-clock figures" in text  # kept out of it
+    assert "realize_ms" not in (report / "report.md").read_text()
+    for m in SMOKE.eval.methods:  # the smoke DAG's trials were built in its one run
+        assert metrics[f"realize_trials_{m}"] >= 1 and metrics[f"realize_first_p50_ms_{m}"] > 0
+    trials = list((smoke_run.root / SMOKE.paths.evaluation).rglob("trial.json"))
+    assert trials and not any("realize" in p.read_text() for p in trials)
+    index = (smoke_run.root / SMOKE.paths.evaluation / "index.json").read_text()
+    assert "realize" not in index
 
 
 def test_the_stage_is_a_child_run_with_the_report(smoke_run):
