@@ -13,6 +13,7 @@ import yaml
 
 from tests import smoke_dag
 
+
 def _outs(repo) -> dict[str, str]:
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     outs = {}

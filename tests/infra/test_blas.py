@@ -1,0 +1,70 @@
+"""OpenBLAS's kernel pinned for the stages: set on AVX2 x86-64, kept when the user chose."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from pipeline.infra import blas
+from pipeline.infra.shards import REPO_ROOT
+
+
+def _cpuinfo(tmp_path, flags: str):
+    path = tmp_path / "cpuinfo"
+    path.write_text(f"processor\t: 0\nflags\t\t: {flags}\n\nprocessor\t: 1\nflags\t: sse2\n")
+    return str(path)
+
+
+@pytest.fixture
+def fresh(monkeypatch):
+    """No OPENBLAS_CORETYPE, numpy not yet loaded, an x86-64 machine."""
+    monkeypatch.delenv(blas.ENV, raising=False)
+    monkeypatch.delitem(sys.modules, "numpy", raising=False)
+    monkeypatch.setattr(blas.platform, "machine", lambda: "x86_64")
+    return monkeypatch
+
+
+def test_set_where_the_kernels_run(fresh, tmp_path):
+    assert blas.pin_blas_kernel(_cpuinfo(tmp_path, "sse2 avx avx2 fma avx512f")) == "Haswell"
+    assert os.environ[blas.ENV] == "Haswell"
+
+
+@pytest.mark.parametrize("flags", ["sse2 avx", "sse2 avx2", "sse2 fma"])
+def test_not_set_without_avx2_and_fma(fresh, tmp_path, flags):
+    assert blas.pin_blas_kernel(_cpuinfo(tmp_path, flags)) is None
+    assert blas.ENV not in os.environ
+
+
+def test_not_set_on_another_architecture_or_after_numpy(fresh, tmp_path):
+    info = _cpuinfo(tmp_path, "avx2 fma")
+    fresh.setattr(blas.platform, "machine", lambda: "aarch64")
+    assert blas.pin_blas_kernel(info) is None
+    fresh.setattr(blas.platform, "machine", lambda: "x86_64")
+    fresh.setitem(sys.modules, "numpy", object())  # OpenBLAS has already chosen
+    assert blas.pin_blas_kernel(info) is None and blas.ENV not in os.environ
+
+
+def test_the_users_choice_is_kept(fresh, tmp_path):
+    fresh.setenv(blas.ENV, "SkylakeX")
+    assert blas.pin_blas_kernel(_cpuinfo(tmp_path, "avx2 fma")) == "SkylakeX"
+    assert blas.cpu_flags(str(tmp_path / "none")) == frozenset()
+
+
+@pytest.mark.skipif(not blas.NEEDS <= blas.cpu_flags(), reason="this CPU has no AVX2 and FMA")
+def test_a_stage_process_runs_numpy_and_scipy_on_the_pinned_kernels():
+    code = (
+        "import os, stages, numpy, scipy.linalg, json, threadpoolctl;"
+        "print(json.dumps([os.environ.get('OPENBLAS_CORETYPE'), [i.get('architecture')"
+        " for i in threadpoolctl.threadpool_info() if i['internal_api'] == 'openblas']]))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != blas.ENV}
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO_ROOT, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    pinned, kernels = json.loads(out.stdout)
+    assert pinned == "Haswell" and kernels and set(kernels) == {"Haswell"}, (pinned, kernels)
