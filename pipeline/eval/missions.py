@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.infra.atomic import write_json
-from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
+from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
 
 MISSION_FILE = "mission.json"
@@ -150,6 +150,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
         if renderer is not None:
             renderer.close()
     record = res.to_json()
+    wall = record.pop("wall_s", None)  # wall clock: the trial's timing, not its bytes
     record.update(variant=variant, source=inputs["source"])
     write_json(folder / MISSION_FILE, record)
     plot_mission(graph, record, folder / PLOT_FILE)
@@ -157,7 +158,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
         from pipeline.eval.video import render_video
 
         render_video(inputs["stage"], res.trace["t"], res.trace["qpos"], folder / VIDEO_FILE)
-    return mission_summary(record)
+    return {**mission_summary(record), TIMING: {"wall_s": wall}}
 
 
 def mission_summary(record: Mapping) -> dict:
@@ -175,7 +176,6 @@ def mission_summary(record: Mapping) -> dict:
         "payload_loss",
         "terminated",
         "duration",
-        "wall_s",
         "milestones",
         "expected_milestones",
         "counts",

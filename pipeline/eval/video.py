@@ -5,8 +5,8 @@ the video's size, replays the trace (``t``, ``qpos`` from
 :class:`~pipeline.sim.runner.Trace`) at ``fps`` through kinematics only, renders
 a free camera that looks at the base steeply from above the walls
 (its aim filtered with a 0.5 s time constant, so the picture does not shake)
-with the fast preset (no shadows, no MSAA), and encodes H.264 MP4 with PyAV,
-written to a temporary file and renamed.  :func:`keyframe_strip` writes a strip
+with the fast preset (no shadows, no MSAA), and encodes H.264 MP4 with PyAV on one
+encoder thread (so the bytes repeat), written to a temporary file and renamed.  :func:`keyframe_strip` writes a strip
 of keyframes as PNG for readers that cannot play video.
 """
 
@@ -97,7 +97,9 @@ def render_video(
         with av.open(tmp, "w", format="mp4") as out:
             stream = out.add_stream("libx264", rate=round(fps))
             stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-            stream.options = {"crf": "28", "preset": "veryfast"}
+            # one encoder thread: the same frames give the same bytes (two evaluations
+            # under load once wrote different MP4s of identical pictures with x264's threads)
+            stream.options = {"crf": "28", "preset": "veryfast", "threads": "1"}
             for img in frames:
                 for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
                     out.mux(packet)
