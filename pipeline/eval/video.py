@@ -6,8 +6,9 @@ the video's size, replays the trace (``t``, ``qpos`` from
 a free camera that looks at the base steeply from above the walls
 (its aim filtered with a 0.5 s time constant, so the picture does not shake)
 with the fast preset (no shadows, no MSAA), and encodes H.264 MP4 with PyAV on one
-encoder thread (so the bytes repeat), written to a temporary file and renamed.  :func:`keyframe_strip` writes a strip
-of keyframes as PNG for readers that cannot play video.
+encoder thread (so the bytes repeat), written to a temporary file and renamed.
+:func:`keyframe_strip` writes a strip of keyframes as PNG for readers that cannot play
+video.
 """
 
 from __future__ import annotations
