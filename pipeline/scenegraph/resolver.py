@@ -9,9 +9,11 @@ filter (attribute or relation) that eliminated the last candidates when
 none is left, or the unknown category with a close-match suggestion.
 
 A :class:`Query` names a category, attributes to match exactly (``colour``,
-``area``, ``held``, ``support``, ``kind``) and relations ``(name, target)``,
-where the target is an instance id, a category, or a nested :class:`Query`;
-a relation holds when it holds for at least one target node.  Categories
+``area``, ``held``, ``support``, ``kind``; a colour, like a category, in any case)
+and relations ``(name, target)``, where the target is an instance id, a category,
+or a nested :class:`Query`; a relation holds when it holds for at least one target
+node.  An unknown category raises in a relation's target as in the query itself;
+an empty target says what was asked for and why nothing matched.  Categories
 match exactly or by their head noun: ``block`` matches ``rect_block`` and
 ``fan_block``, ``bin`` matches ``trash_bin`` (spaces and hyphens read as
 underscores).  World-frame relations are read from the graph's edges;
@@ -104,7 +106,7 @@ class Query:
                 raise QueryError(
                     f"Query.attributes[{key!r}] must be a {want.__name__}, got {value!r}"
                 )
-            out[key] = value
+            out[key] = value.strip().lower() if key == "colour" else value
         return tuple(sorted(out.items()))
 
     @staticmethod
@@ -184,15 +186,24 @@ def _related(graph: SceneGraph, q: Query, name: str, a: Node, b: Node) -> bool:
     return b.id in graph.related(name, a.id)
 
 
-def _targets(graph: SceneGraph, target: str | Query) -> tuple[tuple[Node, ...], str]:
-    """(target nodes, why empty): an instance id, else a category or a nested query."""
+def _targets(graph: SceneGraph, name: str, target: str | Query) -> tuple[tuple[Node, ...], str]:
+    """(target nodes, why empty): an instance id, else a category or a nested query.
+
+    An unknown category in the target raises, naming the relation: a misspelt landmark
+    is no empty result.
+    """
     if isinstance(target, str) and graph.has_node(target):
         return (graph.node(target),), ""
     sub = target if isinstance(target, Query) else Query(target)
     try:
-        return resolve(graph, sub), ""
+        nodes, why = _filter(graph, sub)
     except GroundingError as exc:
-        return (), str(exc)
+        if exc.reason != "unknown_category":
+            return (), str(exc)
+        raise GroundingError(
+            f"relation ({name!r}, {_describe_target(target)!r}): {exc}", exc.reason
+        ) from exc
+    return nodes, "" if nodes else f"no instance matches {sub.describe()!r}: {why}"
 
 
 def _filter(graph: SceneGraph, q: Query) -> tuple[tuple[Node, ...], str | None]:
@@ -211,7 +222,7 @@ def _filter(graph: SceneGraph, q: Query) -> tuple[tuple[Node, ...], str | None]:
             )
         nodes, passed = kept, [*passed, f"{key}={value!r}"]
     for name, target in q.relations:
-        targets, why = _targets(graph, target)
+        targets, why = _targets(graph, name, target)
         if not targets:
             return (), (
                 f"{_ids(nodes)} match {' and '.join(passed)}, but relation ({name!r}, "
@@ -235,8 +246,8 @@ def _ids(nodes) -> str:
 def resolve(graph: SceneGraph, query: Query) -> tuple[Node, ...]:
     """C(Q): every node matching the category, attributes and relations, in graph order.
 
-    Raises :class:`GroundingError` only for an unknown or absent category;
-    an empty result is ``()``.
+    Raises :class:`GroundingError` only for an unknown or absent category (or an
+    unknown one in a relation's target); an empty result is ``()``.
     """
     if not isinstance(query, Query):
         raise QueryError(f"resolve: expected a Query, got {type(query).__name__}")
