@@ -11,7 +11,9 @@ task sequences".  Three composers share ``compose(instruction, graph)``:
   (water, water-then-discard, discard, store a rectangular / fan-shaped
   block), extracts colour, site, held and relation mentions ("the red bottle
   left of the blue cup", "the bin by the shelf") into resolver queries and
-  grounds each through :func:`~pipeline.scenegraph.resolver.resolve_unique`;
+  grounds each through :func:`~pipeline.scenegraph.resolver.resolve_unique`; a word
+  it cannot read, or a meaning no plan carries (negation, repetition, metric
+  coordinates), is refused naming the word (:mod:`~pipeline.scenegraph.lexicon`);
 * :class:`FixedPlanComposer` - the fixed plans of ``configs/missions/<family>.yaml``;
 * :class:`~pipeline.scenegraph.llm.LlmComposer` - an OpenAI-compatible endpoint.
 

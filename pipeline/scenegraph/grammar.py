@@ -1,125 +1,60 @@
 """The rule composer's keyword grammar: an instruction -> its mission family and mentions.
 
-:func:`recognise` tokenises the instruction (:func:`tokenise`), finds the object,
-receptacle and furniture nouns (:data:`NOUNS`), their colours, sites, held and relation
-phrases ("the red bottle left of the blue cup", "the bin by the shelf") as
-mentions (:class:`Mention`), and the family's cue words (water, discard, store, after), and returns
+:func:`recognise` tokenises the instruction and first refuses what no plan can express
+(:mod:`.lexicon`: metric coordinates, numbers, negation, repetition, superlatives, words
+outside its vocabulary).  It then reads, left to right, the object, receptacle and
+furniture nouns (:data:`~.lexicon.NOUNS`), their colours, sites, held and relation phrases
+("the red bottle left of the blue cup", "the bin by the shelf") as mentions
+(:class:`Mention`), and the family's cue words (water, discard, store, after), and returns
 a :class:`Recognition`: the family of :data:`~pipeline.tasks.skills.MISSION_SPECS` and
-one resolver query per mention.  Grounding the queries in a graph is the composer's
-(:mod:`.composer`); an instruction no family matches raises
-:class:`~.plan.CompositionError` naming the families.
+one resolver query per mention.  Every word must find its place: a relation phrase
+follows its object directly and is followed by its landmark (prepositions such as "in"
+or "by" may head other complements), a colour stands before its noun, one mention has
+one colour and site, and an action asked for again after another (water, discard,
+water) is a repetition.  What does not fit raises :class:`~.plan.CompositionError`
+naming the word, as does an instruction no family matches (naming the families).
+Grounding the queries in a graph is the composer's (:mod:`.composer`).
 """
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 
-from pipeline import constants as C
+from pipeline.scenegraph.lexicon import (
+    AFTER_WORDS,
+    CUE_WORDS,
+    DISCARD_WORDS,
+    FILLER,
+    FURNITURE,
+    HELD_PHRASES,
+    LINK,
+    NOUNS,
+    OBJECTS,
+    PLURAL_OBJECTS,
+    PREPOSITIONS,
+    RECEPTACLES,
+    RELATIONS,
+    SITE_WORDS,
+    STORE_WORDS,
+    WATER_WORDS,
+    at,
+    colour,
+    refuse_unknown,
+    refuse_unplaced,
+    refuse_unsupported,
+    tokenise,
+)
 from pipeline.scenegraph.plan import CompositionError
 from pipeline.scenegraph.resolver import Query
 from pipeline.tasks.referring import NOUNS as ASSET_NOUNS
 from pipeline.tasks.skills import MISSION_SPECS
 
-_NOUN_TABLE = {
-    "bottle": "bottle | bottles | water bottle | flask",
-    "plant_pot": "flower pot | flowerpot | plant pot | pot | planter | plant | plants | flower "
-    "| flowers | potted plant",
-    "trash_bin": "trash bin | trash can | garbage bin | garbage can | rubbish bin | waste bin "
-    "| wastebasket | waste basket | dustbin | bin | trash | garbage | rubbish",
-    "storage_box": "storage box | storage bin | storage container | box | crate | container",
-    "rect_block": "rectangular block | rectangle block | rect block | rectangular brick "
-    "| cuboid | brick",
-    "fan_block": "fan shaped block | fan block | fan shaped piece | sector block "
-    "| sector shaped block | wedge",
-    "block": "block | blocks | cube",
-    "cup": "cup | mug",
-    "ball": "ball",
-    "table": "table | desk",
-    "shelf": "shelf | shelves | rack",
-    "obstacle": "pillar | column",
-    "floor": "floor | ground",
-}
-NOUNS = {tuple(p.split()): cat for cat, text in _NOUN_TABLE.items() for p in text.split("|")}
-OBJECTS = ("bottle", "rect_block", "fan_block", "block")
-RECEPTACLES = ("plant_pot", "trash_bin", "storage_box")
-FURNITURE = ("table", "shelf", "obstacle", "floor")
-RELATION_PHRASES = {
-    "to the left of": "left_of", "on the left of": "left_of", "left of": "left_of",
-    "to the right of": "right_of", "on the right of": "right_of", "right of": "right_of",
-    "next to": "near", "close to": "near", "near": "near", "beside": "near", "by": "near",
-    "at": "near", "on top of": "on", "on": "on", "from": "on", "in": "in", "inside": "in",
-    "into": "in", "within": "in", "above": "above", "under": "below", "below": "below",
-    "beneath": "below", "underneath": "below",
-}  # fmt: skip
-RELATIONS = sorted(
-    ((tuple(k.split()), v) for k, v in RELATION_PHRASES.items()), key=lambda x: -len(x[0])
-)
-HELD_PHRASES = sorted(
-    (tuple(p.split()) for p in ("in the gripper", "in your gripper", "in its gripper", "held",
-     "holding", "you are holding", "you re holding", "being held", "grasped", "carried")),
-    key=lambda p: -len(p),
-)  # fmt: skip
-COLOUR_ALIASES = {"gray": "grey", "violet": "purple"}
-OTHER_COLOURS = {"pink", "cyan", "magenta", "teal", "gold", "silver", "beige", "navy", "maroon"}
-FILLER = {
-    "the",
-    "a",
-    "an",
-    "this",
-    "that",
-    "your",
-    "its",
-    "my",
-    "empty",
-    "small",
-    "little",
-    "big",
-    "large",
-    "full",
-    "plastic",
-    "same",
-    "other",
-}
-LINK = {
-    ",",
-    "that",
-    "which",
-    "is",
-    "are",
-    "stands",
-    "standing",
-    "sits",
-    "sitting",
-    "lying",
-    "located",
-    "placed",
-    "at",
-    "in",
-    "on",
-    "from",
-    "of",
-    "one",
-}
-SUPERLATIVES = {
-    "leftmost",
-    "rightmost",
-    "nearest",
-    "closest",
-    "farthest",
-    "furthest",
-    "largest",
-    "smallest",
-    "biggest",
-    "tallest",
-    "shortest",
-    "middle",
-}
-WATER_WORDS = {"water", "waters", "watering", "watered", "pour", "pouring", "irrigate"}
-DISCARD_WORDS = {"discard", "throw", "toss", "dispose", "dump", "chuck", "recycle", "rid"}
-STORE_WORDS = {"store", "stow", "pack", "put", "place", "drop", "keep", "tidy", "deposit"}
-AFTER_WORDS = {"after", "once", "when", "having"}
 _FAMILY_HELP = "; ".join(f"{m}: {s.instructions[0]!r}" for m, s in MISSION_SPECS.items())
+_ATTRIBUTES = ("colour", "area", "held")
+_BACK_REFERENCE = AFTER_WORDS | {"is", "are", "was", "been", "be"}  # "once it is watered"
+_NOUN_LIST = sorted(NOUNS.items(), key=lambda x: -len(x[0]))
+_HELD_TABLE = [(p, True) for p in HELD_PHRASES]
+_ACTIONS = {"water": WATER_WORDS, "discard": DISCARD_WORDS, "store": STORE_WORDS}
 
 
 @dataclass(frozen=True)
@@ -140,11 +75,7 @@ class Mention:
 
     def query(self) -> Query:
         """The resolver query: left/right are judged from the UAM's start pose."""
-        attrs = {
-            k: v
-            for k, v in (("colour", self.colour), ("area", self.area), ("held", self.held))
-            if v is not None
-        }
+        attrs = {k: getattr(self, k) for k in _ATTRIBUTES if getattr(self, k) is not None}
         lateral = any(n in ("left_of", "right_of") for n, _ in self.relations)
         return Query(self.category, attrs, self.relations, "start" if lateral else "world")
 
@@ -160,6 +91,20 @@ class _Draft:
     held: bool | None = None
     relations: list = field(default_factory=list)
     start: int = 0
+
+    def give(self, key: str, value, what: str = "") -> None:
+        """Set attribute ``key``; a second, different value is refused (one thing, one colour)."""
+        old = getattr(self, key)
+        if old is not None and old != value:
+            raise CompositionError(
+                f"the instruction names two different {what or self.text}s ({key} {old!r} and "
+                f"{value!r}); a mission acts on one",
+                "unsupported",
+            )
+        setattr(self, key, value)
+
+    def attributes(self) -> dict:
+        return {k: getattr(self, k) for k in _ATTRIBUTES if getattr(self, k) is not None}
 
     def freeze(self) -> Mention:
         return Mention(
@@ -185,10 +130,6 @@ class Recognition:
         return next((m for m in self.receptacles if m.category == category), None)
 
 
-def tokenise(text: str) -> list[str]:
-    return re.findall(r"[a-z]+|[,.;:!?]", text.lower().replace("-", " ").replace("_", " "))
-
-
 def _match(tokens: list[str], i: int, table) -> tuple[tuple[str, ...], object] | None:
     for phrase, value in table:
         if tuple(tokens[i : i + len(phrase)]) == phrase:
@@ -196,100 +137,172 @@ def _match(tokens: list[str], i: int, table) -> tuple[tuple[str, ...], object] |
     return None
 
 
-_NOUN_LIST = sorted(NOUNS.items(), key=lambda x: -len(x[0]))
-
-
-def _adjectives(tokens: list[str], i: int) -> str | None:
-    """The colour among the words right before the noun at ``i``."""
-    colour = None
+def _adjectives(tokens: list[str], i: int) -> tuple[str | None, set[int]]:
+    """(the colour among the words right before the noun at ``i``, the colours' positions)."""
+    colours: dict[int, str] = {}
     j = i - 1
-    while j >= 0 and (tokens[j] in FILLER or _colour(tokens[j])):
-        colour = colour or _colour(tokens[j])
+    while j >= 0 and (tokens[j] in FILLER or colour(tokens[j])):
+        if colour(tokens[j]):
+            colours[j] = colour(tokens[j])
         j -= 1
-    return colour
+    if len(set(colours.values())) > 1:
+        raise CompositionError(
+            f"two colours ({', '.join(map(repr, sorted(set(colours.values()))))}) for one "
+            f"{tokens[i]} ({at(tokens, i)}); a mention has one colour",
+            "unsupported",
+        )
+    return next(iter(colours.values()), None), set(colours)
 
 
-def _colour(word: str) -> str | None:
-    word = COLOUR_ALIASES.get(word, word)
-    return word if word in C.COLORS or word in OTHER_COLOURS else None
-
-
-def _mentions(tokens: list[str]) -> list[_Draft]:
-    """Head mentions in order, with their colours, sites, held marks and relations.
+@dataclass
+class _Reader:
+    """One left-to-right reading of the tokens (:func:`_read`): mentions and placed words.
 
     A relation phrase or a site describes the last head mention only when it
     follows that mention's words directly (link words such as "which is"
-    aside); otherwise it belongs to what comes next ("discard it in the bin").
+    aside); otherwise a site belongs to what comes next ("at site B, water the
+    plant") and a preposition heads another complement ("discard it in the bin").
+    Any other relation phrase ("left of", "next to") that does not follow its object
+    directly, or is not followed by its landmark, is refused.
     """
-    heads: list[_Draft] = []
-    rel: tuple[str, int] | None = None  # a relation phrase awaiting its landmark noun
-    pending: dict = {}  # site / held said before the noun they describe
-    end = 0  # the token after the last head mention or its modifiers
 
-    def adjacent(i: int) -> bool:
-        return bool(heads) and all(t in LINK or t in FILLER for t in tokens[end:i])
+    tokens: list[str]
+    heads: list[_Draft] = field(default_factory=list)
+    used: set[int] = field(default_factory=set)  # positions the grammar placed
+    rel: tuple[str, str] | None = None  # (relation, its phrase) awaiting its landmark noun
+    pending: dict = field(default_factory=dict)  # site / held said before the noun they describe
+    pending_at: int = 0
+    end: int = 0  # the token after the last head mention or its modifiers
 
-    i = 0
-    while i < len(tokens):
-        word = tokens[i]
-        if word in SUPERLATIVES:
+    def adjacent(self, i: int) -> bool:
+        return bool(self.heads) and all(t in LINK or t in FILLER for t in self.tokens[self.end : i])
+
+    def step(self, i: int) -> int:
+        """Read the token at ``i``; the position of the next one."""
+        t = self.tokens
+        if t[i] == "site" and i + 1 < len(t) and t[i + 1] in SITE_WORDS:
+            return self.site(i, SITE_WORDS[t[i + 1]])
+        held = _match(t, i, _HELD_TABLE)
+        if held:
+            return self.held(i, len(held[0]))
+        noun = _match(t, i, _NOUN_LIST)
+        if noun:
+            return self.noun(i, *noun)
+        found = _match(t, i, RELATIONS)
+        if found:
+            return self.relation(i, *found)
+        if self.rel is not None and t[i] not in FILLER and not colour(t[i]):
+            self.drop_relation(i)
+        return i + 1
+
+    def drop_relation(self, i: int) -> None:
+        """A relation phrase not followed by its landmark: a preposition's other use, or refused."""
+        phrase = self.rel[1]
+        self.rel = None
+        if phrase in PREPOSITIONS:
+            return
+        got = at(self.tokens, i) if i < len(self.tokens) else "the instruction ends there"
+        raise CompositionError(
+            f"the relation {phrase!r} after {self.heads[-1].text!r} is not followed by the "
+            f"landmark it relates to ({got}); say e.g. '{phrase} the blue cup'",
+            "unsupported",
+        )
+
+    def site(self, i: int, area: str) -> int:
+        if self.rel is not None:
+            self.drop_relation(i)
+        self.used |= {i, i + 1}
+        if self.adjacent(i):
+            self.heads[-1].give("area", area)
+            self.end = i + 2
+        elif self.pending.setdefault("area", area) != area:
             raise CompositionError(
-                f"{word!r} is a superlative the scene graph cannot express as a query; name the "
-                "object by colour, site or a relation (e.g. 'left of the blue cup')",
+                f"two sites ({at(self.tokens, self.pending_at)} and {at(self.tokens, i)}) "
+                "before one object",
                 "unsupported",
             )
-        if word == "site" and i + 1 < len(tokens) and tokens[i + 1] in ("a", "b"):
-            area = f"site_{tokens[i + 1]}"
-            if adjacent(i):
-                heads[-1].area, end = area, i + 2
-            else:
-                pending["area"] = area
-            i += 2
-            continue
-        held = _match(tokens, i, [(p, True) for p in HELD_PHRASES])
-        if held:
-            j = i + len(held[0])
-            while j < len(tokens) and (tokens[j] in FILLER or _colour(tokens[j])):
-                j += 1
-            if adjacent(i) and not _match(tokens, j, _NOUN_LIST):
-                heads[-1].held, end = True, i + len(held[0])
-            else:
-                pending["held"] = True
-            i += len(held[0])
-            continue
-        noun = _match(tokens, i, _NOUN_LIST)
-        if noun:
-            phrase, cat = noun
-            m = _Draft(cat, " ".join(phrase), _adjectives(tokens, i), start=i, **pending)
-            pending = {}
-            gap_ok = rel is not None and all(t in FILLER or _colour(t) for t in tokens[rel[1] : i])
-            if gap_ok and heads:
-                _attach(heads, heads[-1], rel[0], m)
-            else:
-                heads.append(m)
-            rel, end = None, i + len(phrase)
-            i += len(phrase)
-            continue
-        found = _match(tokens, i, RELATIONS) if adjacent(i) else None
-        if found:
-            rel = (found[1], i + len(found[0]))
-            i += len(found[0])
-            continue
-        i += 1
-    return heads
+        else:
+            self.pending_at = i
+        return i + 2
+
+    def held(self, i: int, n: int) -> int:
+        if self.rel is not None:
+            self.drop_relation(i)
+        self.used |= set(range(i, i + n))
+        j = i + n
+        while j < len(self.tokens) and (self.tokens[j] in FILLER or colour(self.tokens[j])):
+            j += 1
+        if self.adjacent(i) and not _match(self.tokens, j, _NOUN_LIST):
+            self.heads[-1].held, self.end = True, i + n
+        else:
+            self.pending["held"], self.pending_at = True, i
+        return i + n
+
+    def noun(self, i: int, phrase: tuple[str, ...], category: str) -> int:
+        hue, spots = _adjectives(self.tokens, i)
+        self.used |= spots | set(range(i, i + len(phrase)))
+        m = _Draft(category, " ".join(phrase), hue, start=i, **self.pending)
+        self.pending = {}
+        if self.rel is not None:
+            _attach(self.heads, self.heads[-1], self.rel[0], m)
+        else:
+            self.heads.append(m)
+        self.rel, self.end = None, i + len(phrase)
+        return i + len(phrase)
+
+    def relation(self, i: int, phrase: tuple[str, ...], name: str) -> int:
+        if self.rel is not None:
+            self.drop_relation(i)
+        text = " ".join(phrase)
+        self.used |= set(range(i, i + len(phrase)))
+        if self.adjacent(i):
+            self.rel = (name, text)
+        elif text not in PREPOSITIONS:
+            raise CompositionError(
+                f"the relation {text!r} does not follow the object it describes "
+                f"({at(self.tokens, i)}); the grammar reads a relation right after its noun "
+                f"('the bottle {text} the blue cup')",
+                "unsupported",
+            )
+        return i + len(phrase)
+
+    def finish(self) -> None:
+        if self.rel is not None:
+            self.drop_relation(len(self.tokens))
+        if self.pending:
+            said = "a site" if "area" in self.pending else "'held'"
+            raise CompositionError(
+                f"{said} ({at(self.tokens, self.pending_at)}) describes no object that follows",
+                "unsupported",
+            )
+
+
+def _read(tokens: list[str]) -> _Reader:
+    """Head mentions in order, with their colours, sites, held marks and relations."""
+    reader = _Reader(tokens)
+    i = 0
+    while i < len(tokens):
+        i = reader.step(i)
+    reader.finish()
+    return reader
+
+
+def _landmark(m: _Draft) -> str | Query:
+    attrs = m.attributes()
+    return Query(m.category, attrs) if attrs else m.category
 
 
 def _attach(heads: list[_Draft], head: _Draft, name: str, m: _Draft) -> None:
     """A noun after a relation phrase: a landmark of ``head``, or itself a new head."""
     if name == "in" and m.category == head.category:  # "the plant in the red pot": one thing
-        head.colour = head.colour or m.colour
+        for key, value in m.attributes().items():
+            head.give(key, value)
         return
     goal = name == "in" and m.category in RECEPTACLES and head.category in OBJECTS
     if goal or (name == "on" and m.category not in FURNITURE):
         heads.append(m)  # "put the block into the box", "water the plant from the bottle"
         return
-    target = Query(m.category, {"colour": m.colour}) if m.colour else m.category
-    head.relations.append((name, target))
+    head.relations.append((name, _landmark(m)))
 
 
 def _merge(mentions: list[_Draft], what: str) -> Mention | None:
@@ -298,15 +311,8 @@ def _merge(mentions: list[_Draft], what: str) -> Mention | None:
         return None
     out = mentions[0]
     for m in mentions[1:]:
-        for key in ("colour", "area", "held"):
-            a, b = getattr(out, key), getattr(m, key)
-            if a is not None and b is not None and a != b:
-                raise CompositionError(
-                    f"the instruction names two different {what}s ({key} {a!r} and {b!r}); "
-                    "a mission acts on one",
-                    "unsupported",
-                )
-            setattr(out, key, a if a is not None else b)
+        for key, value in m.attributes().items():
+            out.give(key, value, what)
         if m.category != "block" and out.category in ("block", m.category):
             out.category = m.category
         elif m.category not in ("block", out.category):
@@ -339,12 +345,60 @@ def _cue(tokens: list[str], words: set[str], heads: list[_Draft], category: str)
     return min(spots) if spots else None
 
 
+def _refuse_repetition(tokens: list[str]) -> None:
+    """An action verb asked for again after another action's ("water ... discard ... water");
+    a verb right after "after", "once", "is" refers back ("once the plant is watered")."""
+    nouns, seen, last = _noun_positions(tokens), {}, None
+    for i, t in enumerate(tokens):
+        action = next((a for a, words in _ACTIONS.items() if t in words), None)
+        if action is None or i in nouns or (i and tokens[i - 1] in _BACK_REFERENCE):
+            continue
+        if action in seen and action != last:
+            first = seen[action]
+            raise CompositionError(
+                f"{t!r} ({at(tokens, i)}) asks again for the action of {tokens[first]!r} "
+                f"({at(tokens, first)}) after another; a mission plan runs each milestone once",
+                "unsupported",
+            )
+        seen.setdefault(action, i)
+        last = action
+
+
+def _refuse_plural(heads: list[_Draft]) -> None:
+    for m in heads:
+        if m.text in PLURAL_OBJECTS:
+            raise CompositionError(
+                f"{m.text!r} names several objects; a mission acts on one (name it, e.g. "
+                f"'the red {PLURAL_OBJECTS[m.text]}')",
+                "unsupported",
+            )
+
+
+def _no_family(instruction: str) -> str:
+    return (
+        f"{instruction!r} matches no mission family (picking up alone is a local skill); "
+        f"missions: {_FAMILY_HELP}"
+    )
+
+
+def _mentions(instruction: str, tokens: list[str]) -> list[_Draft]:
+    """The head mentions, after every refusal of what the grammar cannot read."""
+    refuse_unsupported(instruction, tokens)
+    cue = set(tokens) & CUE_WORDS or _noun_positions(tokens)
+    refuse_unknown(tokens, None if cue else _no_family(instruction))
+    reader = _read(tokens)
+    refuse_unplaced(tokens, reader.used)
+    _refuse_plural(reader.heads)
+    _refuse_repetition(tokens)
+    return reader.heads
+
+
 def recognise(instruction: str) -> Recognition:
     """The mission families of ``instruction`` by keyword rules (no ML), and its mentions."""
     if not isinstance(instruction, str) or not instruction.strip():
         raise CompositionError("the instruction is empty", "no_family")
     tokens = tokenise(instruction)
-    heads = _mentions(tokens)
+    heads = _mentions(instruction, tokens)
     others = sorted({m.category for m in heads if m.category in ("cup", "ball")})
     if others:
         raise CompositionError(
@@ -401,9 +455,5 @@ def recognise(instruction: str) -> Recognition:
     elif discard is not None:
         family = "discard_empty_bottle"
     else:
-        raise CompositionError(
-            f"{instruction!r} matches no mission family (picking up alone is a local skill); "
-            f"missions: {_FAMILY_HELP}",
-            "no_family",
-        )
+        raise CompositionError(_no_family(instruction), "no_family")
     return Recognition((family,), obj, recs)
