@@ -14,7 +14,10 @@ task sequences".  Three composers share ``compose(instruction, graph)``:
   grounds each through :func:`~pipeline.scenegraph.resolver.resolve_unique`; a word
   it cannot read, or a meaning no plan carries (negation, repetition, metric
   coordinates), is refused naming the word (:mod:`~pipeline.scenegraph.lexicon`);
-* :class:`FixedPlanComposer` - the fixed plans of ``configs/missions/<family>.yaml``;
+* :class:`FixedPlanComposer` - the fixed plans of ``configs/missions/<family>.yaml``,
+  narrowed by the instruction's references (:func:`narrow_plan`: "with the white
+  bottle" adds the colour to every bottle query; a reference the plan contradicts or
+  has no step for is refused);
 * :class:`~pipeline.scenegraph.llm.LlmComposer` - an OpenAI-compatible endpoint.
 
 Every composer audits its plan with :func:`ground_plan` (each query resolves
@@ -33,7 +36,8 @@ from typing import Protocol
 import yaml
 
 from pipeline import constants as C
-from pipeline.scenegraph.grammar import Recognition, recognise
+from pipeline.scenegraph.grammar import Mention, Recognition, recognise
+from pipeline.scenegraph.lexicon import OBJECTS, RECEPTACLES
 from pipeline.scenegraph.model import SceneGraph
 from pipeline.scenegraph.plan import (
     CompositionError,
@@ -43,7 +47,7 @@ from pipeline.scenegraph.plan import (
     PlanError,
     Recover,
 )
-from pipeline.scenegraph.resolver import GroundingError, Query, resolve_unique
+from pipeline.scenegraph.resolver import GroundingError, Query, category_matches, resolve_unique
 from pipeline.tasks.referring import NOUNS as ASSET_NOUNS
 from pipeline.tasks.referring import area_label
 from pipeline.tasks.skills import MISSION_SPECS, skill_spec
@@ -236,8 +240,98 @@ def fixed_plan(mission: str, directory: str | Path = MISSIONS_DIR) -> MissionPla
     return plan
 
 
+def _mention_for(q: Query, rec: Recognition) -> Mention | None:
+    """What the instruction says of ``q``'s object or receptacle (None: nothing)."""
+    if q.category in OBJECTS:
+        return rec.object
+    cat = next((c for c in RECEPTACLES if category_matches(q.category, c)), None)
+    return None if cat is None else rec.receptacle(cat)
+
+
+def _lateral(q: Query) -> bool:
+    return any(n in ("left_of", "right_of") for n, _ in q.relations)
+
+
+def _narrow(q: Query, said: Query, where: str) -> Query:
+    """``q`` with the instruction's ``said`` attributes and relations added (contradiction:
+    CompositionError naming both)."""
+    if category_matches(said.category, q.category):
+        category = q.category
+    elif category_matches(q.category, said.category):
+        category = said.category
+    else:
+        raise CompositionError(
+            f"{where}: the instruction names {phrase(said)!r}, but the fixed plan acts on "
+            f"{phrase(q)!r}",
+            "fixed_plan",
+        )
+    attrs = dict(q.attributes)
+    for key, value in said.attributes:
+        if attrs.setdefault(key, value) != value:
+            raise CompositionError(
+                f"{where}: the instruction asks for {key} {value!r}, but the fixed plan's "
+                f"{q.describe()!r} has {key} {attrs[key]!r}",
+                "fixed_plan",
+            )
+    frames = {x.frame for x in (q, said) if _lateral(x)}
+    if len(frames) > 1:
+        raise CompositionError(
+            f"{where}: the instruction's left/right ({said.describe()!r}) and the fixed "
+            f"plan's ({q.describe()!r}) are judged from different frames",
+            "fixed_plan",
+        )
+    relations = (*q.relations, *(r for r in said.relations if r not in q.relations))
+    return Query(category, attrs, relations, next(iter(frames), q.frame))
+
+
+def narrow_plan(plan: MissionPlan, rec: Recognition, instruction: str) -> MissionPlan:
+    """``plan`` with each query narrowed by what ``rec`` says of its object or receptacle.
+
+    The object mention narrows every query on an object category, a receptacle mention
+    those on its category (:func:`_narrow`); a mention no query of the plan is on is
+    refused.  An instruction that adds nothing gives ``plan`` itself; else a plan of the
+    narrowed queries, its instruction ``instruction`` (VLA texts: :func:`named_plan`).
+    """
+    said, narrowed = set(), {}
+    for i, name, q in plan.queries():
+        m = _mention_for(q, rec)
+        if m is not None:
+            said.add(id(m))
+            where = f"fixed plan {plan.mission} steps[{i}].{name} ({plan.steps[i].step})"
+            narrowed[q] = _narrow(q, m.query(), where)
+    for m in (rec.object, *rec.receptacles):
+        if m is not None and id(m) not in said:
+            raise CompositionError(
+                f"the instruction names {phrase(m.query())!r}, but the fixed plan of "
+                f"{plan.mission} has no step on a {m.category}",
+                "fixed_plan",
+            )
+    if all(q == n for q, n in narrowed.items()):
+        return plan
+    steps = tuple(_narrow_step(s, narrowed) for s in plan.steps)
+    return MissionPlan(steps, plan.mission, instruction)
+
+
+def _narrow_step(step, narrowed: Mapping[Query, Query]):
+    fields = ("target", "receptacle")
+    change = {f: narrowed[q] for f in fields if (q := getattr(step, f, None)) in narrowed}
+    return replace(step, **change) if change else step
+
+
+def named_plan(plan: MissionPlan, graph: SceneGraph) -> MissionPlan:
+    """``plan`` with every ExecuteVLA's instruction naming its (grounded) queries anew."""
+    steps = tuple(
+        replace(s, instruction=vla_instruction(s.skill, s.target, s.receptacle, graph))
+        if isinstance(s, ExecuteVLA)
+        else s
+        for s in plan.steps
+    )
+    return replace(plan, steps=steps)
+
+
 class FixedPlanComposer:
-    """Fixed plans per family (the paper's fixed LLM-generated sequences), audited on the graph."""
+    """Fixed plans per family (the paper's fixed LLM-generated sequences), narrowed by the
+    instruction's references (:func:`narrow_plan`) and audited on the graph."""
 
     name = "fixed"
 
@@ -245,14 +339,16 @@ class FixedPlanComposer:
         self.directory = Path(directory)
 
     def plan(self, mission: str) -> MissionPlan:
+        """The family's plan as written, not narrowed by any instruction nor audited."""
         return fixed_plan(mission, self.directory)
 
     def compose(self, instruction: str, graph: SceneGraph) -> MissionPlan:
         rec = recognise(instruction)
         mission = rec.families[0] if len(rec.families) == 1 else _ground_object(rec, graph)[0]
-        plan = self.plan(mission)
+        fixed = self.plan(mission)
+        plan = narrow_plan(fixed, rec, instruction)
         ground_plan(plan, graph)
-        return plan
+        return plan if plan is fixed else named_plan(plan, graph)
 
 
 def composer_from_config(config: Mapping | None) -> Composer:

@@ -328,6 +328,59 @@ def test_fixed_plans_compose_and_audit(missions, mission):
         composer.compose(MISSION_SPECS[mission].instructions[0], crowded)
 
 
+def test_the_fixed_composer_narrows_its_plan_by_the_instructions_references(missions):
+    layout, graph = missions[("water_plant", 0, True)]  # one bottle
+    colour = layout.asset(layout.target_id).color
+    other = next(c for c in C.COLORS if c != colour)
+    with pytest.raises(
+        CompositionError,
+        match=rf"steps\[0\]\.target \(navigate\): cannot ground 'bottle\[colour={other}\] on "
+        rf"table'.*none has colour='{other}'",
+    ) as info:
+        FixedPlanComposer().compose(f"water the plant with the {other} bottle", graph)
+    assert info.value.reason == "none"
+    layout, crowded = missions[("water_then_discard", 0, False)]  # two bottles
+    text = f"water the plant with {_name(layout, 'bottle')}, then throw it away"
+    plan = FixedPlanComposer().compose(text, crowded)
+    assert _steps(plan, crowded) == _expected("water_then_discard", layout)
+    assert plan.instruction == text
+    assert plan.steps[0].target == Query("bottle", {"colour": colour}, [("on", "table")])
+    rules = RuleComposer().compose(text, crowded)
+    assert [s.instruction for _, s in plan.executions] == [
+        s.instruction for _, s in rules.executions
+    ]
+
+
+def test_the_fixed_composer_refuses_references_its_plan_contradicts_or_lacks(tmp_path, missions):
+    from pipeline.scenegraph.composer import narrow_plan
+
+    data = fixed_plan("water_plant").to_json()
+    for step in data["steps"]:
+        for key in ("target", "receptacle"):
+            if (step.get(key) or {}).get("category") == "bottle":
+                step[key]["attributes"] = {"colour": "yellow"}
+    (tmp_path / "water_plant.yaml").write_text(json.dumps(data))
+    _, graph = missions[("water_plant", 0, True)]
+    with pytest.raises(
+        CompositionError,
+        match=r"fixed plan water_plant steps\[0\]\.target \(navigate\): the instruction asks "
+        r"for colour 'white', but the fixed plan's 'bottle\[colour=yellow\] on table' has colour "
+        r"'yellow'",
+    ) as info:
+        FixedPlanComposer(tmp_path).compose("water the plant with the white bottle", graph)
+    assert info.value.reason == "fixed_plan"
+    rec = recognise("water the plant with the red bottle, then throw it into the trash bin")
+    with pytest.raises(
+        CompositionError,
+        match="names 'the trash bin', but the fixed plan of water_plant has no step on a trash_bin",
+    ):
+        narrow_plan(fixed_plan("water_plant"), rec, "")
+    text = "water the plant with the bottle left of the orange cup"
+    narrowed = narrow_plan(fixed_plan("water_plant"), recognise(text), text)
+    lateral = ("left_of", Query("cup", {"colour": "orange"}))
+    assert narrowed.steps[0].target == Query("bottle", (), [("on", "table"), lateral], "start")
+
+
 def test_plan_files_report_the_file_step_and_field(tmp_path):
     data = fixed_plan("water_plant").to_json()
     data["steps"][4]["receptacle"] = None

@@ -239,7 +239,7 @@ def _drawn(layout) -> list[str]:
     return [mission_instruction(layout, _Index(k)) for k in range(len(PHRASINGS[layout.task]))]
 
 
-@pytest.mark.parametrize("composer", [RuleComposer()], ids=["rules"])
+@pytest.mark.parametrize("composer", [RuleComposer(), FixedPlanComposer()], ids=["rules", "fixed"])
 def test_every_drawn_instruction_composes_on_the_missions_stage_scenes(stage_scenes, composer):
     for (mission, seed), (layout, graph) in stage_scenes.items():
         truth = mission_truth(layout)
