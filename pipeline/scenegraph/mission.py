@@ -81,11 +81,12 @@ def prepare(
 
 
 def compose(ms: MissionScene, instruction: str, composer: str = "rules"):
-    """The mission plan of ``instruction`` (rules) or of the family (fixed YAML)."""
+    """The mission plan of ``instruction``: composed by the rules, or the family's fixed plan
+    (YAML) narrowed by the instruction's references so that it grounds on this scene."""
     from pipeline.scenegraph.composer import FixedPlanComposer, RuleComposer
 
     if composer == "fixed":
-        return FixedPlanComposer().plan(ms.layout.task)
+        return FixedPlanComposer().compose(instruction, ms.graph)
     return RuleComposer().compose(instruction, ms.graph)
 
 

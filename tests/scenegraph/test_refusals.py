@@ -258,3 +258,17 @@ def test_the_missions_own_and_the_fixed_plans_instructions_still_read():
         texts = (*spec.instructions, FixedPlanComposer().plan(mission).instruction)
         for text in texts:
             assert mission in recognise(text).families, text
+
+
+def test_uam_run_missions_fixed_composer_grounds_on_the_missions_stage_scenes(stage_scenes):
+    """``mission.compose(..., "fixed")``, what ``uam-run-mission --composer fixed`` calls:
+    the family's fixed plan narrowed by the instruction, so it grounds among the twins."""
+    from pipeline.scenegraph.mission import MissionScene, compose
+
+    for (mission, seed), (layout, graph) in stage_scenes.items():
+        ms = MissionScene(layout, None, graph, {})
+        text = _drawn(layout)[0]
+        plan = compose(ms, text, "fixed")
+        bound = ground_plan(plan, graph)
+        got = [bound[(i, "target")] for i, _ in plan.executions]
+        assert got == [t.target for t in mission_truth(layout)], (mission, seed, text)
