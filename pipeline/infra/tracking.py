@@ -24,6 +24,10 @@ The only module that imports ``mlflow`` (lazily, inside functions).
   ``pipeline.cached_stages``: a ``dvc exp run`` that reruns one stage has every figure.
   ``params.changed`` tags both runs with the params that differ from the committed
   ``params.yaml`` (``git show HEAD:params.yaml``; what an experiment changed).
+- A failed stage ends both runs FAILED with the tag ``pipeline.error`` (``<stage>: <Type>:
+  <message>``); a ``params.yaml`` the ``check_params`` gate refuses is recorded as a FAILED
+  parent run with a FAILED ``check_params`` child (:func:`record_refused_params`), so a
+  failed ``dvc exp run`` is in the experiment list too.
 - Each stage run also records its process (``process.host``, ``process.pid``,
   ``process.start``: the start time from ``/proc``).  A killed stage cannot end its run, so
   at the start of every stage the RUNNING stage runs of this host whose process is gone are
@@ -176,7 +180,7 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
     parent = _parent(client, exp_id, tags, flat, cfg.preset)
     child_tags = {**tags, ROLE_TAG: "stage", "dvc.stage": stage, "mlflow.parentRunId": parent}
     child_tags.update(process_tags())
-    stage_params = select(flatten(to_dict(cfg)), params)
+    stage_params = select(flat, params)
     child_tags["stage.config_hash"] = config_hash(stage_params)
     run = client.create_run(exp_id, tags=child_tags, run_name=stage).info.run_id
     _log_params(client, run, stage_params)
