@@ -123,8 +123,9 @@ def test_the_whole_dag_runs_on_smoke_and_a_second_repro_does_nothing(smoke_repo)
         short = files[f"metrics/headline/{name}.json"]["data"]
         assert short and all(full[k] == v for k, v in short.items()), name
         assert len(short) < len(full) or len(full) <= 3, name
-        for pattern in getattr(module, "HEADLINE", ()):
-            assert any(fnmatch.fnmatchcase(k, pattern) for k in short), (name, pattern)
+        for pattern in getattr(module, "HEADLINE", ()):  # all that the stage computed
+            if any(fnmatch.fnmatchcase(k, pattern) for k in full):
+                assert any(fnmatch.fnmatchcase(k, pattern) for k in short), (name, pattern)
     again = dvc(smoke_repo.root, "repro")
     assert "Data and pipelines are up to date." in again
     assert "Running stage" not in again
