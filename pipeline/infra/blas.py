@@ -1,4 +1,4 @@
-"""One BLAS kernel on every x86-64 machine, so the expert's plans are the same bytes there.
+"""One BLAS kernel on every x86-64 machine, and one BLAS thread in every stage process.
 
 numpy and scipy each bring an OpenBLAS built for many CPUs, which picks its kernels for
 the CPU it starts on (``DYNAMIC_ARCH``): "Haswell" kernels on this project's AMD EPYC
@@ -12,9 +12,17 @@ then be kept on one machine and rejected on another.
 :func:`pin_blas_kernel` sets ``OPENBLAS_CORETYPE=Haswell`` (what this project's machines
 pick by themselves, so their outputs do not change) before numpy loads, on x86-64 CPUs
 that have AVX2 and FMA, which those kernels need.  A value the user set is kept, and
-nothing is set on other CPUs (their results may differ in the last bits).  The DVC stages
-call it first (``stages/__init__.py``), and worker processes inherit the variable.
-This module imports nothing outside the standard library.
+nothing is set on other CPUs (their results may differ in the last bits).
+
+It also sets ``OPENBLAS_NUM_THREADS=1`` (unless the user set it).  Two worker processes on
+two cores, each with OpenBLAS's default of a thread per core, once made an evaluation trial
+400 times slower: its expert plan spent minutes in scipy's threaded ``dtrtrs`` waiting for
+descheduled BLAS threads (py-spy: ``exec_blas_async_wait``), because ``threadpool_limits(1)``
+in the trial had run before scipy's OpenBLAS was loaded.  The work is spread over
+processes, not BLAS threads, and 1, 2 or 8 threads give the same bytes.
+
+The DVC stages call :func:`pin_blas` first (``stages/__init__.py``), and worker processes
+inherit the variables.  This module imports nothing outside the standard library.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import sys
 
 ENV = "OPENBLAS_CORETYPE"
 CORETYPE = "Haswell"
+THREADS_ENV = "OPENBLAS_NUM_THREADS"
 NEEDS = frozenset({"avx2", "fma"})  # what the Haswell kernels execute
 
 
@@ -38,6 +47,14 @@ def cpu_flags(cpuinfo: str = "/proc/cpuinfo") -> frozenset[str]:
     except OSError:
         pass
     return frozenset()
+
+
+def pin_blas(cpuinfo: str = "/proc/cpuinfo") -> str | None:
+    """One BLAS thread (``OPENBLAS_NUM_THREADS=1`` unless set) and :func:`pin_blas_kernel`;
+    returns the kernel in force (or None)."""
+    if "numpy" not in sys.modules:
+        os.environ.setdefault(THREADS_ENV, "1")
+    return pin_blas_kernel(cpuinfo)
 
 
 def pin_blas_kernel(cpuinfo: str = "/proc/cpuinfo") -> str | None:

@@ -23,6 +23,7 @@ def _cpuinfo(tmp_path, flags: str):
 def fresh(monkeypatch):
     """No OPENBLAS_CORETYPE, numpy not yet loaded, an x86-64 machine."""
     monkeypatch.delenv(blas.ENV, raising=False)
+    monkeypatch.delenv(blas.THREADS_ENV, raising=False)
     monkeypatch.delitem(sys.modules, "numpy", raising=False)
     monkeypatch.setattr(blas.platform, "machine", lambda: "x86_64")
     return monkeypatch
@@ -48,6 +49,14 @@ def test_not_set_on_another_architecture_or_after_numpy(fresh, tmp_path):
     assert blas.pin_blas_kernel(info) is None and blas.ENV not in os.environ
 
 
+def test_one_blas_thread_unless_the_user_chose(fresh, tmp_path):
+    info = _cpuinfo(tmp_path, "avx2 fma")
+    assert blas.pin_blas(info) == "Haswell" and os.environ[blas.THREADS_ENV] == "1"
+    fresh.setenv(blas.THREADS_ENV, "4")
+    blas.pin_blas(info)
+    assert os.environ[blas.THREADS_ENV] == "4"
+
+
 def test_the_users_choice_is_kept(fresh, tmp_path):
     fresh.setenv(blas.ENV, "SkylakeX")
     assert blas.pin_blas_kernel(_cpuinfo(tmp_path, "avx2 fma")) == "SkylakeX"
@@ -58,13 +67,15 @@ def test_the_users_choice_is_kept(fresh, tmp_path):
 def test_a_stage_process_runs_numpy_and_scipy_on_the_pinned_kernels():
     code = (
         "import os, stages, numpy, scipy.linalg, json, threadpoolctl;"
-        "print(json.dumps([os.environ.get('OPENBLAS_CORETYPE'), [i.get('architecture')"
-        " for i in threadpoolctl.threadpool_info() if i['internal_api'] == 'openblas']]))"
+        "libs = [i for i in threadpoolctl.threadpool_info() if i['internal_api'] == 'openblas'];"
+        "print(json.dumps([os.environ.get('OPENBLAS_CORETYPE'),"
+        " [i.get('architecture') for i in libs], [i['num_threads'] for i in libs]]))"
     )
-    env = {k: v for k, v in os.environ.items() if k != blas.ENV}
+    env = {k: v for k, v in os.environ.items() if k not in (blas.ENV, blas.THREADS_ENV)}
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=REPO_ROOT, env=env, capture_output=True, text=True
     )
     assert out.returncode == 0, out.stderr
-    pinned, kernels = json.loads(out.stdout)
+    pinned, kernels, threads = json.loads(out.stdout)
     assert pinned == "Haswell" and kernels and set(kernels) == {"Haswell"}, (pinned, kernels)
+    assert set(threads) == {1}, threads  # numpy's and scipy's OpenBLAS alike
