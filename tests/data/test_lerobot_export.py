@@ -267,7 +267,11 @@ def test_round_robin_interleaves_skills_so_a_budget_thins_each_alike(tmp_path):
     ]
     order = [s.name for s in round_robin(shards)]
     assert order == [
-        "grasp_bottle/0", "water_plant/10", "grasp_bottle/1", "water_plant/11", "grasp_bottle/2",
+        "grasp_bottle/0",
+        "water_plant/10",
+        "grasp_bottle/1",
+        "water_plant/11",
+        "grasp_bottle/2",
     ]
     kept = select_episodes(round_robin(shards), 8)
     assert [s.name for s in kept] == ["grasp_bottle/0", "water_plant/10"]
@@ -277,7 +281,8 @@ def test_the_encoder_prints_no_info_lines_and_the_logged_codec_is_the_files(
     source, tmp_path, capfd, caplog
 ):
     """SVT-AV1 writes an info line per setting to the process's stderr (C stdio), and FFmpeg's
-    MP4 muxer one per video; the export keeps both to errors, and what LeRobot logs as the codec is the one in the videos."""
+    MP4 muxer one per video; the export keeps both to errors, and what LeRobot logs as the
+    codec is the one in the videos."""
     with caplog.at_level("INFO"):
         export_dataset([s[0] for s in source], tmp_path / "d", repo_id=REPO, progress=False)
     err = capfd.readouterr().err
@@ -286,3 +291,29 @@ def test_the_encoder_prints_no_info_lines_and_the_logged_codec_is_the_files(
     info = json.loads((tmp_path / "d" / "meta" / "info.json").read_text())
     video = info["features"][C.OBS_IMAGE_BASE]["info"]["video.codec"]
     assert video == "av1" and all("libsvtav1" in c for c in codecs), codecs
+
+
+def test_lerobots_pyav_fallback_warning_is_dropped_only_inside(caplog):
+    import logging
+
+    from pipeline.data.lerobot_read import no_backend_fallback_warning
+
+    logger = logging.getLogger("lerobot.utils.import_utils")
+    text = "'torchcodec' is installed but cannot be loaded. Falling back to 'pyav' as a default"
+    with caplog.at_level("WARNING", logger=logger.name):
+        with no_backend_fallback_warning():
+            logger.warning(text)
+            logger.warning("another warning")
+        logger.warning(text)
+    said = [r.getMessage() for r in caplog.records]
+    assert said == ["another warning", text]
+
+
+def test_the_docs_give_the_pyav_backend_beside_the_stock_commands():
+    root = Path(__file__).resolve().parents[2]
+    readme = (root / "README.md").read_text()
+    assert "--dataset.video_backend=pyav" in readme and "libtorchcodec" in readme
+    stock = (root / "docs" / "stock_lerobot.md").read_text()
+    for policy in ("act", "diffusion"):
+        command = stock.split(f"--policy.type={policy}", 1)[1].split("```", 1)[0]
+        assert "--dataset.video_backend=pyav" in command, policy
