@@ -132,8 +132,8 @@ def _add_source_episode_stats(root: Path) -> None:
 
 def write_union_stats(root: Path, repo_id: str) -> dict:
     """Exact stats of every frame of the dataset at ``root`` into its ``meta/stats.json``."""
-    write_exact_stats(root, repo_id)
     ds = load_dataset(root, repo_id)
+    write_exact_stats(ds)
     source = np.asarray(ds.hf_dataset.with_format("numpy")[C.SOURCE]).reshape(-1)
     return {
         "episodes": int(ds.meta.total_episodes),

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from pipeline.cli import fail
 from pipeline.data.lerobot_export import write_exact_stats
+from pipeline.data.lerobot_read import load_dataset
 
 PROG = "python -m pipeline.cli.stats"
 
@@ -29,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.root / "meta" / "info.json").is_file():
         return fail("stats", f"{args.root}: not a LeRobot dataset (no meta/info.json)")
     try:
-        path = write_exact_stats(args.root, args.repo_id)
+        path = write_exact_stats(load_dataset(args.root, args.repo_id))
     except (OSError, ValueError, KeyError) as exc:
         return fail("stats", f"{args.root}: {exc}")
     print(path)

@@ -11,8 +11,8 @@ frame timestamps are the window times).  Features (:func:`dataset_features`):
 * ``target.action_chunk``, ``target.action_chunk_is_pad``, ``anchor.base_pose``: the
   trained form, kept under prefixes that ``dataset_to_policy_features`` skips.  The chunk
   (CHUNK_LEN x ACTION_DIM) is stored flat, as CHUNK_LEN * ACTION_DIM named values
-  ``k<k>.<action>`` in row-major order (:func:`pipeline.data.lerobot_read.chunk_of` gives it its shape back): a 2-D
-  feature becomes a ``datasets`` Array2D, which pandas reads as an extension dtype that
+  ``k<k>.<action>`` in row-major order (:func:`pipeline.data.lerobot_read.chunk_of` gives
+  it its shape back): a 2-D feature becomes a ``datasets`` Array2D, which pandas reads as an extension dtype that
   LeRobot's own dataset tools (``lerobot-edit-dataset`` delete_episodes, split) cannot
   index.
 
@@ -40,7 +40,7 @@ from tqdm.auto import tqdm
 
 from pipeline import constants as C
 from pipeline.data.frames import FramesShard, read_frames_shard
-from pipeline.data.lerobot_read import chunk_of, dataset_columns, load_dataset
+from pipeline.data.lerobot_read import chunk_of, dataset_columns
 from pipeline.data.stats import exact_stats, write_stats
 from pipeline.infra.atomic import replace_dir, temp_sibling
 from pipeline.infra.progress import quiet
@@ -156,11 +156,10 @@ def window_stats(state, action, chunk, chunk_is_pad, base_pose) -> dict[str, dic
     }
 
 
-def write_exact_stats(root: str | Path, repo_id: str) -> Path:
-    """Recompute :func:`window_stats` of every frame of the dataset at ``root`` into its
-    ``meta/stats.json`` (other features' entries, the images', are kept): after an
+def write_exact_stats(ds) -> Path:
+    """Recompute :func:`window_stats` of every frame of the opened ``LeRobotDataset`` ``ds``
+    into its ``meta/stats.json`` (other features' entries, the images', are kept): after an
     aggregation round, or after a stock LeRobot tool rewrote the statistics."""
-    ds = load_dataset(root, repo_id)
     cols, _ = dataset_columns(ds)
 
     def col(key: str) -> np.ndarray:
@@ -173,7 +172,7 @@ def write_exact_stats(root: str | Path, repo_id: str) -> Path:
         col(C.TARGET_CHUNK_PAD),
         col(C.ANCHOR_POSE),
     )
-    return write_stats(root, stats)
+    return write_stats(ds.root, stats)
 
 
 def export_dataset(

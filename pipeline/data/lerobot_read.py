@@ -3,7 +3,8 @@
 * :func:`load_dataset`: a stock ``LeRobotDataset`` with PyAV decoding (torchcodec's FFmpeg
   libraries are not a dependency), optionally with the action chunked by
   ``delta_timestamps``;
-* :func:`dataset_columns` and :func:`episode_frames`: every per-frame column at once, and
+* :func:`dataset_columns`, :func:`task_names` and :func:`episode_frames`: every per-frame
+  column at once, the instructions by task index, and
   each episode's frames in one PyAV pass per camera (what the training cache, the feature
   store and the ``datasets`` copy read);
 * :func:`chunk_of`: the stored (flat) ``target.action_chunk`` with its (CHUNK_LEN,
@@ -77,6 +78,11 @@ def chunk_of(stored):
             f"(the flat chunk), got shape {tuple(stored.shape)}"
         )
     return stored.reshape(*stored.shape[:-1], C.CHUNK_LEN, C.ACTION_DIM)
+
+
+def task_names(ds) -> dict[int, str]:
+    """task_index -> instruction text of a ``LeRobotDataset``."""
+    return {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
 
 
 def dataset_columns(ds) -> tuple[dict, np.ndarray]:

@@ -31,7 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.data.lerobot_read import IMAGE_KEYS, dataset_columns, episode_frames, load_dataset
+from pipeline.data.lerobot_read import (
+    IMAGE_KEYS,
+    dataset_columns,
+    episode_frames,
+    load_dataset,
+    task_names,
+)
 from pipeline.infra.atomic import replace_dir
 
 
@@ -72,7 +78,7 @@ def export_hf_dataset(
     root, dest = _check_root(root), Path(dest)
     ds = load_dataset(root, repo_id)
     cols, episode = dataset_columns(ds)
-    names = {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
+    names = task_names(ds)
     table = ds.hf_dataset.with_format(None)
     features = datasets.Features(
         {

@@ -55,6 +55,7 @@ from pipeline.data.lerobot_read import (
     dataset_columns,
     episode_frames,
     load_dataset,
+    task_names,
 )
 from pipeline.train.features import check_fingerprint, open_store
 
@@ -137,7 +138,7 @@ class FrameCache:
         episode = torch.as_tensor(episode)
         arrays = {k: torch.as_tensor(np.asarray(cols[k])) for k in _ARRAY_KEYS}
         arrays[C.TARGET_CHUNK] = chunk_of(arrays[C.TARGET_CHUNK])  # stored flat
-        names = {int(v): str(k) for k, v in ds.meta.tasks["task_index"].items()}
+        names = task_names(ds)
         tasks = [names[int(i)] for i in cols["task_index"]]
         decoded = {}
         if images:
