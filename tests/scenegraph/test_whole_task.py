@@ -96,7 +96,9 @@ def test_replay_and_export_consume_it_and_a_second_build_reuses_the_shard(
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     out = export.export_dataset([shard], tmp_path / "dataset", repo_id=REPO_ID, progress=False)
     assert out.n_episodes == 1 and out.n_windows == len(shard)
-    ds = export.load_dataset(tmp_path / "dataset", REPO_ID)
+    from pipeline.data.lerobot_read import load_dataset
+
+    ds = load_dataset(tmp_path / "dataset", REPO_ID)
     assert len(ds) == len(shard) and ds[len(shard) - 1]["task"] == built.entry["instruction"]
 
 
