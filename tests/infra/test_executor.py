@@ -1,4 +1,5 @@
-"""The executor interface: order, failures with ids and reasons, timeouts; serial, pool, Ray."""
+"""The executor interface: order, failures with ids and reasons, timeouts; serial and pool
+(Ray: tests/infra/test_executor_ray.py)."""
 
 from __future__ import annotations
 
@@ -90,13 +91,3 @@ def test_the_config_chooses_the_backend():
     assert isinstance(make_executor(load_config(["executor=serial"]).executor), SerialExecutor)
     ex = make_executor(load_config().executor)
     assert isinstance(ex, ProcessExecutor) and ex.workers == 2
-
-
-def test_the_ray_backend_on_a_local_instance_started_and_shut_down_by_the_test():
-    ray = pytest.importorskip("ray")
-    cfg = load_config(["executor=ray", "executor.task_timeout_s=1"]).executor
-    assert not ray.is_initialized()
-    with make_executor(cfg) as ex:
-        assert ray.is_initialized() and ray.cluster_resources()["CPU"] == 2
-        check_outcomes(ex.map(square_or_fail, TASKS))
-    assert not ray.is_initialized()
