@@ -32,7 +32,13 @@ from pipeline.aggregate.rollouts import ROLLOUT_CODE, condition_of, run_rollout
 from pipeline.config import to_dict
 from pipeline.data.stats import STATS_PATH
 from pipeline.infra.atomic import replace_dir, write_json
-from pipeline.infra.shards import ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.infra.shards import (
+    ShardJob,
+    code_fingerprint,
+    collect_shards,
+    forced_rebuild,
+    shard_hash,
+)
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 
 ROUNDS_FILE = "rounds.json"
@@ -146,14 +152,15 @@ def aggregate_stage(cfg, executor, tracker=None) -> dict:
     key = _start_key(policy / FINAL_DIR, dataset, stores[0])
     rounds, metrics = [], {"rounds": cfg.aggregate.rounds}
     for r in range(1, cfg.aggregate.rounds + 1):
-        summary, key = _one_round(
+        summary, cache, key = _one_round(
             cfg, r, root, policy / FINAL_DIR, dataset, stores, key, executor, tracker
         )
         rdir = round_dir(root, r)
         policy, dataset = rdir / "policy", rdir / "dataset"
         stores.append(rdir / "features")
         rounds.append(summary)
-        metrics.update({f"round{r}_{k}": v for k, v in summary.items() if _scalar(v)})
+        figures = {**summary, **cache}
+        metrics.update({f"round{r}_{k}": v for k, v in figures.items() if _scalar(v)})
     kept = {round_dir(root, r).name for r in range(1, cfg.aggregate.rounds + 1)}
     for stale in sorted(root.glob("round*")):  # rounds a smaller `rounds` no longer runs
         if stale.is_dir() and stale.name[5:].isdigit() and stale.name not in kept:
@@ -195,8 +202,11 @@ def _reused(rdir: Path, key: str) -> dict | None:
 
 
 def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tracker):
-    """Round ``r`` (module doc): its summary and key.  A round whose rollouts, inputs,
-    settings and code are those it was built with is reused whole, not rebuilt."""
+    """Round ``r`` (module doc): its summary, what this run built or reused of it (the
+    metrics' ``built``, ``cached``, ``reused``: never in ``rounds.json``, which holds the
+    same bytes whatever the cache held) and its key.  A round whose rollouts, inputs,
+    settings and code are those it was built with is reused whole, not rebuilt, unless
+    ``dvc repro --force`` (or ``$UAM_REBUILD_SHARDS``) asks for the rollouts again."""
     from pipeline.aggregate.dataset import append_round
     from pipeline.data.frames import read_frames_shard
     from pipeline.train.features import features_stage
@@ -205,8 +215,9 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     rdir = round_dir(root, r)
     rollouts = rdir / "rollouts"
     jobs = rollout_jobs(cfg, r, rollouts, policy_dir)
+    desc = f"aggregate round {r}"
     index, built, cached, _ = collect_shards(
-        jobs, rollouts, executor, crashed_rollout, desc=f"aggregate round {r}", key="rollouts"
+        jobs, rollouts, executor, crashed_rollout, desc=desc, key="rollouts"
     )
     records = [{k: v for k, v in e.items() if k != "key"} for e in index]
     key = shard_hash(
@@ -221,9 +232,9 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
         },
         code_fingerprint(ROUND_CODE),
     )
-    summary = _reused(rdir, key)
+    summary = None if forced_rebuild(desc) else _reused(rdir, key)
     if summary is not None:
-        return {**summary, "built": built, "cached": cached, "reused": True}, key
+        return summary, {"built": built, "cached": cached, "reused": 1}, key
     (rdir / ROUND_MARKER).unlink(missing_ok=True)  # rebuilt below; written back when whole
     shards = [read_frames_shard(rollouts / e["key"]) for e in index if e["n_windows"]]
     if not shards:
@@ -240,7 +251,7 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     trained = train_stage(
         round_cfg, rdir / "policy", tracker, features=[*stores, rdir / "features"]
     )
-    summary = {"round": r, **round_summary(records), **figures, "built": built, "cached": cached}
+    summary = {"round": r, **round_summary(records), **figures}
     kept = (
         "loss_end",
         "offline_pos_l2_m",
@@ -252,7 +263,7 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
     )
     summary.update({k: trained[k] for k in kept if k in trained})
     write_json(rdir / ROUND_MARKER, {"key": key, "summary": summary})
-    return {**summary, "reused": False}, key
+    return _reused(rdir, key), {"built": built, "cached": cached, "reused": 0}, key
 
 
 def _deploy(final: Path, dataset: Path, out: Path, n_rounds: int) -> None:
@@ -276,7 +287,7 @@ def _plot_rounds(rounds: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    skills = list(dict.fromkeys(k for r in rounds for k in r["by_skill"]))
+    skills = sorted({k for r in rounds for k in r["by_skill"]})  # as rounds.json has them
     fig, ax = plt.subplots(figsize=(6.5, 3.2))
     width = 0.8 / max(len(rounds), 1)
     for i, r in enumerate(rounds):

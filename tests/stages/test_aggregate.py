@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 
 from pipeline import constants as C
+from pipeline.aggregate.stage import aggregate_stage
 from pipeline.config import load_config
 from pipeline.data.frames import read_frames_shard
 from pipeline.data.lerobot_read import load_dataset
+from pipeline.infra.executor import SerialExecutor
 from pipeline.policy.registry import load_policy
 from pipeline.train.features import open_store
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
@@ -67,3 +70,15 @@ def test_the_last_rounds_policy_is_deployed_with_its_datasets_stats_and_the_roun
     assert 0.0 <= metrics["round1_success_rate"] <= 1.0 and metrics["peak_memory_mb"] > 0
     report = (root / SMOKE.paths.report / "report.md").read_text()
     assert "## Closed-loop data aggregation" in report
+
+
+def test_a_second_run_reuses_the_round_and_writes_the_same_bytes(smoke_run, tmp_path, monkeypatch):
+    for rel in (SMOKE.paths.aggregate, SMOKE.paths.dataset, SMOKE.paths.features):
+        shutil.copytree(smoke_run.root / rel, tmp_path / rel)
+    shutil.copytree(smoke_run.root / SMOKE.paths.policy, tmp_path / SMOKE.paths.policy)
+    monkeypatch.chdir(tmp_path)
+    metrics = aggregate_stage(SMOKE, SerialExecutor())
+    assert (metrics["round1_reused"], metrics["round1_built"]) == (1, 0)
+    for name in ("rounds.json", "rounds.png"):  # what the cache held is not in them
+        again = (tmp_path / SMOKE.paths.aggregate / name).read_bytes()
+        assert again == (smoke_run.root / SMOKE.paths.aggregate / name).read_bytes(), name
