@@ -3,12 +3,34 @@ cache's location is autouse (a session folder, not the user's ``~/.cache``)."""
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 import uuid
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
 from tests import smoke_dag
+
+_SMOKE: dict = {}  # the background build of the smoke DAG: its process and folder
+
+
+def pytest_collection_finish(session):
+    """Start building the smoke DAG as soon as the collected tests are known, if one of
+    them needs it: the tests that do not need it run on the other core meanwhile."""
+    if any("smoke_repo" in getattr(item, "fixturenames", ()) for item in session.items):
+        folder = Path(tempfile.mkdtemp(prefix="uam-smoke-dag-"))
+        _SMOKE.update(folder=folder, proc=smoke_dag.start(folder))
+
+
+def pytest_sessionfinish(session):
+    proc, folder = _SMOKE.pop("proc", None), _SMOKE.pop("folder", None)
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -51,6 +73,9 @@ def smoke_repo(tmp_path_factory) -> SimpleNamespace:
     ``root`` (the repository), ``uri`` (its MLflow backend), ``run_key`` (the
     pipeline run of that ``dvc repro``), ``commit`` (the commit it ran at).  A test
     that edits the repository restores it before it ends; one that needs to keep
-    its changes copies the repository first.
+    its changes copies the repository first.  It was started in the background when the
+    tests were collected (``pytest_collection_finish``); this waits for it.
     """
-    return smoke_dag.build(tmp_path_factory.mktemp("smoke_repo"))
+    if "proc" not in _SMOKE:
+        return smoke_dag.build(tmp_path_factory.mktemp("smoke_repo"))
+    return smoke_dag.finish(_SMOKE["proc"], _SMOKE["folder"])

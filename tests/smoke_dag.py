@@ -9,6 +9,7 @@ re-run it (restoring what they change): one build serves both.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -115,3 +116,32 @@ def build(repo: Path) -> SimpleNamespace:
     git_commit(repo, "reproduced")
     uri = f"sqlite:///{repo / 'mlruns.db'}"
     return SimpleNamespace(root=repo, uri=uri, run_key=pipeline_run_key(uri), commit=commit)
+
+
+RESULT = "smoke_dag.json"  # beside the repository: what a background build returns
+LOG = "smoke_dag.log"
+
+
+def start(folder: Path) -> subprocess.Popen:
+    """:func:`build` into ``folder/repo`` in a background process (``python -m
+    tests.smoke_dag``), so the tests that do not need the DAG run meanwhile."""
+    log = (folder / LOG).open("w")
+    cmd = [sys.executable, "-m", "tests.smoke_dag", str(folder)]
+    with log:
+        return subprocess.Popen(cmd, cwd=REPO, env=env(), stdout=log, stderr=subprocess.STDOUT)
+
+
+def finish(proc: subprocess.Popen, folder: Path) -> SimpleNamespace:
+    """Wait for :func:`start`'s build; its result, or its log's end as the error."""
+    if proc.wait() != 0:
+        tail = (folder / LOG).read_text(errors="replace")[-6000:]
+        raise RuntimeError(f"the smoke DAG's build failed (exit {proc.returncode}):\n{tail}")
+    done = json.loads((folder / RESULT).read_text())
+    return SimpleNamespace(**{**done, "root": Path(done["root"])})
+
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1])
+    built = build(out / "repo")
+    record = {**vars(built), "root": str(built.root)}
+    (out / RESULT).write_text(json.dumps(record))
