@@ -5,8 +5,11 @@ the video's size, replays the trace (``t``, ``qpos`` from
 :class:`~pipeline.sim.runner.Trace`) at ``fps`` through kinematics only, renders
 a free camera that looks at the base steeply from above the walls
 (its aim filtered with a 0.5 s time constant, so the picture does not shake)
-with the fast preset (no shadows, no MSAA), and encodes H.264 MP4 with PyAV on one
-encoder thread (so the bytes repeat), written to a temporary file and renamed.
+with the fast preset (no shadows, no MSAA), and encodes H.264 MP4 with PyAV's OpenH264
+encoder on one thread, written to a temporary file and renamed.  Not x264: with one thread
+and the same frames, x264 still wrote different bytes in 5 of 27 encodes inside an
+evaluation trial on a loaded machine (never in a bare process), and OpenH264 the same bytes
+in 21 of 21 (the files are about 4x larger at 150 kbit/s).
 :func:`keyframe_strip` writes a strip of keyframes as PNG for readers that cannot play
 video.
 """
@@ -96,11 +99,9 @@ def render_video(
 
     def write(tmp: str) -> None:
         with av.open(tmp, "w", format="mp4") as out:
-            stream = out.add_stream("libx264", rate=round(fps))
+            stream = out.add_stream("libopenh264", rate=round(fps))
             stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-            # one encoder thread: the same frames give the same bytes (two evaluations
-            # under load once wrote different MP4s of identical pictures with x264's threads)
-            stream.options = {"crf": "28", "preset": "veryfast", "threads": "1"}
+            stream.options = {"b": "150k", "threads": "1"}  # one thread: the bytes repeat
             for img in frames:
                 for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
                     out.mux(packet)

@@ -30,10 +30,13 @@ def test_a_trace_becomes_an_mp4_of_the_expected_frames(trace, tmp_path):
     stage, t, qpos = trace
     path = render_video(stage, t, qpos, tmp_path / "m.mp4", width=160, height=120, fps=10)
     with av.open(str(path)) as f:
+        assert f.streams.video[0].codec_context.name == "h264"  # what browsers play
         frames = [fr.to_ndarray(format="rgb24") for fr in f.decode(video=0)]
+    again = render_video(stage, t, qpos, tmp_path / "again" / "m.mp4", width=160, height=120)
+    assert again.read_bytes() == path.read_bytes()
     assert len(frames) == 20 and frames[0].shape == (120, 160, 3)
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 1.0  # it moved
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mp4"]  # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["again", "m.mp4"]  # no temporary
     strip = keyframe_strip(stage, t, qpos, tmp_path / "s.png", n=4, size=(80, 60))
     assert Image.open(strip).size == (320, 60)
 
