@@ -3,6 +3,7 @@ cache's location is autouse (a session folder, not the user's ``~/.cache``)."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import uuid
@@ -13,31 +14,56 @@ import pytest
 
 from tests import smoke_dag
 
-_SMOKE: dict = {}  # the background build of the smoke DAG: its process and folder
+SMOKE_DIR = "UAM_TEST_SMOKE_DAG_DIR"  # the folder every test process of a run shares
+_SMOKE: dict = {}  # this process's part: the build it started, whether it made the folder
+
+
+def pytest_configure(config):
+    """One folder for the run's smoke DAG, made by the first pytest process (the only one,
+    or pytest-xdist's controller, whose workers inherit the variable)."""
+    if SMOKE_DIR not in os.environ:
+        os.environ[SMOKE_DIR] = tempfile.mkdtemp(prefix="uam-smoke-dag-")
+        _SMOKE["owner"] = True
+
+
+def _needs_smoke(item) -> bool:
+    return "smoke_repo" in getattr(item, "fixturenames", ())
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(items):
+    """With pytest-xdist the tests that need the smoke DAG run on one worker, in order
+    (some edit the repository and restore it)."""
+    for item in filter(_needs_smoke, items):
+        item.add_marker(pytest.mark.xdist_group("smoke_dag"))
 
 
 def pytest_collection_finish(session):
     """Start building the smoke DAG as soon as the collected tests are known, if one of
     them needs it: the tests that do not need it run on the other core meanwhile."""
-    if any("smoke_repo" in getattr(item, "fixturenames", ()) for item in session.items):
-        folder = Path(tempfile.mkdtemp(prefix="uam-smoke-dag-"))
-        _SMOKE.update(folder=folder, proc=smoke_dag.start(folder))
+    if any(map(_needs_smoke, session.items)):
+        _SMOKE["proc"] = smoke_dag.start(Path(os.environ[SMOKE_DIR]))
 
 
 def pytest_sessionfinish(session):
-    proc, folder = _SMOKE.pop("proc", None), _SMOKE.pop("folder", None)
+    """The build this process started is waited for (another worker may need it) unless
+    the run was interrupted."""
+    proc = _SMOKE.pop("proc", None)
     if proc is not None and proc.poll() is None:
-        proc.kill()
+        if session.shouldstop or session.shouldfail:
+            proc.kill()
         proc.wait()
-    if folder is not None:
-        shutil.rmtree(folder, ignore_errors=True)
+
+
+def pytest_unconfigure(config):
+    """The folder goes with the process that made it."""
+    if _SMOKE.pop("owner", False):
+        shutil.rmtree(os.environ.pop(SMOKE_DIR), ignore_errors=True)
 
 
 @pytest.fixture(scope="session", autouse=True)
 def bundle_cache(tmp_path_factory):
     """Bundle tars are extracted into a folder of this test session."""
-    import os
-
     folder = tmp_path_factory.mktemp("bundle_cache")
     old = os.environ.get("UAM_BUNDLE_CACHE")
     os.environ["UAM_BUNDLE_CACHE"] = str(folder)
@@ -76,6 +102,7 @@ def smoke_repo(tmp_path_factory) -> SimpleNamespace:
     its changes copies the repository first.  It was started in the background when the
     tests were collected (``pytest_collection_finish``); this waits for it.
     """
-    if "proc" not in _SMOKE:
+    folder = Path(os.environ[SMOKE_DIR])
+    if not (folder / smoke_dag.CLAIM).is_dir():  # not started at collection
         return smoke_dag.build(tmp_path_factory.mktemp("smoke_repo"))
-    return smoke_dag.finish(_SMOKE["proc"], _SMOKE["folder"])
+    return smoke_dag.finish(folder)

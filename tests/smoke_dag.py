@@ -14,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -119,29 +120,45 @@ def build(repo: Path) -> SimpleNamespace:
 
 
 RESULT = "smoke_dag.json"  # beside the repository: what a background build returns
+FAILED = "smoke_dag.failed"  # written instead when the build raised
 LOG = "smoke_dag.log"
+CLAIM = "claimed"  # the first test process to create it starts the build
 
 
-def start(folder: Path) -> subprocess.Popen:
+def start(folder: Path) -> subprocess.Popen | None:
     """:func:`build` into ``folder/repo`` in a background process (``python -m
-    tests.smoke_dag``), so the tests that do not need the DAG run meanwhile."""
-    log = (folder / LOG).open("w")
+    tests.smoke_dag``), so the tests that do not need the DAG run meanwhile.  Only the
+    first caller for ``folder`` starts it (the pytest-xdist workers share the folder);
+    the others get None and wait with :func:`finish` all the same."""
+    try:
+        (folder / CLAIM).mkdir()
+    except FileExistsError:
+        return None
     cmd = [sys.executable, "-m", "tests.smoke_dag", str(folder)]
-    with log:
+    with (folder / LOG).open("w") as log:
         return subprocess.Popen(cmd, cwd=REPO, env=env(), stdout=log, stderr=subprocess.STDOUT)
 
 
-def finish(proc: subprocess.Popen, folder: Path) -> SimpleNamespace:
-    """Wait for :func:`start`'s build; its result, or its log's end as the error."""
-    if proc.wait() != 0:
-        tail = (folder / LOG).read_text(errors="replace")[-6000:]
-        raise RuntimeError(f"the smoke DAG's build failed (exit {proc.returncode}):\n{tail}")
+def finish(folder: Path, timeout_s: float = 3600.0) -> SimpleNamespace:
+    """Wait for the build :func:`start` began in ``folder``; its result, or its log's end
+    as the error."""
+    end = time.monotonic() + timeout_s
+    while not (folder / RESULT).is_file():
+        if (folder / FAILED).is_file() or time.monotonic() > end:
+            tail = (folder / LOG).read_text(errors="replace")[-6000:]
+            raise RuntimeError(f"the smoke DAG's build failed or timed out:\n{tail}")
+        time.sleep(1.0)
     done = json.loads((folder / RESULT).read_text())
     return SimpleNamespace(**{**done, "root": Path(done["root"])})
 
 
 if __name__ == "__main__":
     out = Path(sys.argv[1])
-    built = build(out / "repo")
+    try:
+        built = build(out / "repo")
+    except BaseException:
+        (out / FAILED).touch()
+        raise
     record = {**vars(built), "root": str(built.root)}
-    (out / RESULT).write_text(json.dumps(record))
+    (out / f".{RESULT}.tmp").write_text(json.dumps(record))
+    (out / f".{RESULT}.tmp").rename(out / RESULT)
