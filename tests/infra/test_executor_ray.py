@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.infra.executor import Task, make_executor
 from pipeline.infra.executor_ray import forwarded_env
@@ -71,6 +72,7 @@ class Cluster:
         self.tmp = tmp
         self.address = f"127.0.0.1:{_free_port()}"
         self.nodes: list[subprocess.Popen] = []
+        self.killed: list[subprocess.Popen] = []
 
     def env(self) -> dict[str, str]:
         return {**smoke_dag.env(), "RAY_USAGE_STATS_ENABLED": "0", "RAY_ADDRESS": self.address}
@@ -101,17 +103,19 @@ class Cluster:
         end = time.monotonic() + timeout
         while self.alive() != n:
             assert time.monotonic() < end, f"the cluster did not reach {n} nodes"
-            assert all(p.poll() is None for p in self.nodes), "a ray node exited"
+            live = [p for p in self.nodes if p not in self.killed]
+            assert all(p.poll() is None for p in live), "a ray node exited"
             time.sleep(1)
 
     def kill(self, node: subprocess.Popen) -> None:
         """SIGKILL the node's whole process group: its raylet and its workers die at once."""
         os.killpg(node.pid, signal.SIGKILL)
         node.wait()
+        self.killed.append(node)
 
     def stop(self) -> None:
         """SIGTERM (``ray start --block`` stops its node and forgets the cluster), then
-        SIGKILL what is left after 60 s."""
+        SIGKILL what is left after 15 s."""
         for node in reversed(self.nodes):
             if node.poll() is None:
                 os.killpg(node.pid, signal.SIGTERM)
@@ -192,6 +196,6 @@ def test_a_node_killed_mid_stage_costs_a_retry_and_the_same_bytes(smoke_repo, ra
     finished = len(list(rollouts.glob("*/*/shard.json")))
     out, _ = p.communicate(timeout=900)
     assert p.returncode == 0, out[-4000:]
-    assert finished < 6  # the kill came while episodes were still being planned
-    assert cluster.alive() == 1
+    assert finished < len(C.SKILLS)  # the kill came while episodes were still being planned
+    cluster.wait_for(1)  # the head saw the node go
     assert _outs(ray_repo, ["plan"]) == _outs(smoke_repo.root, ["plan"])
