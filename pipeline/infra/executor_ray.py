@@ -31,14 +31,15 @@ import logging
 import os
 from collections import Counter
 
+from pipeline.infra import blas
 from pipeline.infra.executor import GRACE_S, Executor, call_task, failed
 
 log = logging.getLogger(__name__)
 
 RETRIES = 3  # runs of a task whose worker or node died, beyond the first
 FORWARDED_ENV = (  # what decides a result's bytes and must be the driver's on every node
-    "OPENBLAS_CORETYPE",
-    "OPENBLAS_NUM_THREADS",
+    blas.ENV,
+    blas.THREADS_ENV,
     "OMP_NUM_THREADS",
     "MKL_NUM_THREADS",
     "MUJOCO_GL",
