@@ -56,6 +56,7 @@ stages:
       - pipeline/robot
       - pipeline/scene
       - pipeline/planning
+      - pipeline/expert
       - pipeline/tasks
       - pipeline/sim/clock.py
       - pipeline/sim/runner.py
@@ -87,6 +88,7 @@ stages:
       - pipeline/robot
       - pipeline/scene
       - pipeline/planning
+      - pipeline/expert
       - pipeline/tasks
       - pipeline/sim/clock.py
       - pipeline/sim/runner.py
@@ -212,6 +214,7 @@ stages:
       - pipeline/scene
       - pipeline/tasks
       - pipeline/planning
+      - pipeline/expert
       - pipeline/robot
       - pipeline/scenegraph
       - metrics/check_params.json
@@ -235,8 +238,10 @@ stages:
       - pipeline/scene
       - pipeline/tasks
       - pipeline/planning
+      - pipeline/expert
       - pipeline/runtime
       - pipeline/scenegraph
+      - pipeline/baseline
       - pipeline/policy
       - pipeline/train/checkpoint.py
       - pipeline/sim/clock.py
@@ -363,6 +368,7 @@ stages:
       - pipeline/runtime
       - pipeline/sim
       - pipeline/planning
+      - pipeline/expert
       - pipeline/tasks
       - pipeline/scene
       - pipeline/robot
@@ -473,9 +479,7 @@ stages:
       - pipeline/data
       - pipeline/policy
       - pipeline/train
-      - pipeline/runtime/bundle.py
-      - pipeline/runtime/bundle_manifest.py
-      - pipeline/runtime/bundle_tar.py
+      - pipeline/runtime/bundle
       - models/deployed_policy/final
       - models/deployed_policy/stats.json
       - data/missions
@@ -535,6 +539,7 @@ stages:
       - pipeline/runtime
       - pipeline/sim
       - pipeline/planning
+      - pipeline/expert
       - pipeline/tasks
       - pipeline/scene
       - pipeline/robot

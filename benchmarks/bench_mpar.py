@@ -3,7 +3,7 @@
     .venv/bin/python -m benchmarks.bench_mpar [--episodes 3] [--tasks ...] [--conditions ...]
         [--methods ...] [--preset default] [--repeats 30] [--out outputs/bench_mpar.json]
 
-Every episode is :func:`pipeline.runtime.local.oracle_episode` on the scene of
+Every episode is :func:`pipeline.runtime.episode.local.oracle_episode` on the scene of
 ``layout_for_seed(task, seed)``, seeds ``0..N-1``, planned with ``plan_skill``
 (a scene whose plan raises or is infeasible is skipped and listed), paired:
 the same seed for every method and condition.  It prints
@@ -16,9 +16,9 @@ the same seed for every method and condition.  It prints
    episode, C2 where run) re-run ``--repeats`` times, wall and thread-CPU
    medians: the whole call, the same call with its parts timed inside it
    (projection + bridge search, the realization: building the
-   :class:`~pipeline.runtime.realize.ProgressProblem` and ``solve()``, the
+   :class:`~pipeline.runtime.realization.realize.ProgressProblem` and ``solve()``, the
    dense check; the names ``Takeover.__call__`` looks up in
-   ``pipeline.runtime.mpar``, so the split follows the code as it is), and as
+   ``pipeline.runtime.realization.mpar``, so the split follows the code as it is), and as
    baselines in the same process ``ProgressProblem(...)``, ``solve()`` and
    ``check_feasibility`` alone on the recorded arguments;
 2. per (method, condition): successes, phase-error P50/P95 and skipped /
@@ -71,14 +71,14 @@ from benchmarks._mpar_report import (
 )
 from pipeline.config.compose import load_config
 from pipeline.eval.stats import reduction, wilson
+from pipeline.expert.wholebody import plan_skill
 from pipeline.planning.feasibility import check_feasibility
-from pipeline.planning.wholebody import plan_skill
 from pipeline.robot.params import DEFAULT_PARAMS
-from pipeline.runtime import mpar
-from pipeline.runtime.episode import CommandStream
-from pipeline.runtime.latency import CONDITIONS
-from pipeline.runtime.local import oracle_episode
-from pipeline.runtime.realize import ProgressProblem
+from pipeline.runtime.episode.latency import CONDITIONS
+from pipeline.runtime.episode.local import oracle_episode
+from pipeline.runtime.episode.loop import CommandStream
+from pipeline.runtime.realization import mpar
+from pipeline.runtime.realization.realize import ProgressProblem
 from pipeline.runtime.settings import METHODS, RuntimeSettings, runtime_settings
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.synthesis import build_scene
@@ -90,7 +90,8 @@ MECHANISM = ("C2", "C3")  # the paper's predesignated conditions of Table III
 
 # -- capturing one takeover input ---------------------------------------------------
 class _Capture:
-    """A :class:`~pipeline.runtime.mpar.Takeover` that records its inputs and results."""
+    """A :class:`~pipeline.runtime.realization.mpar.Takeover` that records its inputs and
+    results."""
 
     def __init__(self, inner) -> None:
         self.inner, self.calls = inner, []
@@ -147,7 +148,7 @@ PARTS = {
 
 
 class _Probe:
-    """Patch the functions of :data:`PARTS` in ``pipeline.runtime.mpar`` with timers.
+    """Patch the functions of :data:`PARTS` in ``pipeline.runtime.realization.mpar`` with timers.
 
     ``times`` sums (wall, thread CPU) seconds per function over the calls since it was
     cleared; a call made inside another timed call counts to the outer one only.

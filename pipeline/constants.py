@@ -141,6 +141,6 @@ MISSIONS = (
     "store_fan_block",
 )
 # Mission scenes are the first seeds from a base whose layout joins, looked for within
-# this many seeds (pipeline.scenegraph.mission_scene.mission_seeds); the config's check that
+# this many seeds (pipeline.scenegraph.mission.mission_scene.mission_seeds); the config's check that
 # training and evaluation never share a seed counts the whole window.
 MISSION_SEED_WINDOW = 200

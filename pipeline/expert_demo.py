@@ -1,7 +1,7 @@
 """Plan and execute one expert episode of every local skill, with image strips (issue 3).
 
 For each skill: sample the seeded layout, plan it with the whole-body
-expert (:func:`pipeline.planning.wholebody.plan_skill`), execute it in
+expert (:func:`pipeline.expert.wholebody.plan_skill`), execute it in
 MuJoCo (:func:`pipeline.sim.expert.execute_plan`) and render the base and
 wrist cameras at about six moments (the start and the ends of the main
 phases), written as one PNG strip per skill (top row base, bottom row

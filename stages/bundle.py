@@ -1,16 +1,14 @@
 """DVC stage ``bundle``: the deployable runtime bundle of the trained policy.
 
-Reads ``<paths.deployed_policy>/final/`` (the checkpoint the aggregate stage deploys:
-the last aggregation round's, or the train stage's with no round), its dataset's
-``stats.json`` and the mission scenes' Scene Graphs
-(``<paths.missions>/index.json`` names them; the bundle carries them under
-``scene_graphs/``); writes ``<paths.bundle>/`` (policy + processor,
-stats, the UAM's MJCF and parameters, the ``runtime`` group as JSON, a manifest
-with versions and the sha256 of every file; :mod:`pipeline.runtime.bundle`) and
-its deterministic tar ``<paths.bundle>.tar``, then loads the tar back as the
-robot would (hashes, versions, the policy itself).  Metrics: files and bytes
-(the manifest's listed files), tar bytes, verification time, the manifest's
-sha256.  The manifest is an MLflow artifact.  Serve it with ``uam-serve``.
+Reads ``<paths.deployed_policy>/final/`` (the checkpoint the aggregate stage deploys: the last
+aggregation round's, or the train stage's with no round; its optimizer state is left out), its
+dataset's ``stats.json`` and the mission scenes' Scene Graphs (``<paths.missions>/index.json``
+names them; the bundle carries them under ``scene_graphs/``); writes ``<paths.bundle>/``
+(policy + processor, stats, the UAM's MJCF and parameters, the ``runtime`` group as JSON, a
+manifest with the commit, versions and the sha256 of every file;
+:mod:`pipeline.runtime.bundle.core`) and its deterministic tar ``<paths.bundle>.tar``, then
+loads the tar back as the robot would (hashes, versions, the policy itself).  Metrics: files,
+bytes, tar bytes, verification time, the manifest's sha256 (an MLflow artifact).
 
     python -m stages.bundle                      # reads params.yaml (what dvc repro runs)
     python -m stages.bundle preset=smoke
@@ -23,10 +21,12 @@ import time
 from pathlib import Path
 
 from pipeline.config import config_hash, to_dict
+from pipeline.infra.tracking import git_commit
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.robot.params import DEFAULT_PARAMS
-from pipeline.runtime.bundle import build_bundle, indexed_scene_graphs, load_bundle, write_tar
-from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+from pipeline.runtime.bundle.core import build_bundle, indexed_scene_graphs, load_bundle, write_tar
+from pipeline.runtime.bundle.manifest import MANIFEST_FILE
+from pipeline.train.checkpoint import TRAINING_ONLY_FILES
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 
 STAGE = "bundle"
@@ -39,9 +39,7 @@ CODE = (  # library code (dvc.yaml: the same deps)
     "pipeline/data",
     "pipeline/policy",
     "pipeline/train",
-    "pipeline/runtime/bundle.py",
-    "pipeline/runtime/bundle_manifest.py",
-    "pipeline/runtime/bundle_tar.py",
+    "pipeline/runtime/bundle",
 )
 ROBOTS = {"uam": DEFAULT_PARAMS}  # robot.name -> its parameters
 
@@ -64,7 +62,7 @@ def run(cfg, tracker) -> dict:
     policy, stats, missions, _gate = inputs(cfg)
     graphs = indexed_scene_graphs(missions)
     out, tar = (Path(p) for p in outputs(cfg))
-    info = {"config_hash": config_hash(cfg), "preset": cfg.preset}
+    commit = git_commit(Path.cwd())  # "unknown" outside a git checkout: recorded as null
     manifest = build_bundle(
         out,
         policy_dir=policy,
@@ -72,7 +70,9 @@ def run(cfg, tracker) -> dict:
         runtime=to_dict(cfg.runtime),
         params=ROBOTS[cfg.robot.name],
         scene_graphs=graphs,
-        extra_info=info,
+        extra_info={"config_hash": config_hash(cfg), "preset": cfg.preset},
+        commit=None if commit == "unknown" else commit,
+        leave_out=TRAINING_ONLY_FILES,
     )
     write_tar(out, tar)
     t0 = time.perf_counter()

@@ -63,7 +63,7 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Run (or reuse) every paired trial, write the report, return the headline figures."""
-    from pipeline.runtime.bundle import load_bundle
+    from pipeline.runtime.bundle.core import load_bundle
 
     bundle = Path(cfg.paths.bundle)
     with load_bundle(bundle):  # verified before any trial trusts it

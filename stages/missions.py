@@ -1,6 +1,6 @@
 """DVC stage ``missions``: cross-site mission scenes (USD) and their preconstructed Scene Graphs.
 
-Writes ``<paths.missions>/`` (:mod:`pipeline.scenegraph.mission_set`): per family of
+Writes ``<paths.missions>/`` (:mod:`pipeline.scenegraph.mission.mission_set`): per family of
 the ``mission`` group, ``seeds_per_family`` scenes with the object at site A and its
 receptacles at site B, each with its Scene Graph as JSON, and ``index.json``.  The
 bundle stage carries the graphs; the evaluate stage runs the missions on them.
@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.infra.workflow import gated, stage_main
-from pipeline.scenegraph.mission_set import INDEX_FILE, MISSION_CODE, build_mission_set
+from pipeline.scenegraph.mission.mission_set import INDEX_FILE, MISSION_CODE, build_mission_set
 
 STAGE = "missions"
 PARAMS = ("mission",)  # config keys read (dvc.yaml params: their leaf keys)

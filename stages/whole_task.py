@@ -3,7 +3,7 @@
 Per family of the ``whole_task`` group, ``seeds_per_family`` mission scenes (seeds
 from ``seed_base``, training scenes) are executed end to end by the expert through the
 Scene Graph executor and recorded like the plan stage's rollouts
-(:mod:`pipeline.scenegraph.whole_task`); the kept ones are rendered by the render stage's
+(:mod:`pipeline.baseline.whole_task`); the kept ones are rendered by the render stage's
 code and exported by the export stage's as a LeRobot dataset.  Writes
 ``<paths.whole_task>/rollouts/``, ``frames/`` and ``dataset/`` (``persist``: the
 rollouts and frames are shards, resumed and reused).
@@ -16,11 +16,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.baseline.whole_task import WHOLE_TASK_CODE, build_whole_task_rollouts
 from pipeline.data.frames import load_frame_index, read_frames_shard
 from pipeline.data.lerobot_export import export_dataset, round_robin
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
-from pipeline.scenegraph.whole_task import WHOLE_TASK_CODE, build_whole_task_rollouts
 from pipeline.sim.replay import FRAMES_CODE, build_frame_set
 
 STAGE = "whole_task"

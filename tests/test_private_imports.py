@@ -54,12 +54,12 @@ def test_the_check_sees_a_private_import_across_packages():
     """The rule itself: across packages refused, inside one allowed, public names allowed."""
     source = (
         "from pipeline.planning import jitswitch\n"
-        "from pipeline.runtime._tracking_jit import track_eval\n"
+        "from pipeline.runtime.realization._tracking_jit import track_eval\n"
         "def f():\n"
         "    from pipeline.planning.penalties import _check_weight\n"
         "    import pipeline.planning._minco_jit\n"
     )
-    hits = private_imports(source, Path("pipeline/runtime"), "probe.py")
+    hits = private_imports(source, Path("pipeline/runtime/realization"), "probe.py")
     assert [h.split(" -> ")[1] for h in hits] == [
         "pipeline.planning.penalties._check_weight",
         "pipeline.planning._minco_jit",

@@ -1,4 +1,4 @@
-# Fixed mission plan of the discard_empty_bottle family (pipeline/scenegraph/plan.py; paper
+# Fixed mission plan of the discard_empty_bottle family (pipeline/scenegraph/language/plan.py; paper
 # Sec. VI-A, Eq. (5), and the "fixed LLM-generated task sequences" of Sec. VII-A/C): acquire the
 # bottle, release it into the trash bin.
 format: uam-mission-plan

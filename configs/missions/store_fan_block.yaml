@@ -1,4 +1,4 @@
-# Fixed mission plan of the store_fan_block family (pipeline/scenegraph/plan.py; paper
+# Fixed mission plan of the store_fan_block family (pipeline/scenegraph/language/plan.py; paper
 # Sec. VI-A, Eq. (5), and the "fixed LLM-generated task sequences" of Sec. VII-A/C): acquire the
 # fan-shaped block, release it into the storage box.
 format: uam-mission-plan

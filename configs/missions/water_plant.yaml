@@ -1,4 +1,4 @@
-# Fixed mission plan of the water_plant family (pipeline/scenegraph/plan.py; paper Sec. VI-A,
+# Fixed mission plan of the water_plant family (pipeline/scenegraph/language/plan.py; paper Sec. VI-A,
 # Eq. (5), and the "fixed LLM-generated task sequences" of Sec. VII-A/C).  Targets are scene-graph
 # queries (category, attributes, relations), never coordinates; the executor grounds each one
 # before motion and keeps the binding while the bottle is carried.

@@ -1,4 +1,4 @@
-# Fixed mission plan of the water_then_discard family (pipeline/scenegraph/plan.py; paper
+# Fixed mission plan of the water_then_discard family (pipeline/scenegraph/language/plan.py; paper
 # Sec. VI-A, Eq. (5), and the "fixed LLM-generated task sequences" of Sec. VII-A/C): acquire the
 # bottle, water the plant, release the bottle into the trash bin.
 format: uam-mission-plan

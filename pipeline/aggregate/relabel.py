@@ -1,7 +1,7 @@
 """The expert's relabel of the states a policy visits: what the aggregation learns from.
 
 The relabel of a visited state is the chunk the expert's plan gives from the progress
-``tau`` that best matches the state (:class:`~pipeline.runtime.sources.OracleSource`:
+``tau`` that best matches the state (:class:`~pipeline.runtime.episode.sources.OracleSource`:
 the plan's reference at ``tau + s_k``, ``s_k = (k + 1) 0.25 s``, relative to the measured
 anchor), the same targets the oracle chunk source sends.  It is cheap (a windowed search
 over the plan, no optimisation), and it steers back onto the plan's path rather than
@@ -23,7 +23,7 @@ import numpy as np
 
 from pipeline import constants as C
 from pipeline.data.encoding import encode_chunk
-from pipeline.runtime.sources import OracleSource, anchor_of
+from pipeline.runtime.episode.sources import OracleSource, anchor_of
 
 KNOCK_M = 0.03  # the object moved this far before the plan grasps it: the plan is void
 DROP_M = 0.10  # a held object this far from the TCP: dropped
@@ -142,7 +142,7 @@ def replan_error(layout, goal, state, relabel: Relabel, params=None) -> dict[str
     Returns the mean base-target distance [m], the mean joint-target difference [rad]
     and the gripper agreement of the two chunks.
     """
-    from pipeline.planning.wholebody import plan_skill
+    from pipeline.expert.wholebody import plan_skill
     from pipeline.robot.params import DEFAULT_PARAMS
     from pipeline.scene.layout import UAMInitialState
 

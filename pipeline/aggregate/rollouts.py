@@ -120,7 +120,7 @@ def condition_of(seed: int, conditions) -> str:
 def _inference(policy_dir: str, sha: str):
     """The policy of ``policy_dir`` wrapped for inference, once per worker process."""
     from pipeline.policy.registry import load_policy
-    from pipeline.runtime.inference import PolicyInference
+    from pipeline.runtime.serving.inference import PolicyInference
 
     policy, processor = load_policy(Path(policy_dir), device="cpu")
     return PolicyInference(policy, processor, seed=0)
@@ -139,11 +139,11 @@ def run_rollout(folder: Path, inputs: Mapping) -> dict:
 def _run_rollout(folder: Path, inputs: Mapping) -> dict:
     from pipeline.data.frames import write_frames_shard
     from pipeline.robot.params import DEFAULT_PARAMS
-    from pipeline.runtime.client import InProcessClient
-    from pipeline.runtime.episode import AsyncEpisode, EpisodeSettings
-    from pipeline.runtime.latency import LatencyModel
-    from pipeline.runtime.local import LATENCY_STREAM
-    from pipeline.runtime.policy_source import PolicySource
+    from pipeline.runtime.episode.latency import LatencyModel
+    from pipeline.runtime.episode.local import LATENCY_STREAM
+    from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
+    from pipeline.runtime.episode.policy_source import PolicySource
+    from pipeline.runtime.serving.client import InProcessClient
     from pipeline.runtime.settings import runtime_settings
     from pipeline.scene.randomiser import layout_for_seed
     from pipeline.sim.render import MultiViewRenderer

@@ -6,7 +6,7 @@
 
 ``sign`` and ``verify`` load and check the bundle first (manifest, hashes, versions); the
 signature covers the manifest, and so every file it hashes
-(:mod:`pipeline.runtime.bundle_sign`).  ``uam-serve --require-signature --pubkey PEM``
+(:mod:`pipeline.runtime.bundle.sign`).  ``uam-serve --require-signature --pubkey PEM``
 serves only a bundle that verifies.  Exit status 0 on success, 2 with one ``uam-bundle:
 error:`` line otherwise.  ``python -m pipeline.cli.bundle`` is the same command.
 """
@@ -17,8 +17,8 @@ import argparse
 from collections.abc import Sequence
 
 from pipeline.cli import fail
-from pipeline.runtime.bundle import BundleError, load_bundle
-from pipeline.runtime.bundle_sign import generate_keys, sign_bundle, verify_bundle
+from pipeline.runtime.bundle.core import BundleError, load_bundle
+from pipeline.runtime.bundle.sign import generate_keys, sign_bundle, verify_bundle
 
 PROG = "uam-bundle"
 

@@ -7,7 +7,7 @@
 The mission scene of ``(--mission, --seed)`` is prepared, its instruction drawn (or
 ``--instruction``), composed into a plan and executed with the expert oracle or the
 bundle's trained policy for the local skills
-(:func:`pipeline.scenegraph.standalone_mission.run_standalone_mission`).  The runtime
+(:func:`pipeline.scenegraph.mission.standalone_mission.run_standalone_mission`).  The runtime
 settings come from the bundle's ``runtime.json`` or, without a bundle, the config.  Writes
 ``result.json``, ``scene_graph.json``, ``plan.json`` and ``mission.png`` to ``--out``.
 Exit status 0 on mission success, 1 on failure, 2 on bad input.
@@ -45,9 +45,10 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mission and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     args = parser().parse_args(argv)
-    from pipeline.runtime.bundle import BundleError, load_bundle
-    from pipeline.scenegraph.composer import CompositionError
-    from pipeline.scenegraph.standalone_mission import run_standalone_mission
+    from pipeline.eval.mission_plot import plot_mission
+    from pipeline.runtime.bundle.core import BundleError, load_bundle
+    from pipeline.scenegraph.language.composer import CompositionError
+    from pipeline.scenegraph.mission.standalone_mission import run_standalone_mission
 
     if args.source == "policy" and not args.bundle:
         return fail(PROG, "--source policy needs --bundle")
@@ -76,6 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if bundle is not None:
             bundle.close()
     res = run.result
+    plot_mission(run.graph, res.to_json(), out / "mission.png")
     counts = ", ".join(f"{k} {a}/{n}" for k, (a, n) in res.counts().items() if n)
     verdict = "success" if res.success else f"failure at {res.failure[0]}: {res.failure[1]}"
     print(

@@ -5,14 +5,15 @@
         [--source policy|oracle] [--server HOST:PORT] [--lerobot-policy PATH] \\
         [--out outputs/run_skill]
 
-The bundle is loaded and checked first (:func:`pipeline.runtime.bundle.load_bundle`);
+The bundle is loaded and checked first (:func:`pipeline.runtime.bundle.core.load_bundle`);
 its ``runtime.json`` gives the realization, limits and latency settings.  A
 scene of ``--task`` is drawn from ``--seed`` (the scenes stage's randomiser),
 compiled with cameras at the policy's image size, and the episode runs on the
-simulated clock (:mod:`pipeline.runtime.episode`) with the bundle's policy in
+simulated clock (:mod:`pipeline.runtime.episode.loop`) with the bundle's policy in
 process, a stock LeRobot checkpoint in process (``--lerobot-policy``, a
-``pretrained_model`` folder of lerobot-train: :mod:`pipeline.runtime.lerobot_stock`),
-a policy server at ``--server``, or the expert oracle (:func:`pipeline.runtime.skill.run_skill`).
+``pretrained_model`` folder of lerobot-train: :mod:`pipeline.runtime.serving.lerobot_stock`),
+a policy server at ``--server``, or the expert oracle
+(:func:`pipeline.runtime.episode.skill.run_skill`).
 Writes ``result.json`` (outcome, metrics, every chunk and handoff) and
 ``trajectory.png`` (the base path over the scene from above) to ``--out``.
 Exit status 0 on success of the task, 1 on failure, 2 on bad input.
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from pipeline import constants as C
 from pipeline.cli import fail
-from pipeline.runtime.skill import policy_client, run_skill
+from pipeline.runtime.episode.skill import policy_client, run_skill
 
 PROG = "uam-run-skill"
 
@@ -65,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.lerobot_policy and (args.server or args.source == "oracle"):
         p.error("--lerobot-policy is the in-process policy: not with --server or --source oracle")
-    from pipeline.runtime.bundle import BundleError, load_bundle
+    from pipeline.runtime.bundle.core import BundleError, load_bundle
 
     try:
         bundle = load_bundle(args.bundle)

@@ -4,17 +4,17 @@
         [--lerobot-policy PATH] [--token KEY] [--require-signature --pubkey PEM]
 
 The bundle (folder or tar) is loaded and checked first (manifest, hashes,
-versions; :func:`pipeline.runtime.bundle.load_bundle`), so a robot never serves
+versions; :func:`pipeline.runtime.bundle.core.load_bundle`), so a robot never serves
 a tampered, incomplete or mismatched policy; then its policy is served over
-the websocket protocol of :class:`pipeline.runtime.server.PolicyServer`, with
+the websocket protocol of :class:`pipeline.runtime.serving.server.PolicyServer`, with
 the bundle's provenance and runtime parameters added to the metadata a client
-receives on connect (:func:`pipeline.runtime.serving.make_server`).  ``--lerobot-policy``
-serves a stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.lerobot_stock`)
+receives on connect (:func:`pipeline.runtime.serving.serving.make_server`).  ``--lerobot-policy``
+serves a stock LeRobot ``pretrained_model`` folder (:mod:`pipeline.runtime.serving.lerobot_stock`)
 in place of the bundle's policy, with the bundle's runtime parameters and provenance beside
 it in the metadata.  A ``--host`` other than loopback needs ``--token`` (or
 ``$UAM_SERVE_TOKEN``), which every client must then send.  ``--require-signature
 --pubkey PEM`` serves only a bundle whose manifest that key signed (``uam-bundle sign``;
-:mod:`pipeline.runtime.bundle_sign`).  Exit status 2 with one
+:mod:`pipeline.runtime.bundle.sign`).  Exit status 2 with one
 ``uam-serve: error:`` line when the bundle or the policy cannot be loaded.  ``python -m
 pipeline.cli.serve`` is the same command.
 """
@@ -26,10 +26,10 @@ import logging
 from collections.abc import Sequence
 
 from pipeline.cli import fail
-from pipeline.runtime.bundle import BundleError, load_bundle
-from pipeline.runtime.bundle_sign import verify_bundle
-from pipeline.runtime.server import TOKEN_ENV, server_token
-from pipeline.runtime.serving import make_server
+from pipeline.runtime.bundle.core import BundleError, load_bundle
+from pipeline.runtime.bundle.sign import verify_bundle
+from pipeline.runtime.serving.server import TOKEN_ENV, server_token
+from pipeline.runtime.serving.serving import make_server
 
 PROG = "uam-serve"
 log = logging.getLogger(__name__)

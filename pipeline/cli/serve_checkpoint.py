@@ -3,8 +3,8 @@
     python -m pipeline.cli.serve_checkpoint --policy DIR [--host 127.0.0.1] [--port 8000]
     python -m pipeline.cli.serve_checkpoint --lerobot-policy DIR      # a stock LeRobot folder
 
-The policy (:func:`pipeline.runtime.serving.checkpoint_inference`) is served by
-:class:`pipeline.runtime.server.PolicyServer` until Ctrl-C or SIGTERM, unverified: a robot
+The policy (:func:`pipeline.runtime.serving.serving.checkpoint_inference`) is served by
+:class:`pipeline.runtime.serving.server.PolicyServer` until Ctrl-C or SIGTERM, unverified: a robot
 serves a verified bundle with ``uam-serve`` instead.  Exit status 2 when the policy cannot
 be loaded or a non-loopback ``--host`` has no ``--token``, 1 when the address cannot be
 served on (all logged).
@@ -15,8 +15,8 @@ from __future__ import annotations
 import argparse
 import logging
 
-from pipeline.runtime.server import TOKEN_ENV, PolicyServer, server_token
-from pipeline.runtime.serving import checkpoint_inference
+from pipeline.runtime.serving.server import TOKEN_ENV, PolicyServer, server_token
+from pipeline.runtime.serving.serving import checkpoint_inference
 
 PROG = "python -m pipeline.cli.serve_checkpoint"
 log = logging.getLogger(__name__)

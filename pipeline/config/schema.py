@@ -309,7 +309,7 @@ class EvalConfig:
     training scenes), each run for every method under every condition with the
     same seed; ``source`` is the bundle's trained ``policy``, the expert
     ``oracle`` or a stock LeRobot checkpoint (``lerobot``: the ``pretrained_model``
-    folder ``lerobot_policy`` of lerobot-train, :mod:`pipeline.runtime.lerobot_stock`;
+    folder ``lerobot_policy`` of lerobot-train, :mod:`pipeline.runtime.serving.lerobot_stock`;
     the missions keep ``missions.source``); ``timeout`` is simulated seconds per trial.
     """
 
@@ -342,7 +342,7 @@ class MissionConfig:
     """Cross-site mission scenes (paper, Sec. VII-A): ``seeds_per_family`` per family.
 
     Seeds are the first ``seeds_per_family`` from ``seed_base`` whose mission
-    layout joins (:func:`pipeline.scenegraph.mission_scene.mission_seeds`).
+    layout joins (:func:`pipeline.scenegraph.mission.mission_scene.mission_seeds`).
     """
 
     families: tuple[str, ...]

@@ -1,8 +1,8 @@
 """The closed-loop diagnostic: the policy's chunks against the expert's from the same states.
 
 Every local trial driven by the policy also asks the expert (an
-:class:`~pipeline.runtime.sources.OracleSource` of the scene's expert plan, matched to
-the observed state) at each observation (:class:`~pipeline.runtime.sources.ShadowedSource`);
+:class:`~pipeline.runtime.episode.sources.OracleSource` of the scene's expert plan, matched to
+the observed state) at each observation (:class:`~pipeline.runtime.episode.sources.ShadowedSource`);
 :func:`pipeline.eval.local_skills.shadow_bins` keeps, per bin of the TCP's distance to the
 interaction goal, the summed base-position error, joint error and gripper agreement.
 Pooled over trials (:func:`pool`), this says where along the approach the policy's

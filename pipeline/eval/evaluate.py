@@ -49,7 +49,7 @@ def run_evaluation(
     from pipeline.eval.mission_report import mission_section
     from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
     from pipeline.eval.report import write_report
-    from pipeline.scenegraph.mission_set import read_mission_set
+    from pipeline.scenegraph.mission.mission_set import read_mission_set
 
     runtime, sha = bundle_runtime(cfg, bundle_dir)
     jobs = local_jobs(cfg, root, runtime, bundle_dir, sha)

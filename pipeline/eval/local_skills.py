@@ -5,7 +5,7 @@ the seed with the scenes stage's randomiser, and the same scenes, seeds and
 latency draws are used for every method and condition (paired trials).  The
 chunk source is the bundle's trained policy (in process, cameras rendered
 per observation), a stock LeRobot checkpoint the same way (``eval.source`` ``lerobot``:
-:mod:`pipeline.runtime.lerobot_stock`, keyed by the checkpoint's digest) or the
+:mod:`pipeline.runtime.serving.lerobot_stock`, keyed by the checkpoint's digest) or the
 expert oracle.  Each trial is a shard
 (:mod:`pipeline.infra.shards`) keyed by its inputs, the bundle's manifest hash
 and the code, run through the executor with its per-task timeout; a trial
@@ -26,7 +26,7 @@ from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, collect_shards, shard_hash
 from pipeline.runtime import RUNTIME_CODE
-from pipeline.runtime.metrics import without_wall_clock
+from pipeline.runtime.episode.metrics import without_wall_clock
 
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
@@ -93,8 +93,8 @@ def trial_jobs(
 @functools.lru_cache(maxsize=2)
 def _policy(bundle: str, sha: str | None):
     """The bundle's policy wrapped for inference, loaded once per worker process."""
-    from pipeline.runtime.bundle import load_bundle
-    from pipeline.runtime.inference import PolicyInference
+    from pipeline.runtime.bundle.core import load_bundle
+    from pipeline.runtime.serving.inference import PolicyInference
 
     with load_bundle(bundle) as b:
         policy, processor = b.load_policy("cpu")
@@ -104,7 +104,7 @@ def _policy(bundle: str, sha: str | None):
 @functools.lru_cache(maxsize=2)
 def _stock(path: str, sha: str):
     """The stock LeRobot checkpoint wrapped for inference, loaded once per worker process."""
-    from pipeline.runtime.lerobot_stock import LeRobotInference
+    from pipeline.runtime.serving.lerobot_stock import LeRobotInference
 
     return LeRobotInference.from_pretrained(path, "cpu", seed=0)
 
@@ -124,7 +124,7 @@ def lerobot_checkpoint(ev) -> tuple[str | None, str | None]:
     if ev.source != "lerobot":
         return None, None
     from pipeline.config.errors import ConfigError
-    from pipeline.runtime.lerobot_stock import checkpoint_digest
+    from pipeline.runtime.serving.lerobot_stock import checkpoint_digest
 
     try:
         return str(Path(ev.lerobot_policy).resolve()), checkpoint_digest(ev.lerobot_policy)
@@ -171,12 +171,12 @@ def run_trial(folder: Path, inputs: Mapping) -> dict:
 
 
 def _run_trial(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.runtime.client import InProcessClient
-    from pipeline.runtime.episode import EpisodeSettings
-    from pipeline.runtime.local import oracle_episode, run_episode
-    from pipeline.runtime.policy_source import PolicySource
+    from pipeline.runtime.episode.local import oracle_episode, run_episode
+    from pipeline.runtime.episode.loop import EpisodeSettings
+    from pipeline.runtime.episode.policy_source import PolicySource
+    from pipeline.runtime.episode.skill import result_dict
+    from pipeline.runtime.serving.client import InProcessClient
     from pipeline.runtime.settings import runtime_settings
-    from pipeline.runtime.skill import result_dict
     from pipeline.scene.randomiser import layout_for_seed
     from pipeline.sim.render import MultiViewRenderer
     from pipeline.sim.synthesis import build_scene
@@ -189,14 +189,14 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     text = instruction(layout, np.random.default_rng([seed, _SCENE_STREAM]))
     method, cond = inputs["method"], inputs["condition"]
     if inputs["source"] == "oracle":
-        from pipeline.planning.wholebody import plan_skill
+        from pipeline.expert.wholebody import plan_skill
 
         scene = build_scene(layout, folder)
         plan = plan_skill(layout, interaction_goal(layout))
         out = oracle_episode(scene, plan, method, cond, settings, seed, instruction=text)
     else:
-        from pipeline.planning.wholebody import plan_skill
-        from pipeline.runtime.sources import OracleSource, ShadowedSource
+        from pipeline.expert.wholebody import plan_skill
+        from pipeline.runtime.episode.sources import OracleSource, ShadowedSource
 
         inference = _inference(inputs)
         h, w = inference.metadata["image_size"]
@@ -260,8 +260,8 @@ def approach(goal_tcp, trajectory: Mapping, chunks: Sequence = ()) -> dict:
     ``closest``/``final``: TCP distances [m] at the nearest recorded state and the last one;
     ``t_closest``: when; ``t_close``: the first recorded time the grip was commanded closed
     (None: never); ``close_dist``: the TCP's distance then.  From the episode trajectory's
-    ``tcp`` and ``grip`` records (module doc of :mod:`pipeline.runtime.episode`).  Of the
-    chunks (:class:`~pipeline.runtime.metrics.ChunkRecord`): ``close_chunks``, how many
+    ``tcp`` and ``grip`` records (module doc of :mod:`pipeline.runtime.episode.loop`).  Of the
+    chunks (:class:`~pipeline.runtime.episode.metrics.ChunkRecord`): ``close_chunks``, how many
     asked for a close in any entry, and ``last_reach`` [m], how far the last one asked the
     base to go (None without chunks).
     """
@@ -387,7 +387,7 @@ def bundle_runtime(cfg, bundle_dir: Path | None) -> tuple[dict, str | None]:
     import hashlib
 
     from pipeline.config.validate import to_dict
-    from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+    from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 
     if bundle_dir is None:
         return to_dict(cfg.runtime), None

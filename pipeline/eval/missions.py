@@ -4,7 +4,7 @@ One trial is (mission scene, variant): the missions stage's USD scene is
 compiled, its Scene Graph is the one the runtime bundle carries (what a
 deployed robot would have), the instruction is drawn from the family's
 phrasings (seeded by the scene) and composed by the rule composer, and the
-:class:`~pipeline.scenegraph.executor.MissionExecutor` runs it with the
+:class:`~pipeline.scenegraph.mission.mission_executor.MissionExecutor` runs it with the
 variant's switch (``full``, ``-G``, ``-R``, ``-H``) and the local skills from
 the bundle's trained policy (cameras rendered per observation) or the expert
 oracle.  The full system runs on every scene (Table I); the ablations on the
@@ -12,7 +12,7 @@ first ``ablation_per_family`` scenes of each ablation family (Table IV), with
 the same scenes, instructions and seeds (paired).  Trials are shards keyed by
 their inputs, the bundle's manifest hash and the code; a crashed or timed-out
 trial is a failure with its reason.  Mission success is decided from
-simulator state by the milestone predicates in order (:mod:`pipeline.scenegraph.outcome`).
+simulator state by the milestone predicates in order (:mod:`pipeline.scenegraph.mission.outcome`).
 """
 
 from __future__ import annotations
@@ -91,11 +91,11 @@ def run_mission_trial(folder: Path, inputs: Mapping) -> dict:
 
 def _graph(inputs: Mapping):
     """The Scene Graph the bundle carries for this scene (the missions stage's without one)."""
-    from pipeline.scenegraph.codec import load
+    from pipeline.scenegraph.graph.codec import load
 
     name = Path(inputs["graph"]).name
     if inputs["bundle"]:
-        from pipeline.runtime.bundle import load_bundle
+        from pipeline.runtime.bundle.core import load_bundle
 
         with load_bundle(inputs["bundle"]) as b:
             carried = {p.name: p for p in b.scene_graph_paths}
@@ -107,17 +107,21 @@ def _graph(inputs: Mapping):
 
 
 def _run(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.runtime.client import InProcessClient
+    from pipeline.eval.mission_plot import plot_mission
+    from pipeline.runtime.serving.client import InProcessClient
     from pipeline.runtime.settings import runtime_settings
     from pipeline.scene.compiler import compile_stage
-    from pipeline.scenegraph.composer import RuleComposer
-    from pipeline.scenegraph.executor import ExecutorSettings, MissionExecutor, OracleSkills
-    from pipeline.scenegraph.mission import (
+    from pipeline.scenegraph.language.composer import RuleComposer
+    from pipeline.scenegraph.mission.mission_executor import (
+        ExecutorSettings,
+        MissionExecutor,
+        OracleSkills,
+    )
+    from pipeline.scenegraph.mission.run import (
         MISSION_TEXT_STREAM,
         PolicySkills,
         mission_instruction,
     )
-    from pipeline.scenegraph.mission_plot import plot_mission
     from pipeline.sim.render import MultiViewRenderer
 
     seed, variant = int(inputs["seed"]), inputs["variant"]

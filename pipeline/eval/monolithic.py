@@ -4,9 +4,9 @@
 whole-body action chunks without relational grounding, topology-guided
 transfer, or feasible handoff ... its outputs are realized using the same MPAR
 module as ours" (paper, Sec. VII-A).  A trial runs the whole-task policy
-(trained on complete-mission demonstrations, :mod:`pipeline.scenegraph.whole_task`)
+(trained on complete-mission demonstrations, :mod:`pipeline.baseline.whole_task`)
 from the mission scene's start under one
-:class:`~pipeline.runtime.episode.AsyncEpisode` with MPAR, the mission
+:class:`~pipeline.runtime.episode.loop.AsyncEpisode` with MPAR, the mission
 instruction as its prompt, for ``timeout`` simulated seconds.  Success is the
 same as the full system's: :class:`MilestoneSequence` observes the mission's
 milestone predicates in order on simulator state (acquisition, then watering
@@ -28,15 +28,15 @@ import numpy as np
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
-from pipeline.runtime.metrics import without_wall_clock
+from pipeline.runtime.episode.metrics import without_wall_clock
 
 TRIAL_FILE = "whole_task.json"
 PREFIX = "whole_task/"
 WHOLE_TASK_TRIAL_CODE = (
     "pipeline/eval/monolithic.py",
     *RUNTIME_CODE,
-    "pipeline/scenegraph/mission_scene.py",
-    "pipeline/scenegraph/mission.py",
+    "pipeline/scenegraph/mission/mission_scene.py",
+    "pipeline/scenegraph/mission/run.py",
 )
 _LATENCY_STREAM = 0x7A7E
 
@@ -87,7 +87,7 @@ class MilestoneSequence:
 
 def milestone_sequence(layout) -> MilestoneSequence:
     """The milestone predicates of a mission layout, in order."""
-    from pipeline.scenegraph.mission_scene import mission_truth, step_layout
+    from pipeline.scenegraph.mission.mission_scene import mission_truth, step_layout
     from pipeline.tasks.monitors import build_predicate
 
     truth = mission_truth(layout)
@@ -151,7 +151,7 @@ def whole_task_jobs(
 @functools.lru_cache(maxsize=1)
 def _inference(policy_dir: str, sha: str):
     from pipeline.policy.registry import load_policy
-    from pipeline.runtime.inference import PolicyInference
+    from pipeline.runtime.serving.inference import PolicyInference
 
     policy, processor = load_policy(policy_dir, device="cpu")
     return PolicyInference(policy.eval(), processor, seed=0)
@@ -168,13 +168,13 @@ def run_whole_task_trial(folder: Path, inputs: Mapping) -> dict:
 
 
 def _run(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.runtime.client import InProcessClient
-    from pipeline.runtime.episode import AsyncEpisode, EpisodeSettings
-    from pipeline.runtime.latency import LatencyModel
-    from pipeline.runtime.policy_source import PolicySource
+    from pipeline.runtime.episode.latency import LatencyModel
+    from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
+    from pipeline.runtime.episode.policy_source import PolicySource
+    from pipeline.runtime.serving.client import InProcessClient
     from pipeline.runtime.settings import runtime_settings
     from pipeline.scene.compiler import compile_stage
-    from pipeline.scenegraph.mission import MISSION_TEXT_STREAM, mission_instruction
+    from pipeline.scenegraph.mission.run import MISSION_TEXT_STREAM, mission_instruction
     from pipeline.sim.render import MultiViewRenderer
     from pipeline.sim.runner import EpisodeRunner
     from pipeline.tasks.contacts import StepInfoExtractor

@@ -19,7 +19,7 @@ import numpy as np
 
 from pipeline.constants import GRAVITY
 from pipeline.planning.bounds import ClearanceBounds
-from pipeline.planning.penalties import DEFAULT_FN, SampledPenalty, SmoothL1, _check_weight
+from pipeline.planning.penalties import DEFAULT_FN, SampledPenalty, SmoothL1, check_weight
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot import flatness
 from pipeline.robot.kinematics import forward_kinematics, sphere_jacobians
@@ -98,7 +98,7 @@ class CollisionPenalty(SampledPenalty):
     fn: SmoothL1 = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
         n_s = len(self.params.collision_spheres)
         idx = tuple(range(n_s)) if self.spheres is None else tuple(int(i) for i in self.spheres)
         if not idx or any(not 0 <= i < n_s for i in idx):

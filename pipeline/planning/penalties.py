@@ -64,7 +64,7 @@ class CubicHinge:
         return xp**3, 3.0 * xp**2
 
 
-def _check_weight(obj) -> None:
+def check_weight(obj) -> None:
     w = obj.weight
     if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0):
         raise ValueError(f"{type(obj).__name__}.weight must be finite and >= 0, got {w!r}")
@@ -144,7 +144,7 @@ class _NormLimit(SampledPenalty):
     order = 1
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
         if not (
             isinstance(self.limit, int | float) and math.isfinite(self.limit) and self.limit > 0
         ):
@@ -190,7 +190,7 @@ class ThrustPenalty(SampledPenalty):
     fn: SmoothL1 | CubicHinge = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
         BaseBounds(thrust_min=self.thrust_min, thrust_max=self.thrust_max)
 
     def orders(self) -> dict[str, int]:
@@ -224,7 +224,7 @@ class TiltPenalty(SampledPenalty):
     fn: SmoothL1 | CubicHinge = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
         BaseBounds(tilt_max=self.tilt_max)
 
     def orders(self) -> dict[str, int]:
@@ -249,7 +249,7 @@ class BodyRatePenalty(SampledPenalty):
     fn: SmoothL1 | CubicHinge = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
         BaseBounds(body_rate_max=self.rate_max)
 
     def orders(self) -> dict[str, int]:
@@ -277,7 +277,7 @@ class JointLimitPenalty(SampledPenalty):
     fn: SmoothL1 | CubicHinge = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
 
     def orders(self) -> dict[str, int]:
         return {self.traj: 0}
@@ -304,7 +304,7 @@ class JointRatePenalty(SampledPenalty):
     fn: SmoothL1 | CubicHinge = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
 
     def orders(self) -> dict[str, int]:
         return {self.traj: 1}
@@ -333,7 +333,7 @@ class CorridorPenalty(SampledPenalty):
     fn: SmoothL1 | CubicHinge = DEFAULT_FN
 
     def __post_init__(self) -> None:
-        _check_weight(self)
+        check_weight(self)
         if not math.isfinite(self.margin):
             raise ValueError(f"CorridorPenalty.margin must be finite, got {self.margin}")
         idx = np.asarray(self.assignment, dtype=int)

@@ -3,7 +3,7 @@
 :func:`runtime_settings` turns the group (a :class:`~pipeline.config.schema.RuntimeConfig`,
 an OmegaConf node or the plain dict a bundle stores) into a :class:`RuntimeSettings`;
 :meth:`RuntimeSettings.limits` builds the optimiser's and the dense check's
-:class:`~pipeline.runtime.realize.Limits` for a scene layout (the base body's
+:class:`~pipeline.runtime.realization.realize.Limits` for a scene layout (the base body's
 collision spheres against the static scene, and with ``limits.whole_body`` the
 skill's whole-body envelope, its margins times ``limits.whole_body_check`` in
 the dense check), and :meth:`RuntimeSettings.method` the takeover of one
@@ -17,15 +17,20 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 from pipeline.config.runtime_schema import LimitsConfig
+from pipeline.expert.obstacles import static_scene
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
-from pipeline.planning.obstacles import static_scene
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
-from pipeline.runtime.envelope import SkillEnvelope, skill_envelope
-from pipeline.runtime.latency import LatencySettings
-from pipeline.runtime.mpar import BridgeSettings, ProjectionSettings, Takeover, TakeoverSettings
-from pipeline.runtime.realize import Limits, RealizeWeights
-from pipeline.runtime.rtc_direct import RtcDirect
-from pipeline.runtime.sources import OracleNoise
+from pipeline.runtime.episode.latency import LatencySettings
+from pipeline.runtime.episode.sources import OracleNoise
+from pipeline.runtime.realization.envelope import SkillEnvelope, skill_envelope
+from pipeline.runtime.realization.mpar import (
+    BridgeSettings,
+    ProjectionSettings,
+    Takeover,
+    TakeoverSettings,
+)
+from pipeline.runtime.realization.realize import Limits, RealizeWeights
+from pipeline.runtime.realization.rtc_direct import RtcDirect
 
 METHODS = ("rtc_direct", "nominal_time", "mpar")
 BODY_GROUPS = ("static/body", "support/body")  # the base body against the static scene
@@ -113,7 +118,7 @@ class RuntimeSettings:
         if name not in METHODS:
             raise ValueError(f"unknown realization method {name!r}; expected one of {METHODS}")
         if name == "rtc_direct":
-            from pipeline.runtime.episode import expected_latency
+            from pipeline.runtime.episode.loop import expected_latency
 
             return RtcDirect(expected_latency(self.latency, condition), self.rtc_exec_horizon)
         opt, check = self.limits(layout, params)

@@ -2,7 +2,7 @@
 
 "A whole-body planner generates coordinated aerial-base, arm, and gripper
 references ..., retaining feasible rollouts as expert behaviors": the plan
-(:class:`~pipeline.planning.wholebody.WholeBodyPlan`) is sampled once at the
+(:class:`~pipeline.expert.wholebody.WholeBodyPlan`) is sampled once at the
 physics step and fed to the episode runner of :func:`scene_runner` (whole-
 body controller, success predicate, collision monitor).  The controller's
 payload feed-forward follows the plan's payload changes (the grasped
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.planning.wholebody import WholeBodyPlan
+from pipeline.expert.wholebody import WholeBodyPlan
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.robot.state import WholeBodyReference
 from pipeline.scene.compiler import CompiledScene

@@ -50,6 +50,7 @@ ROLLOUT_FILE = "rollout.safetensors"
 ROLLOUT_CODE = (
     *SCENE_CODE,
     "pipeline/planning",
+    "pipeline/expert",
     "pipeline/tasks",
     *(f"pipeline/sim/{m}.py" for m in ("clock", "runner", "episode", "expert", "synthesis")),
     "pipeline/sim/rollouts.py",

@@ -2,7 +2,7 @@
 
 :func:`synthesize` runs, for every seed, the whole chain of the supervision
 pipeline on one local skill: the seeded layout, its interaction goal, the
-whole-body plan (:func:`~pipeline.planning.wholebody.plan_skill`), the USD
+whole-body plan (:func:`~pipeline.expert.wholebody.plan_skill`), the USD
 stage compiled to MuJoCo, and the rollout of :func:`~.expert.execute_plan`.
 Each seed gives an :class:`EpisodeRecord`: kept or rejected with a reason
 (collision with a named pair, predicate not met, planning failed, MuJoCo
@@ -28,8 +28,8 @@ import numpy as np
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
+from pipeline.expert.wholebody import PlanOptions, plan_skill
 from pipeline.infra.tensorfile import write_safetensors
-from pipeline.planning.wholebody import PlanOptions, plan_skill
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.scene.compiler import CompiledScene, compile_stage
 from pipeline.scene.layout import SceneLayout

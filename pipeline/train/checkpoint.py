@@ -37,6 +37,7 @@ OPTIM_TENSORS = "optimizer.safetensors"
 OPTIM_JSON = "optimizer.json"
 TRAINER_STATE = "trainer_state.json"
 FINAL_FILE = "final.json"
+TRAINING_ONLY_FILES = (OPTIM_TENSORS, OPTIM_JSON, TRAINER_STATE)  # not needed to run the policy
 CHECKPOINT_FILES = (
     CONFIG_FILE,
     WEIGHTS_FILE,

@@ -15,12 +15,12 @@ from pipeline.aggregate.relabel import (
     window_arrays,
 )
 from pipeline.data.encoding import decode_chunk
-from pipeline.planning.wholebody import plan_skill
-from pipeline.runtime.path import DEFAULT_SCALES
+from pipeline.expert.wholebody import plan_skill
+from pipeline.runtime.realization.path import DEFAULT_SCALES
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.tasks.goals import interaction_goal
 from pipeline.tasks.stepinfo import ObjectState, StepInfo
-from tests.runtime.test_sources import _state_at
+from tests.runtime.episode.test_sources import _state_at
 
 
 @pytest.fixture(scope="module")

@@ -68,7 +68,7 @@ def test_the_check_sees_every_form_of_import():
         "from pipeline.cli import serve\n"
         "from pipeline import cli\n"
         "from pipeline.client import x\n"
-        "import pipeline.runtime.client\n"
+        "import pipeline.runtime.serving.client\n"
         "from ..runtime import skill\n"
         "def f():\n"
         "    from pipeline.cli.run_skill import main\n"

@@ -1,8 +1,8 @@
 """``uam-serve``: arguments, refused bundles and the wiring to the server.
 
 The wiring tests replace the server and inference modules by recording stand-ins in
-``sys.modules`` (:mod:`pipeline.runtime.serving` imports them lazily), so no socket is
-opened; one real serve of a bundle is ``tests/runtime/test_serving.py``'s.
+``sys.modules`` (:mod:`pipeline.runtime.serving.serving` imports them lazily), so no socket is
+opened; one real serve of a bundle is ``tests/runtime/serving/test_serving.py``'s.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import ClassVar
 import pytest
 
 from pipeline.cli import serve
-from pipeline.runtime.bundle_manifest import MANIFEST_FILE
+from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 from tests.runtime.bundle_support import (  # noqa: F401 (fixtures)
     RUNTIME,
@@ -97,12 +97,12 @@ class _Server:
 
 @pytest.fixture
 def stand_ins(monkeypatch):
-    inference = types.ModuleType("pipeline.runtime.inference")
+    inference = types.ModuleType("pipeline.runtime.serving.inference")
     inference.PolicyInference = _Inference
-    server = types.ModuleType("pipeline.runtime.server")
+    server = types.ModuleType("pipeline.runtime.serving.server")
     server.PolicyServer = _Server
-    monkeypatch.setitem(sys.modules, "pipeline.runtime.inference", inference)
-    monkeypatch.setitem(sys.modules, "pipeline.runtime.server", server)
+    monkeypatch.setitem(sys.modules, "pipeline.runtime.serving.inference", inference)
+    monkeypatch.setitem(sys.modules, "pipeline.runtime.serving.server", server)
     _Inference.made, _Server.made = [], []
     return _Inference, _Server
 
@@ -142,8 +142,8 @@ def test_beyond_loopback_a_token_is_required_and_read_from_the_environment(
 
 
 def test_require_signature_serves_only_a_bundle_the_key_signed(built, stand_ins, capsys, tmp_path):
-    from pipeline.runtime.bundle import load_bundle
-    from pipeline.runtime.bundle_sign import generate_keys, sign_bundle
+    from pipeline.runtime.bundle.core import load_bundle
+    from pipeline.runtime.bundle.sign import generate_keys, sign_bundle
 
     generate_keys(tmp_path / "k.pem", tmp_path / "k.pub.pem")
     generate_keys(tmp_path / "other.pem", tmp_path / "other.pub.pem")

@@ -1,7 +1,7 @@
 """``python -m pipeline.cli.serve_checkpoint``: a bare checkpoint folder behind the server.
 
 ``PolicyServer.serve_forever`` is replaced by a recorder, so no socket is opened; the
-server itself is ``tests/runtime/test_server.py``'s.
+server itself is ``tests/runtime/serving/test_server.py``'s.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 
 from pipeline.cli import serve_checkpoint
-from pipeline.runtime.server import PolicyServer
+from pipeline.runtime.serving.server import PolicyServer
 from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 from tests.runtime.lerobot_support import save_tiny_act
 
@@ -30,7 +30,7 @@ def test_a_folder_that_is_not_a_checkpoint_is_refused(tmp_path, caplog, served):
 
 def test_a_checkpoint_is_loaded_and_served(tmp_path, served):
     from tests.policy.compact_support import shared_policy
-    from tests.runtime.test_inference import tiny_processor
+    from tests.runtime.serving.test_inference import tiny_processor
 
     shared_policy().save_pretrained(tmp_path)
     tiny_processor().save(tmp_path)

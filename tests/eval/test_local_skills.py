@@ -15,8 +15,8 @@ from pipeline.eval.local_skills import (
     summary,
     trial_jobs,
 )
-from pipeline.runtime.metrics import ChunkRecord
-from pipeline.runtime.sources import ShadowRecord
+from pipeline.runtime.episode.metrics import ChunkRecord
+from pipeline.runtime.episode.sources import ShadowRecord
 
 
 def _trajectory(tcp, grip):

@@ -11,7 +11,7 @@ from pipeline.eval import missions as M
 from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
 from pipeline.infra.executor import SerialExecutor
-from pipeline.scenegraph.mission_set import build_mission_set
+from pipeline.scenegraph.mission.mission_set import build_mission_set
 
 OVERRIDES = [
     "preset=smoke",

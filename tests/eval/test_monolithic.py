@@ -12,7 +12,7 @@ from pipeline.eval.monolithic import (
     milestone_sequence,
     whole_task_jobs,
 )
-from pipeline.scenegraph.mission_scene import mission_layout
+from pipeline.scenegraph.mission.mission_scene import mission_layout
 
 
 class _Flag:

@@ -11,7 +11,7 @@ from pipeline.eval.video import keyframe_strip, render_video
 from pipeline.robot.mjio import UAMInterface
 from pipeline.scene.compiler import compile_stage
 from pipeline.scene.stage import write_stage
-from pipeline.scenegraph.mission_scene import mission_layout
+from pipeline.scenegraph.mission.mission_scene import mission_layout
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pipeline.train.checkpoint import OPTIM_JSON, OPTIM_TENSORS, TRAINER_STATE
+from pipeline.train.checkpoint import OPTIM_JSON, OPTIM_TENSORS, TRAINER_STATE, TRAINING_ONLY_FILES
 
 RUNTIME = {
     "realization": "mpar",
@@ -51,9 +51,10 @@ def write_inputs(root: Path) -> SimpleNamespace:
 
 
 def build(out: Path, inputs: SimpleNamespace, **kwargs):
-    from pipeline.runtime.bundle import build_bundle
+    from pipeline.runtime.bundle.core import build_bundle
 
     kwargs.setdefault("extra_info", {"config_hash": "abc123"})
+    kwargs.setdefault("leave_out", TRAINING_ONLY_FILES)
     return build_bundle(
         out,
         policy_dir=inputs.policy_dir,
@@ -82,7 +83,7 @@ def inputs_fixture(tmp_path_factory) -> SimpleNamespace:
 @pytest.fixture(scope="module", name="built")
 def built_fixture(tmp_path_factory, inputs) -> SimpleNamespace:
     """One bundle folder and its tar (do not modify: copy them)."""
-    from pipeline.runtime.bundle import write_tar
+    from pipeline.runtime.bundle.core import write_tar
 
     root = tmp_path_factory.mktemp("bundle_built")
     manifest = build(root / "bundle", inputs)

@@ -9,9 +9,9 @@ import numpy as np
 from pipeline.planning.bounds import ArmBounds, BaseBounds
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
 from pipeline.robot.params import DEFAULT_PARAMS
-from pipeline.runtime.path import WholeBodyPath
-from pipeline.runtime.realize import Limits
-from pipeline.runtime.trajectory import CommandState, HoldTrajectory
+from pipeline.runtime.realization.path import WholeBodyPath
+from pipeline.runtime.realization.realize import Limits
+from pipeline.runtime.realization.trajectory import CommandState, HoldTrajectory
 
 Z3 = np.zeros(3)
 
@@ -80,8 +80,8 @@ def wall_beside(path: WholeBodyPath, gap: float = 0.2) -> SceneGeometry:
 def table_below(path: WholeBodyPath, gap: float, margin: float = 0.008):
     """A whole-body envelope: a table whose top is ``gap`` m below the path's lowest
     gripper sphere (the planning model), kept ``margin`` m from the gripper spheres."""
+    from pipeline.expert.obstacles import CollisionGroup, planning_params
     from pipeline.planning.collision import clearances
-    from pipeline.planning.obstacles import CollisionGroup, planning_params
 
     params, sets = planning_params(DEFAULT_PARAMS)
     q = path.evaluate(np.linspace(path.s0, path.s_end, 60))
@@ -93,7 +93,7 @@ def table_below(path: WholeBodyPath, gap: float, margin: float = 0.008):
     table = SceneGeometry(
         [OrientedBox.from_pose((0.4, 0.0, -5.0 + lift), (1, 0, 0, 0), (3.0, 3.0, 0.4), "table")]
     )
-    from pipeline.runtime.envelope import SkillEnvelope
+    from pipeline.runtime.realization.envelope import SkillEnvelope
 
     return SkillEnvelope(params, (CollisionGroup("support/gripper", table, sets.gripper, margin),))
 

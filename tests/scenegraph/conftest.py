@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from pipeline.scene.randomiser import layout_for_seed
-from pipeline.scenegraph.builder import build_scene_graph
+from pipeline.scenegraph.graph.builder import build_scene_graph
 
 # (task, seed): every skill once, the held-object tasks at both sites
 SCENES = (

@@ -15,18 +15,18 @@ from __future__ import annotations
 import pytest
 
 from pipeline import constants as C
-from pipeline.scenegraph.builder import build_scene_graph
-from pipeline.scenegraph.composer import (
+from pipeline.scenegraph.graph.builder import build_scene_graph
+from pipeline.scenegraph.language.composer import (
     CompositionError,
     FixedPlanComposer,
     RuleComposer,
     ground_plan,
     recognise,
 )
-from pipeline.scenegraph.mission import PHRASINGS, mission_instruction
-from pipeline.scenegraph.mission_scene import mission_layout, mission_seeds, mission_truth
-from pipeline.scenegraph.plan import ExecuteVLA, PlanError
-from pipeline.scenegraph.resolver import Query
+from pipeline.scenegraph.language.plan import ExecuteVLA, PlanError
+from pipeline.scenegraph.language.resolver import Query
+from pipeline.scenegraph.mission.mission_scene import mission_layout, mission_seeds, mission_truth
+from pipeline.scenegraph.mission.run import PHRASINGS, mission_instruction
 from pipeline.tasks.referring import NOUNS
 from pipeline.tasks.skills import MISSION_SPECS
 
@@ -263,7 +263,7 @@ def test_the_missions_own_and_the_fixed_plans_instructions_still_read():
 def test_uam_run_missions_fixed_composer_grounds_on_the_missions_stage_scenes(stage_scenes):
     """``mission.compose(..., "fixed")``, what ``uam-run-mission --composer fixed`` calls:
     the family's fixed plan narrowed by the instruction, so it grounds among the twins."""
-    from pipeline.scenegraph.mission import MissionScene, compose
+    from pipeline.scenegraph.mission.run import MissionScene, compose
 
     for (mission, seed), (layout, graph) in stage_scenes.items():
         ms = MissionScene(layout, None, graph, {})

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pipeline import constants as C
+from pipeline.expert.wholebody import plan_skill
 from pipeline.planning.poly import PolyTrajectory
-from pipeline.planning.wholebody import plan_skill
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.expert import ExecutionOptions, classify, execute_plan
 from pipeline.sim.runner import EpisodeResult, Trace

@@ -8,9 +8,9 @@ import json
 from mlflow import MlflowClient
 
 from pipeline.config import config_hash, load_config, to_dict
-from pipeline.runtime.bundle import load_bundle
-from pipeline.runtime.bundle_manifest import MANIFEST_FILE
-from pipeline.scenegraph.codec import load as load_graph
+from pipeline.runtime.bundle.core import load_bundle
+from pipeline.runtime.bundle.manifest import MANIFEST_FILE
+from pipeline.scenegraph.graph.codec import load as load_graph
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 from tests.mlflow_query import runs_of
 

@@ -8,9 +8,9 @@ import pytest
 
 from pipeline.config import load_config
 from pipeline.scene.stage import read_stage
-from pipeline.scenegraph.codec import load as load_graph
-from pipeline.scenegraph.mission_scene import mission_layout
-from pipeline.scenegraph.mission_set import read_mission_set
+from pipeline.scenegraph.graph.codec import load as load_graph
+from pipeline.scenegraph.mission.mission_scene import mission_layout
+from pipeline.scenegraph.mission.mission_set import read_mission_set
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])
