@@ -79,7 +79,7 @@ from pipeline.runtime.episode.local import oracle_episode
 from pipeline.runtime.episode.loop import CommandStream
 from pipeline.runtime.realization import mpar
 from pipeline.runtime.realization.realize import ProgressProblem
-from pipeline.runtime.settings import METHODS, RuntimeSettings, runtime_settings
+from pipeline.runtime.settings import METHODS, Runtime, runtime_settings
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.synthesis import build_scene
 from pipeline.tasks.goals import interaction_goal
@@ -109,8 +109,8 @@ class _Capture:
 
 
 @dataclass(frozen=True)
-class _CapturingSettings(RuntimeSettings):
-    """RuntimeSettings whose MPAR / nominal-time takeovers are wrapped in :class:`_Capture`."""
+class _CapturingSettings(Runtime):
+    """A :class:`Runtime` whose MPAR / nominal-time takeovers are wrapped in :class:`_Capture`."""
 
     captures: list = field(default_factory=list, compare=False, hash=False)
 
@@ -123,7 +123,7 @@ class _CapturingSettings(RuntimeSettings):
         return cap
 
 
-def _capturing(settings: RuntimeSettings) -> _CapturingSettings:
+def _capturing(settings: Runtime) -> _CapturingSettings:
     return _CapturingSettings(**{f.name: getattr(settings, f.name) for f in fields(settings)})
 
 
@@ -452,7 +452,7 @@ def main(argv: list[str] | None = None) -> dict:
         blas = [(p["internal_api"], p["num_threads"]) for p in threadpool_info()]
         base = runtime_settings(load_config([f"preset={args.preset}"]).runtime)
         settings = _capturing(base)
-        t_lead = base.takeover.t_lead
+        t_lead = base.config.t_lead
         with tempfile.TemporaryDirectory(prefix="bench_mpar_") as tmp:
             eps, skipped, errors, capture = run_grid(args, settings, Path(tmp))
         iso = isolated_timing(capture, args.repeats) if capture is not None else None

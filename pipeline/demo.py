@@ -122,7 +122,7 @@ def run_demo(cfg: Config, out: Path) -> dict:
 
     Returns the summary that is also written to ``out/summary.json``.
     """
-    from pipeline.demo_report import plot_flight, tracking_summary
+    from pipeline.demo_report import plot_flight, tracking_summary  # lazy: loads matplotlib
 
     out.mkdir(parents=True, exist_ok=True)
     layout = layout_for_seed(cfg.demo.task, cfg.demo.seed)

@@ -19,8 +19,9 @@ against a full replan, the retrained policy's offline error.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
-from pipeline.aggregate.stage import aggregate_stage
+from pipeline.aggregate.stage import RoundRecipe, aggregate_stage
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.runtime import RUNTIME_CODE
@@ -48,9 +49,19 @@ CODE = (
 )
 
 
+class Inputs(NamedTuple):  # the data this stage reads by name; in order, dvc.yaml's deps
+    policy: str  # the train stage's final checkpoint
+    dataset: str
+    features: str
+
+    @classmethod
+    def of(cls, cfg) -> Inputs:
+        return cls(f"{cfg.paths.policy}/{FINAL_DIR}", cfg.paths.dataset, cfg.paths.features)
+
+
 def inputs(cfg) -> list[str]:
-    """Data this stage reads (dvc.yaml deps beyond code)."""
-    return gated(cfg, [f"{cfg.paths.policy}/{FINAL_DIR}", cfg.paths.dataset, cfg.paths.features])
+    """Data this stage reads (dvc.yaml deps beyond code), the gate's file last."""
+    return gated(cfg, Inputs.of(cfg))
 
 
 def outputs(cfg) -> list[str]:
@@ -61,12 +72,21 @@ def outputs(cfg) -> list[str]:
 def run(cfg, tracker) -> dict:
     """Run the rounds and deploy the last policy; return the rounds' figures."""
     with make_executor(cfg.executor) as executor:
-        metrics = aggregate_stage(cfg, executor)
+        metrics = aggregate(cfg, executor)
     for name in ("rounds.json", "rounds.png"):
         path = f"{cfg.paths.aggregate}/{name}"
         if Path(path).is_file():
             tracker.log_artifact(path, "aggregate")
     return metrics
+
+
+def aggregate(cfg, executor) -> dict:
+    """The rounds on this stage's inputs (by name), with the recipe of its ``PARAMS``."""
+    ds, paths = cfg.dataset, cfg.paths
+    groups = (cfg.aggregate, cfg.task.skills, cfg.runtime, cfg.render, cfg.train, cfg.policy)
+    recipe = RoundRecipe(*groups, ds.repo_id, ds.vcodec)
+    out = {"out": paths.aggregate, "deployed": paths.deployed_policy}
+    return aggregate_stage(recipe, **Inputs.of(cfg)._asdict(), **out, executor=executor)
 
 
 def main(argv: list[str] | None = None) -> int:

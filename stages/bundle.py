@@ -1,14 +1,11 @@
 """DVC stage ``bundle``: the deployable runtime bundle of the trained policy.
 
-Reads ``<paths.deployed_policy>/final/`` (the checkpoint the aggregate stage deploys: the last
-aggregation round's, or the train stage's with no round; its optimizer state is left out), its
-dataset's ``stats.json`` and the mission scenes' Scene Graphs (``<paths.missions>/index.json``
-names them; the bundle carries them under ``scene_graphs/``); writes ``<paths.bundle>/``
-(policy + processor, stats, the UAM's MJCF and parameters, the ``runtime`` group as JSON, a
-manifest with the commit, versions and the sha256 of every file;
-:mod:`pipeline.runtime.bundle.core`) and its deterministic tar ``<paths.bundle>.tar``, then
-loads the tar back as the robot would (hashes, versions, the policy itself).  Metrics: files,
-bytes, tar bytes, verification time, the manifest's sha256 (an MLflow artifact).
+Reads ``<paths.deployed_policy>/final/`` (the last aggregation round's checkpoint, or the train
+stage's, less its optimizer state), its ``stats.json`` and the mission scenes' Scene Graphs;
+writes ``<paths.bundle>/`` (policy + processor, stats, the UAM's MJCF and parameters, the
+``runtime`` group as JSON, a manifest with the commit, versions and every file's sha256:
+:mod:`pipeline.runtime.bundle.core`) and its deterministic tar, then loads the tar back as the
+robot would.  Metrics: files, bytes, verification time, the manifest's sha256 (an artifact).
 
     python -m stages.bundle                      # reads params.yaml (what dvc repro runs)
     python -m stages.bundle preset=smoke
@@ -17,14 +14,14 @@ bytes, tar bytes, verification time, the manifest's sha256 (an MLflow artifact).
 from __future__ import annotations
 
 import hashlib
-import time
 from pathlib import Path
+from typing import NamedTuple
 
 from pipeline.config import config_hash, to_dict
 from pipeline.infra.tracking import git_commit
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.robot.params import DEFAULT_PARAMS
-from pipeline.runtime.bundle.core import build_bundle, indexed_scene_graphs, load_bundle, write_tar
+from pipeline.runtime.bundle.core import build_bundle, indexed_scene_graphs, timed_load, write_tar
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 from pipeline.train.checkpoint import TRAINING_ONLY_FILES
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
@@ -44,12 +41,20 @@ CODE = (  # library code (dvc.yaml: the same deps)
 ROBOTS = {"uam": DEFAULT_PARAMS}  # robot.name -> its parameters
 
 
+class Inputs(NamedTuple):  # the data this stage reads by name; in order, dvc.yaml's deps
+    policy: str  # the aggregate stage's deployed checkpoint: the last round's policy
+    stats: str  # its dataset's stats
+    missions: str  # the mission scenes (their Scene Graphs)
+
+    @classmethod
+    def of(cls, cfg) -> Inputs:
+        deployed = cfg.paths.deployed_policy
+        return cls(f"{deployed}/{FINAL_DIR}", f"{deployed}/{DEPLOYED_STATS}", cfg.paths.missions)
+
+
 def inputs(cfg) -> list[str]:
-    """Data this stage reads (dvc.yaml deps beyond code)."""
-    deployed = cfg.paths.deployed_policy  # the aggregate stage's: the last round's policy
-    return gated(
-        cfg, [f"{deployed}/{FINAL_DIR}", f"{deployed}/{DEPLOYED_STATS}", cfg.paths.missions]
-    )
+    """Data this stage reads (dvc.yaml deps beyond code), the gate's file last."""
+    return gated(cfg, Inputs.of(cfg))
 
 
 def outputs(cfg) -> list[str]:
@@ -59,27 +64,22 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Build, pack and verify the bundle; return its figures."""
-    policy, stats, missions, _gate = inputs(cfg)
-    graphs = indexed_scene_graphs(missions)
-    out, tar = (Path(p) for p in outputs(cfg))
+    data, (out, tar) = Inputs.of(cfg), (Path(p) for p in outputs(cfg))
+    graphs = indexed_scene_graphs(data.missions)
     commit = git_commit(Path.cwd())  # "unknown" outside a git checkout: recorded as null
     manifest = build_bundle(
         out,
-        policy_dir=policy,
-        stats_path=stats,
+        policy_dir=data.policy,
+        stats_path=data.stats,
         runtime=to_dict(cfg.runtime),
         params=ROBOTS[cfg.robot.name],
         scene_graphs=graphs,
+        leave_out=TRAINING_ONLY_FILES,
         extra_info={"config_hash": config_hash(cfg), "preset": cfg.preset},
         commit=None if commit == "unknown" else commit,
-        leave_out=TRAINING_ONLY_FILES,
     )
     write_tar(out, tar)
-    t0 = time.perf_counter()
-    with load_bundle(tar) as bundle:
-        verify_s = time.perf_counter() - t0
-        bundle.load_policy(device="cpu")
-        load_s = time.perf_counter() - t0 - verify_s
+    verify_s, load_s = timed_load(tar)
     tracker.log_artifact(out / MANIFEST_FILE)
     return {
         "n_files": len(manifest.files),

@@ -1,18 +1,15 @@
 """DVC stage ``evaluate``: the paper's closed-loop experiments in MuJoCo, with a report.
 
-Reads the verified runtime bundle ``<paths.bundle>`` (policy, runtime
-parameters, the mission scenes' Scene Graphs) and the mission scenes of
-``<paths.missions>``; writes ``<paths.evaluation>/<task>/<seed>/<condition>/<method>/``
-(one shard per paired local-skill trial: ``trial.json`` with outcome, metrics,
-every chunk and handoff, the base trajectory),
-``<paths.evaluation>/missions/<family>/<seed>/<variant>/`` (one per mission
-trial: ``mission.json`` with the stage records, ``mission.png``) and
-``index.json``, and ``<paths.report>/`` (``report.md`` with Tables I-IV laid
-out as in the paper beside the paper's figures, ``success.png``,
+Reads the verified runtime bundle ``<paths.bundle>`` (policy, runtime parameters, the mission
+scenes' Scene Graphs) and the mission scenes of ``<paths.missions>``; writes
+``<paths.evaluation>/<task>/<seed>/<condition>/<method>/`` (one shard per paired local-skill trial:
+``trial.json`` with outcome, metrics, every chunk and handoff, the base trajectory),
+``<paths.evaluation>/missions/<family>/<seed>/<variant>/`` (one per mission trial: ``mission.json``
+with the stage records, ``mission.png``) and ``index.json``, and ``<paths.report>/`` (``report.md``
+with Tables I-IV laid out as in the paper beside the paper's figures, ``success.png``,
 ``phase_error.png``, ``mission_stages.png``, a mission plot per family).  Trials are shards
-cached by their inputs, the bundle's manifest hash and the code, run on the
-executor with its per-task timeout; a crashed trial is a failure with its
-reason.
+cached by their inputs, the bundle's manifest hash and the code, run on the executor with its
+per-task timeout; a crashed trial is a failure with its reason.
 
     python -m stages.evaluate                      # reads params.yaml (what dvc repro runs)
     python -m stages.evaluate preset=smoke eval.source=oracle
@@ -21,16 +18,18 @@ reason.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.local_skills import EVAL_CODE
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
+from pipeline.runtime.bundle.core import load_bundle
 from pipeline.train.stage import FINAL_DIR
 
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's
-HEADLINE = (
+HEADLINE = (  # metrics/headline/evaluate.json (dvc metrics show)
     "n_trials",
     "success_mpar",
     "success_nominal_time",
@@ -38,7 +37,7 @@ HEADLINE = (
     "rejection_pct_mpar",
     "collisions_mpar",
     "mission_success_full",
-)  # metrics/headline/evaluate.json (dvc metrics show)
+)
 # the bundle loader reads pipeline/train's checkpoint layout: a dependency of the stage
 CODE = (
     "pipeline/constants.py",
@@ -49,11 +48,23 @@ CODE = (
 )
 
 
+class Inputs(NamedTuple):  # the data this stage reads by name; in order, dvc.yaml's deps
+    bundle: str
+    missions: str
+    baseline: str  # the monolithic whole-task policy's final checkpoint
+    rounds: str  # the aggregate stage's rounds.json
+
+    @classmethod
+    def of(cls, cfg) -> Inputs:
+        p = cfg.paths
+        return cls(
+            p.bundle, p.missions, f"{p.whole_task_policy}/{FINAL_DIR}", f"{p.aggregate}/rounds.json"
+        )
+
+
 def inputs(cfg) -> list[str]:
-    """Data this stage reads (dvc.yaml deps beyond code)."""
-    whole_task = f"{cfg.paths.whole_task_policy}/{FINAL_DIR}"
-    data = [cfg.paths.bundle, cfg.paths.missions, whole_task, f"{cfg.paths.aggregate}/rounds.json"]
-    return gated(cfg, data)
+    """Data this stage reads (dvc.yaml deps beyond code), the gate's file last."""
+    return gated(cfg, Inputs.of(cfg))
 
 
 def outputs(cfg) -> list[str]:
@@ -63,21 +74,17 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Run (or reuse) every paired trial, write the report, return the headline figures."""
-    from pipeline.runtime.bundle.core import load_bundle
-
-    bundle = Path(cfg.paths.bundle)
-    with load_bundle(bundle):  # verified before any trial trusts it
-        pass
+    data = {name: Path(path) for name, path in Inputs.of(cfg)._asdict().items()}
+    load_bundle(data["bundle"]).close()  # verified before any trial trusts it
     with make_executor(cfg.executor) as executor:
         metrics, report = run_evaluation(
-            cfg,
-            Path(cfg.paths.evaluation),
-            Path(cfg.paths.report),
+            cfg.eval,
             executor,
-            bundle,
-            Path(cfg.paths.missions),
-            Path(inputs(cfg)[2]),
-            Path(inputs(cfg)[3]),
+            root=Path(cfg.paths.evaluation),
+            report_dir=Path(cfg.paths.report),
+            runtime=cfg.runtime,
+            preset=cfg.preset,
+            **data,  # bundle, missions, baseline, rounds
         )
     for path in sorted(report.parent.glob("*")):
         tracker.log_artifact(path, "report")

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.data.frames import load_frame_index, read_frames_shard
-from pipeline.data.lerobot_export import export_dataset, round_robin
+from pipeline.data.lerobot_export import export_frame_set
 from pipeline.infra.workflow import gated, stage_main
 
 STAGE = "export"
@@ -38,12 +37,10 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Export the rendered episodes and return the dataset's figures."""
-    frames = Path(cfg.paths.frames)
-    shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
     ds = cfg.dataset
-    report = export_dataset(
-        shards,
-        Path(cfg.paths.dataset),
+    report = export_frame_set(
+        cfg.paths.frames,
+        cfg.paths.dataset,
         repo_id=ds.repo_id,
         fps=ds.fps,
         vcodec=ds.vcodec,

@@ -50,7 +50,12 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Compute and store the features; the store's figures."""
-    return features_stage(cfg, Path(cfg.paths.features))
+    return features_stage(
+        cfg.paths.dataset,
+        Path(cfg.paths.features),
+        repo_id=cfg.dataset.repo_id,
+        policy_cfg=cfg.policy,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,6 +16,7 @@ action-prediction error of the final checkpoint on held-out episodes.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.stage import train_stage
@@ -30,9 +31,18 @@ HEADLINE = (
 CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
 
 
+class Inputs(NamedTuple):  # the data this stage reads by name; in order, dvc.yaml's deps
+    dataset: str
+    features: str
+
+    @classmethod
+    def of(cls, cfg) -> Inputs:
+        return cls(cfg.paths.dataset, cfg.paths.features)
+
+
 def inputs(cfg) -> list[str]:
-    """Data this stage reads (dvc.yaml deps beyond code)."""
-    return gated(cfg, [cfg.paths.dataset, cfg.paths.features])
+    """Data this stage reads (dvc.yaml deps beyond code), the gate's file last."""
+    return gated(cfg, Inputs.of(cfg))
 
 
 def outputs(cfg) -> list[str]:
@@ -42,7 +52,16 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Train, keep the fixed final checkpoint, and return the training metrics."""
-    return train_stage(cfg, Path(cfg.paths.policy), tracker, features=Path(cfg.paths.features))
+    data = Inputs.of(cfg)
+    return train_stage(
+        data.dataset,
+        Path(cfg.paths.policy),
+        repo_id=cfg.dataset.repo_id,
+        train_cfg=cfg.train,
+        policy_cfg=cfg.policy,
+        tracker=tracker,
+        features=Path(data.features),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,8 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.baseline.whole_task import WHOLE_TASK_CODE, build_whole_task_rollouts
-from pipeline.data.frames import load_frame_index, read_frames_shard
-from pipeline.data.lerobot_export import export_dataset, round_robin
+from pipeline.data.lerobot_export import export_frame_set
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.sim.replay import FRAMES_CODE, build_frame_set
@@ -59,11 +58,8 @@ def run(cfg, tracker) -> dict:
             wt.families, wt.seeds_per_family, wt.seed_base, rollouts, executor, runtime=cfg.runtime
         )
         frep = build_frame_set(rollouts, frames, cfg.render, executor)
-    shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
     ds = cfg.dataset
-    out = export_dataset(
-        shards, dataset, repo_id=wt.repo_id, fps=ds.fps, vcodec=ds.vcodec, progress=True
-    )
+    out = export_frame_set(frames, dataset, repo_id=wt.repo_id, fps=ds.fps, vcodec=ds.vcodec)
     tracker.log_artifact(dataset / "meta" / "stats.json")
     kept = sum(bool(e["kept"]) for e in rep.index)
     return {

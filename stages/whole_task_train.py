@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.train.stage import train_stage
@@ -33,9 +34,17 @@ HEADLINE = (
 CODE = ("pipeline/constants.py", "pipeline/data", "pipeline/policy", "pipeline/train")
 
 
+class Inputs(NamedTuple):  # the data this stage reads by name; in order, dvc.yaml's deps
+    dataset: str  # the whole_task stage's complete-mission dataset
+
+    @classmethod
+    def of(cls, cfg) -> Inputs:
+        return cls(f"{cfg.paths.whole_task}/dataset")
+
+
 def inputs(cfg) -> list[str]:
-    """Data this stage reads (dvc.yaml deps beyond code)."""
-    return gated(cfg, [f"{cfg.paths.whole_task}/dataset"])
+    """Data this stage reads (dvc.yaml deps beyond code), the gate's file last."""
+    return gated(cfg, Inputs.of(cfg))
 
 
 def outputs(cfg) -> list[str]:
@@ -45,12 +54,15 @@ def outputs(cfg) -> list[str]:
 
 def run(cfg, tracker) -> dict:
     """Train on the whole-task dataset and keep the fixed final checkpoint."""
-    paths = replace(cfg.paths, dataset=inputs(cfg)[0])
     steps = cfg.whole_task.train_steps
-    train = cfg.train if steps is None else replace(cfg.train, steps=steps)
-    dataset = replace(cfg.dataset, repo_id=cfg.whole_task.repo_id)
-    whole = replace(cfg, paths=paths, dataset=dataset, train=train)
-    return train_stage(whole, Path(cfg.paths.whole_task_policy), tracker)
+    return train_stage(
+        Inputs.of(cfg).dataset,
+        Path(cfg.paths.whole_task_policy),
+        repo_id=cfg.whole_task.repo_id,
+        train_cfg=cfg.train if steps is None else replace(cfg.train, steps=steps),
+        policy_cfg=cfg.policy,
+        tracker=tracker,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -179,8 +179,12 @@ def _run_rollout(folder: Path, inputs: Mapping) -> dict:
         InProcessClient(_inference(inputs["policy"], inputs["policy_sha"])), seed=seed
     )
     takeover = settings.method(inputs["method"], cond, layout)
-    latency = LatencyModel(cond, settings.latency, np.random.default_rng([seed, LATENCY_STREAM]))
-    episode = EpisodeSettings(timeout=float(inputs["timeout"]), obs_period=settings.obs_period)
+    latency = LatencyModel(
+        cond, settings.config.latency, np.random.default_rng([seed, LATENCY_STREAM])
+    )
+    episode = EpisodeSettings(
+        timeout=float(inputs["timeout"]), obs_period=settings.config.obs_period
+    )
     with MultiViewRenderer(scene.model, w, h, inputs["preset"]) as renderer:
         ep = AsyncEpisode(
             scene,
@@ -190,10 +194,10 @@ def _run_rollout(folder: Path, inputs: Mapping) -> dict:
             instruction=text,
             skill=skill,
             settings=episode,
-            scales=settings.takeover.scales,
+            scales=settings.scales,
             renderer=renderer,
         )
-        rec = WindowRecorder(ep, layout, Relabeler(plan, settings.takeover.scales), renderer)
+        rec = WindowRecorder(ep, layout, Relabeler(plan, settings.scales), renderer)
         rec.start()
         out = ep.run()
     shutil.rmtree(folder / ".scene", ignore_errors=True)

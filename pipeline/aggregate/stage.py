@@ -20,11 +20,12 @@ rollouts' success (the previous round's policy on fresh training scenes) per rou
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import shutil
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,15 @@ from pipeline.infra.shards import (
 )
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
 
+if TYPE_CHECKING:  # annotations only
+    from pipeline.config.schema import (
+        AggregateConfig,
+        PolicyConfig,
+        RenderConfig,
+        RuntimeConfig,
+        TrainConfig,
+    )
+
 ROUNDS_FILE = "rounds.json"
 ROUND_MARKER = "round.json"  # in round<r>/, written last: the round's key and summary
 # what a round's dataset, features and policy depend on besides their inputs
@@ -53,17 +63,33 @@ ROUND_CODE = (
 )
 
 
+@dataclass(frozen=True)
+class RoundRecipe:
+    """What every round reads besides its paths: the rollouts' settings (the ``aggregate``
+    group, the skills, the ``runtime`` group, the render settings) and the retraining's
+    (the ``train`` and ``policy`` groups, the dataset's ``repo_id`` and video codec)."""
+
+    aggregate: AggregateConfig
+    skills: tuple[str, ...]
+    runtime: RuntimeConfig
+    render: RenderConfig
+    train: TrainConfig
+    policy: PolicyConfig
+    repo_id: str
+    vcodec: str
+
+
 def round_dir(root: Path, r: int) -> Path:
     return Path(root) / f"round{r}"
 
 
-def rollout_jobs(cfg, r: int, root: Path, policy_dir: Path) -> list[ShardJob]:
+def rollout_jobs(recipe: RoundRecipe, r: int, root: Path, policy_dir: Path) -> list[ShardJob]:
     """One shard job per (skill, seed) of round ``r`` (module doc), skill by skill."""
-    agg, fingerprint = cfg.aggregate, code_fingerprint(ROLLOUT_CODE)
+    agg, fingerprint = recipe.aggregate, code_fingerprint(ROLLOUT_CODE)
     sha = _policy_sha(policy_dir)
     every = agg.replan_check_every
     jobs = []
-    for skill in cfg.task.skills:
+    for skill in recipe.skills:
         for j, seed in enumerate(agg.seeds(r)):
             inputs = {
                 "round": r,
@@ -71,12 +97,12 @@ def rollout_jobs(cfg, r: int, root: Path, policy_dir: Path) -> list[ShardJob]:
                 "seed": int(seed),
                 "condition": condition_of(seed, agg.conditions),
                 "method": agg.method,
-                "runtime": to_dict(cfg.runtime),
+                "runtime": to_dict(recipe.runtime),
                 "policy": str(policy_dir),
                 "policy_sha": sha,
-                "width": cfg.render.width,
-                "height": cfg.render.height,
-                "preset": cfg.render.preset,
+                "width": recipe.render.width,
+                "height": recipe.render.height,
+                "preset": recipe.render.preset,
                 "timeout": float(agg.timeout),
                 "replan_check": bool(every) and j % every == 0,
             }
@@ -143,32 +169,45 @@ def round_summary(records: list[dict]) -> dict:
     return out
 
 
-def aggregate_stage(cfg, executor, tracker=None) -> dict:
-    """Run every round (module doc); the stage's flat metrics."""
-    root, deployed = Path(cfg.paths.aggregate), Path(cfg.paths.deployed_policy)
+def aggregate_stage(
+    recipe: RoundRecipe,
+    *,
+    policy: str | Path,
+    dataset: str | Path,
+    features: str | Path,
+    out: str | Path,
+    deployed: str | Path,
+    executor,
+    tracker=None,
+) -> dict:
+    """Run every round (module doc) from the final checkpoint ``policy``, its training
+    ``dataset`` and that dataset's feature store ``features``, into ``out``; deploy the last
+    policy to ``deployed``.  The stage's flat metrics."""
+    root, deployed = Path(out), Path(deployed)
     root.mkdir(parents=True, exist_ok=True)
-    policy, dataset = Path(cfg.paths.policy), Path(cfg.paths.dataset)
-    stores = [Path(cfg.paths.features)]
-    key = _start_key(policy / FINAL_DIR, dataset, stores[0])
-    rounds, metrics = [], {"rounds": cfg.aggregate.rounds}
-    for r in range(1, cfg.aggregate.rounds + 1):
+    final, dataset = Path(policy), Path(dataset)
+    stores = [Path(features)]
+    key = _start_key(final, dataset, stores[0])
+    n_rounds = recipe.aggregate.rounds
+    rounds, metrics = [], {"rounds": n_rounds}
+    for r in range(1, n_rounds + 1):
         summary, cache, key = _one_round(
-            cfg, r, root, policy / FINAL_DIR, dataset, stores, key, executor, tracker
+            recipe, r, root, final, dataset, stores, key, executor, tracker
         )
         rdir = round_dir(root, r)
-        policy, dataset = rdir / "policy", rdir / "dataset"
+        final, dataset = rdir / "policy" / FINAL_DIR, rdir / "dataset"
         stores.append(rdir / "features")
         rounds.append(summary)
         figures = {**summary, **cache}
         metrics.update({f"round{r}_{k}": v for k, v in figures.items() if _scalar(v)})
-    kept = {round_dir(root, r).name for r in range(1, cfg.aggregate.rounds + 1)}
+    kept = {round_dir(root, r).name for r in range(1, n_rounds + 1)}
     for stale in sorted(root.glob("round*")):  # rounds a smaller `rounds` no longer runs
         if stale.is_dir() and stale.name[5:].isdigit() and stale.name not in kept:
             shutil.rmtree(stale)
     write_json(root / ROUNDS_FILE, {"rounds": rounds})
     if rounds:
         _plot_rounds(rounds, root / "rounds.png")
-    _deploy(policy / FINAL_DIR, dataset, deployed, len(rounds))
+    _deploy(final, dataset, deployed, len(rounds))
     return metrics
 
 
@@ -201,7 +240,7 @@ def _reused(rdir: Path, key: str) -> dict | None:
     return dict(marker["summary"])
 
 
-def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tracker):
+def _one_round(recipe, r, root, policy_dir, dataset, stores, prev_key, executor, tracker):
     """Round ``r`` (module doc): its summary, what this run built or reused of it (the
     metrics' ``built``, ``cached``, ``reused``: never in ``rounds.json``, which holds the
     same bytes whatever the cache held) and its key.  A round whose rollouts, inputs,
@@ -214,7 +253,7 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
 
     rdir = round_dir(root, r)
     rollouts = rdir / "rollouts"
-    jobs = rollout_jobs(cfg, r, rollouts, policy_dir)
+    jobs = rollout_jobs(recipe, r, rollouts, policy_dir)
     desc = f"aggregate round {r}"
     index, built, cached, _ = collect_shards(
         jobs, rollouts, executor, crashed_rollout, desc=desc, key="rollouts"
@@ -225,10 +264,10 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
             "round": r,
             "previous": prev_key,
             "rollouts": [j.hash for j in jobs],
-            "train": to_dict(cfg.train),
-            "policy": to_dict(cfg.policy),
-            "repo_id": cfg.dataset.repo_id,
-            "vcodec": cfg.dataset.vcodec,
+            "train": to_dict(recipe.train),
+            "policy": to_dict(recipe.policy),
+            "repo_id": recipe.repo_id,
+            "vcodec": recipe.vcodec,
         },
         code_fingerprint(ROUND_CODE),
     )
@@ -241,15 +280,21 @@ def _one_round(cfg, r, root, policy_dir, dataset, stores, prev_key, executor, tr
         raise RuntimeError(
             f"aggregate round {r}: no rollout kept a window ({len(jobs)} rolled out)"
         )
-    repo_id = cfg.dataset.repo_id
+    repo_id, union = recipe.repo_id, str(rdir / "dataset")
     figures = append_round(
-        dataset, shards, rdir / "dataset", repo_id=repo_id, round_index=r, vcodec=cfg.dataset.vcodec
+        dataset, shards, rdir / "dataset", repo_id=repo_id, round_index=r, vcodec=recipe.vcodec
     )
-    paths = dataclasses.replace(cfg.paths, dataset=str(rdir / "dataset"))
-    round_cfg = dataclasses.replace(cfg, paths=paths)
-    features_stage(round_cfg, rdir / "features", extends=list(stores))
+    features_stage(
+        union, rdir / "features", repo_id=repo_id, policy_cfg=recipe.policy, extends=list(stores)
+    )
     trained = train_stage(
-        round_cfg, rdir / "policy", tracker, features=[*stores, rdir / "features"]
+        union,
+        rdir / "policy",
+        repo_id=repo_id,
+        train_cfg=recipe.train,
+        policy_cfg=recipe.policy,
+        tracker=tracker,
+        features=[*stores, rdir / "features"],
     )
     summary = {"round": r, **round_summary(records), **figures}
     kept = (

@@ -37,15 +37,15 @@ its reason.
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, is_dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.config.runtime_schema import RuntimeConfig
+from pipeline.config.validate import to_dict
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
@@ -199,7 +199,7 @@ def record_mission(
     """Fly mission ``(mission, seed)`` with the full expert system and record it (module doc).
 
     ``workdir`` receives the scene (``<workdir>/scene/scene.usda``); ``runtime`` is a
-    :class:`~pipeline.runtime.settings.RuntimeSettings`.  The record's arrays are
+    :class:`~pipeline.runtime.settings.Runtime`.  The record's arrays are
     empty unless the mission succeeded.  ``planning_s`` is the wall time of the
     scene, graph and composition; ``execution_s`` that of the run (local plans included).
     """
@@ -286,21 +286,12 @@ def record_episode(folder: Path, inputs: Mapping) -> dict:
     }
 
 
-def _plain(runtime) -> dict:
-    if runtime is None:
-        from pipeline.config.compose import load_config
-
-        runtime = load_config([]).runtime
-    d = asdict(runtime) if is_dataclass(runtime) else dict(runtime)
-    return json.loads(json.dumps(d))  # tuples as lists: what the marker holds
-
-
 def whole_task_jobs(
     families: Sequence[str], seeds_per_family: int, seed_base: int, root: Path, *,
-    runtime=None, record_every: int = 25, method: str = "mpar", condition: str = "C0",
+    runtime: RuntimeConfig, record_every: int = 25, method: str = "mpar", condition: str = "C0",
 ) -> list[ShardJob]:  # fmt: skip
     """One shard job per (family, seed), families in order, seeds from :func:`mission_seeds`."""
-    fingerprint, rt = code_fingerprint(WHOLE_TASK_CODE), _plain(runtime)
+    fingerprint, rt = code_fingerprint(WHOLE_TASK_CODE), to_dict(runtime)  # as the marker holds
     jobs = []
     for mission in families:
         for seed in mission_seeds(mission, seeds_per_family, seed_base):
@@ -321,12 +312,12 @@ def whole_task_jobs(
 
 def build_whole_task_rollouts(
     families: Sequence[str], seeds_per_family: int, seed_base: int, root: str | Path, executor,
-    *, runtime=None, record_every: int = 25,
+    *, runtime: RuntimeConfig, record_every: int = 25,
 ) -> RolloutSetReport:  # fmt: skip
     """Record (or reuse) every whole-task mission into ``root`` (module doc).
 
-    ``runtime``: the ``runtime`` config group (a dataclass or mapping; default the
-    composed config's).  The report and ``<root>/index.json`` are the plan stage's.
+    ``runtime``: the ``runtime`` config group (the caller's: the stage passes its own).  The
+    report and ``<root>/index.json`` are the plan stage's.
     """
     t0 = time.perf_counter()
     root = Path(root)

@@ -8,8 +8,9 @@ The mission scene of ``(--mission, --seed)`` is prepared, its instruction drawn 
 ``--instruction``), composed into a plan and executed with the expert oracle or the
 bundle's trained policy for the local skills
 (:func:`pipeline.scenegraph.mission.standalone_mission.run_standalone_mission`).  The runtime
-settings come from the bundle's ``runtime.json`` or, without a bundle, the config.  Writes
-``result.json``, ``scene_graph.json``, ``plan.json`` and ``mission.png`` to ``--out``.
+settings come from the bundle's ``runtime.json`` or, without a bundle, the config composed
+here.  Writes ``result.json``, ``scene_graph.json``, ``plan.json`` and ``mission.png`` to
+``--out``.
 Exit status 0 on mission success, 1 on failure, 2 on bad input.
 ``python -m pipeline.cli.run_mission`` is the same command.
 """
@@ -45,6 +46,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mission and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     args = parser().parse_args(argv)
+    from pipeline.config import load_config
     from pipeline.eval.mission_plot import plot_mission
     from pipeline.runtime.bundle.core import BundleError, load_bundle
     from pipeline.scenegraph.language.composer import CompositionError
@@ -63,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.seed,
             out,
             bundle,
+            runtime=None if bundle is not None else load_config([]).runtime,
             source=args.source,
             method=args.method,
             condition=args.condition,

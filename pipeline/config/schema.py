@@ -227,7 +227,9 @@ class TrainConfig:
 
     The final checkpoint is the fixed ``final_step`` (None: ``steps - 1``, the paper's
     step 29,999), never one picked by evaluation.  Every ``holdout_every``-th episode
-    is held out for the offline action-prediction error (0: none).
+    is held out for the offline action-prediction error (0: none).  It is
+    :func:`pipeline.train.loop.train`'s recipe as it is; ``betas`` and ``eps``, which the
+    YAML does not set, take OpenPI's pi0.5 values (the ones LeRobot's ``PI05Config`` copies).
     """
 
     steps: int
@@ -242,17 +244,31 @@ class TrainConfig:
     mixed_precision: Literal["auto", "no", "bf16"]
     log_every: int
     ckpt_every: int | None
-    device: Literal["cpu", "cuda"]
+    device: Literal["cpu", "cuda"]  # accelerate places the model
     seed: int
     event_repeat: int  # each window before a grasp or release this many times per epoch
+    betas: tuple[float, float] = (0.9, 0.95)  # AdamW's
+    eps: float = 1e-8
 
     def __post_init__(self) -> None:
         positive("train", steps=self.steps, batch_size=self.batch_size, lr_peak=self.lr_peak)
-        positive("train", log_every=self.log_every, event_repeat=self.event_repeat)
+        positive("train", log_every=self.log_every, event_repeat=self.event_repeat, eps=self.eps)
         if self.warmup_steps >= self.steps:
             raise ConfigError(
                 f"train.warmup_steps ({self.warmup_steps}) must be < train.steps ({self.steps})"
             )
+        if self.warmup_steps < 0:
+            raise ConfigError(f"train.warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not 0 <= self.lr_final <= self.lr_peak:
+            raise ConfigError(f"train.lr_final must be in [0, lr_peak], got {self.lr_final!r}")
+        if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
+            raise ConfigError(f"train.betas must be two numbers in [0, 1), got {self.betas}")
+        if self.grad_clip_norm is not None and not self.grad_clip_norm > 0:
+            raise ConfigError(
+                f"train.grad_clip_norm must be > 0 or null, got {self.grad_clip_norm}"
+            )
+        if self.ckpt_every is not None:
+            positive("train", ckpt_every=self.ckpt_every)
         if self.final_step is not None and not 0 <= self.final_step < self.steps:
             raise ConfigError(
                 f"train.final_step ({self.final_step}) must be in [0, train.steps - 1]"
@@ -261,6 +277,11 @@ class TrainConfig:
             raise ConfigError(
                 f"train.holdout_every must be 0 (none) or >= 2, got {self.holdout_every}"
             )
+
+    @property
+    def final_step_index(self) -> int:
+        """The 0-based update whose checkpoint is the final one."""
+        return self.steps - 1 if self.final_step is None else self.final_step
 
 
 VARIANTS = ("full", "-G", "-R", "-H")  # the scene-graph executor's variants (Table IV)

@@ -39,7 +39,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from pipeline import constants as C
-from pipeline.data.frames import FramesShard, read_frames_shard
+from pipeline.data.frames import FramesShard, load_frame_index, read_frames_shard
 from pipeline.data.lerobot_read import chunk_of, dataset_columns
 from pipeline.data.stats import exact_stats, write_stats
 from pipeline.infra.atomic import replace_dir, temp_sibling
@@ -230,6 +230,32 @@ def export_dataset(
         n_bytes=int(n_bytes),
         seconds=time.perf_counter() - t0,
         stats=stats,
+    )
+
+
+def export_frame_set(
+    frames: str | Path,
+    root: str | Path,
+    *,
+    repo_id: str,
+    fps: int = 4,
+    vcodec: str = "libsvtav1",
+    max_windows: int | None = None,
+    progress: bool = True,
+) -> ExportReport:
+    """A render stage's frame set ``frames`` (its ``index.json`` and shards) as a LeRobot
+    dataset at ``root``: every indexed episode, skills interleaved (:func:`round_robin`, so
+    ``max_windows`` thins each skill alike), through :func:`export_dataset`."""
+    frames = Path(frames)
+    shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
+    return export_dataset(
+        shards,
+        root,
+        repo_id=repo_id,
+        fps=fps,
+        vcodec=vcodec,
+        max_windows=max_windows,
+        progress=progress,
     )
 
 

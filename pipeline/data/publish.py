@@ -123,8 +123,8 @@ def push_to_hub(
     that the Hub could not be reached or refused, the cause, and that the local dataset
     at ``root`` is intact) on any network, HTTP or auth failure.
     """
-    import httpx
-    import requests
+    import httpx  # lazy: only a hub push needs the HTTP stack
+    import requests  # lazy: only a hub push needs the HTTP stack
     from huggingface_hub import constants
     from huggingface_hub.errors import HfHubHTTPError, LocalTokenNotFoundError
 

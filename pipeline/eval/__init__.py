@@ -3,7 +3,8 @@ stage).
 
 ``local_skills`` (paired local-skill trials under C0-C3 as shards, with ``diagnostic``'s
 policy-against-expert comparison), ``missions`` (cross-site mission trials) and
-``monolithic`` (the whole-task VLA baseline), run together by ``evaluate``; ``stats``,
+``monolithic`` (the whole-task VLA baseline), the kinds of trial of ``trial_kind`` that
+``evaluate`` runs together; ``stats``,
 ``tables`` and ``mission_tables`` compute Tables I-IV, ``report``, ``mission_report`` and
 ``aggregation_report`` write ``report.md``, and ``video`` renders rollout videos.
 

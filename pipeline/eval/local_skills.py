@@ -23,11 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
+from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, collect_shards, shard_hash
 from pipeline.runtime import RUNTIME_CODE
 from pipeline.runtime.episode.metrics import without_wall_clock
 
+NAME = "local_skills"  # the trial kind (:data:`LOCAL_SKILLS`)
+PREFIX = ""  # its shard keys: <task>/<seed>/<condition>/<method>, under no prefix
 TRIAL_FILE = "trial.json"
 INDEX_FILE = "index.json"
 # The code a trial's result depends on (its shard hash): not the tables and the report,
@@ -46,7 +49,7 @@ FAILURE_KEYS = (
 
 
 def trial_key(task: str, seed: int, condition: str, method: str) -> str:
-    return f"{task}/{seed}/{condition}/{method}"
+    return f"{PREFIX}{task}/{seed}/{condition}/{method}"
 
 
 def trial_jobs(
@@ -201,9 +204,7 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
         inference = _inference(inputs)
         h, w = inference.metadata["image_size"]
         scene = build_scene(layout, folder, offscreen=(w, h))
-        expert = OracleSource(
-            plan_skill(layout, interaction_goal(layout)), scales=settings.takeover.scales
-        )
+        expert = OracleSource(plan_skill(layout, interaction_goal(layout)), scales=settings.scales)
         source = ShadowedSource(PolicySource(InProcessClient(inference), seed=seed), expert)
         with MultiViewRenderer(scene.model, w, h, "fast") as renderer:
             out = run_episode(
@@ -363,11 +364,12 @@ def collect(
 ):
     """:func:`~pipeline.infra.shards.collect_shards` defaulting to the local-skill failure entry."""
     return collect_shards(
-        jobs, root, executor, crashed or _crashed, desc=desc, key=key, index_file=INDEX_FILE
+        jobs, root, executor, crashed or crashed_trial, desc=desc, key=key, index_file=INDEX_FILE
     )
 
 
-def _crashed(job: ShardJob, reason: str) -> dict:
+def crashed_trial(job: ShardJob, reason: str) -> dict:
+    """The index entry of a trial that crashed or timed out: a failure with its reason."""
     i = job.inputs
     return {
         "task": i["task"],
@@ -382,22 +384,23 @@ def _crashed(job: ShardJob, reason: str) -> dict:
     }
 
 
-def bundle_runtime(cfg, bundle_dir: Path | None) -> tuple[dict, str | None]:
-    """(runtime parameters, manifest sha256): the bundle's when there is one, else the config's."""
+def bundle_runtime(runtime, bundle_dir: Path | None) -> tuple[dict, str | None]:
+    """(runtime parameters, manifest sha256): the bundle's when there is one, else those of
+    the ``runtime`` group ``runtime``."""
     import hashlib
 
     from pipeline.config.validate import to_dict
     from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 
     if bundle_dir is None:
-        return to_dict(cfg.runtime), None
+        return to_dict(runtime), None
     sha = hashlib.sha256((Path(bundle_dir) / MANIFEST_FILE).read_bytes()).hexdigest()
     return json_runtime(bundle_dir), sha
 
 
-def local_jobs(cfg, root: Path, runtime: Mapping, bundle_dir: Path | None, sha: str | None):
-    """The paired local-skill trials of ``cfg.eval`` (Table II)."""
-    ev = cfg.eval
+def local_jobs(run: EvalRun) -> list[ShardJob]:
+    """The paired local-skill trials of the ``eval`` group (Table II)."""
+    ev = run.ev
     seeds = [ev.seed_base + i for i in range(ev.trials_per_cell)]
     stock, stock_sha = lerobot_checkpoint(ev)
     return trial_jobs(
@@ -405,29 +408,29 @@ def local_jobs(cfg, root: Path, runtime: Mapping, bundle_dir: Path | None, sha: 
         seeds,
         ev.conditions,
         ev.methods,
-        root,
+        run.root,
         source=ev.source,
-        runtime=runtime,
-        bundle=str(bundle_dir) if bundle_dir else None,
-        bundle_sha=sha,
+        runtime=run.runtime,
+        bundle=run.bundle,
+        bundle_sha=run.bundle_sha,
         timeout=ev.timeout,
         lerobot=stock,
         lerobot_sha=stock_sha,
     )
 
 
-def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:
-    """(metrics, tables) of the local-skill trials: Tables II and III, failures, collisions."""
+def local_results(ev, index: Sequence[Mapping], preset: str | None = None) -> tuple[dict, dict]:
+    """(metrics, tables) of the local-skill trials of the ``eval`` group ``ev``: Tables II and
+    III, failures, collisions; ``preset`` is named in the report."""
     from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
 
-    ev = cfg.eval
     success = success_table(index, ev.methods, ev.tasks, ev.conditions)
     mech_conds = tuple(c for c in ("C2", "C3") if c in ev.conditions) or tuple(ev.conditions)
     both = all(m in ev.methods for m in ("nominal_time", "mpar"))
     mech = mechanism_table(index, mech_conds) if both else None
     failures, collisions = failure_counts(index), collision_runs(index, ev.methods)
     info = {
-        "preset": getattr(cfg, "preset", None),
+        "preset": preset,
         "source": ev.source,
         "methods": ev.methods,
         "conditions": ev.conditions,
@@ -456,6 +459,21 @@ def local_results(cfg, index: Sequence[Mapping]) -> tuple[dict, dict]:
         "info": info,
     }
     return metrics, tables
+
+
+def summarise_local(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
+    """The local-skill figures (:func:`local_results`, the realization's timings of the
+    trials built in this run) and the tables report.md lays out."""
+    from pipeline.eval import diagnostic
+
+    local = trials[NAME]
+    metrics, tables = local_results(run.ev, local, run.preset)
+    timed = [{**e, **timings[e["key"]]} for e in local if e["key"] in timings]
+    metrics.update(diagnostic.realization_metrics(timed, run.ev.methods))
+    return Summary(metrics, tables=tables)
+
+
+LOCAL_SKILLS = TrialKind(NAME, PREFIX, local_jobs, run_trial, crashed_trial, summarise_local)
 
 
 def json_runtime(bundle_dir: Path) -> dict:

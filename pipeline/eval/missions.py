@@ -22,10 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.eval.monolithic import NAME as BASELINE
+from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
 
+NAME = "missions"  # the trial kind (:data:`MISSIONS`)
+PREFIX = "missions/"  # its shard keys: missions/<family>/<seed>/<variant>
 MISSION_FILE = "mission.json"
 PLOT_FILE = "mission.png"
 VIDEO_FILE = "mission.mp4"  # the first full-system trial of each family
@@ -37,7 +41,7 @@ MISSION_TRIAL_CODE = (
 
 
 def mission_key(mission: str, seed: int, variant: str) -> str:
-    return f"missions/{mission}/{seed}/{variant}"
+    return f"{PREFIX}{mission}/{seed}/{variant}"
 
 
 def mission_jobs(
@@ -207,3 +211,64 @@ def crashed_mission(job: ShardJob, reason: str) -> dict:
         "milestones": [],
         "expected_milestones": None,
     }
+
+
+def _jobs(run: EvalRun) -> list[ShardJob]:
+    """The mission trials of one evaluation: none without the missions stage's scenes."""
+    if run.missions_root is None:
+        return []
+    return mission_jobs(
+        run.missions,
+        run.missions_root,
+        run.root,
+        run.ev.missions,
+        runtime=run.runtime,
+        bundle=run.bundle,
+        bundle_sha=run.bundle_sha,
+    )
+
+
+# the figures of the ablation table (Table IV) per variant: mission_<stage>_<variant>
+ABLATION_FIGURES = (
+    "grounding",
+    "transfer",
+    "handoff",
+    "local",
+    "interface",
+    "mission",
+    "nav_collision",
+)
+
+
+def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
+    """Tables I (beside the monolithic baseline's trials) and IV, their figures and the
+    report's mission section (its plots drawn into the report's folder)."""
+    from pipeline.eval.mission_report import mission_section
+    from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
+
+    missions, mcfg = trials[NAME], run.ev.missions
+    if not missions:
+        return Summary()
+    families = list(dict.fromkeys(e["mission"] for e in run.missions))
+    abl_fams = [f for f in families if f in mcfg.ablation_families]
+    cross = cross_site_table(missions, families, trials.get(BASELINE, ()))
+    variants = list(mcfg.variants)
+    ablation = ablation_table(missions, abl_fams, variants) if len(variants) > 1 else None
+    failures = mission_failures(missions)
+    lines = mission_section(
+        run.report_dir, missions, run.root, cross, ablation, failures, families, abl_fams
+    )
+    ours = cross["overall"]["ours"]
+    metrics = {
+        "n_missions": len(missions),
+        "mission_success_full": round(ours.rate, 4),
+        "mission_successes_full": ours.successes,
+    }
+    for v, row in (ablation or {}).items():
+        for key in ABLATION_FIGURES:
+            k, n = row[key]
+            metrics[f"mission_{key}_{v.strip('-')}"] = round(k / n, 4) if n else None
+    return Summary(metrics, lines=tuple(lines))
+
+
+MISSIONS = TrialKind(NAME, PREFIX, _jobs, run_mission_trial, crashed_mission, summarise_missions)

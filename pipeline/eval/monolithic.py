@@ -25,13 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
 from pipeline.runtime.episode.metrics import without_wall_clock
 
+NAME = "whole_task"  # the trial kind (:data:`WHOLE_TASK`)
+PREFIX = "whole_task/"  # its shard keys: whole_task/<family>/<seed>
 TRIAL_FILE = "whole_task.json"
-PREFIX = "whole_task/"
 WHOLE_TASK_TRIAL_CODE = (
     "pipeline/eval/monolithic.py",
     *RUNTIME_CODE,
@@ -198,9 +200,9 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     )
     takeover = settings.method(inputs["method"], inputs["condition"], layout)
     latency = LatencyModel(
-        inputs["condition"], settings.latency, np.random.default_rng([seed, _LATENCY_STREAM])
+        inputs["condition"], settings.config.latency, np.random.default_rng([seed, _LATENCY_STREAM])
     )
-    episode = EpisodeSettings(timeout=inputs["timeout"], obs_period=settings.obs_period)
+    episode = EpisodeSettings(timeout=inputs["timeout"], obs_period=settings.config.obs_period)
     with MultiViewRenderer(model, w, h, "fast") as renderer:
         out = AsyncEpisode(
             scene,
@@ -209,7 +211,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
             latency,
             instruction=text,
             settings=episode,
-            scales=settings.takeover.scales,
+            scales=settings.scales,
             renderer=renderer,
             runner=runner,
             layout=layout,
@@ -250,6 +252,7 @@ def _run(folder: Path, inputs: Mapping) -> dict:
 
 
 def crashed_whole_task(job: ShardJob, reason: str) -> dict:
+    """The index entry of a trial that crashed or timed out: a failure with its reason."""
     i = job.inputs
     return {
         "mission": i["mission"],
@@ -261,3 +264,44 @@ def crashed_whole_task(job: ShardJob, reason: str) -> dict:
         "failure": "crash",
         "collision": False,
     }
+
+
+def _jobs(run: EvalRun) -> list[ShardJob]:
+    """The baseline's trials on the mission scenes, with ``eval.missions.baseline`` and a
+    whole-task policy; none otherwise."""
+    mcfg = run.ev.missions
+    if run.missions_root is None or not mcfg.baseline or run.baseline is None:
+        return []
+    return whole_task_jobs(
+        run.missions,
+        run.missions_root,
+        run.root,
+        policy_dir=run.baseline,
+        runtime=run.runtime,
+        method=mcfg.method,
+        condition=mcfg.condition,
+        timeout=mcfg.baseline_timeout,
+    )
+
+
+def summarise_whole_task(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
+    """The baseline's mission success (Table I's first column, which the mission trials'
+    summary lays out beside theirs)."""
+    from pipeline.eval.stats import wilson
+
+    whole = trials[NAME]
+    if not whole:
+        return Summary()
+    base = wilson(sum(bool(e["success"]) for e in whole), len(whole))
+    return Summary(
+        {
+            "n_whole_task": len(whole),
+            "mission_success_whole_task": round(base.rate, 4),
+            "mission_successes_whole_task": base.successes,
+        }
+    )
+
+
+WHOLE_TASK = TrialKind(
+    NAME, PREFIX, _jobs, run_whole_task_trial, crashed_whole_task, summarise_whole_task
+)

@@ -221,7 +221,7 @@ def make_executor(cfg) -> Executor:
     if cfg.kind == "process":
         return ProcessExecutor(cfg.workers, timeout)
     if cfg.kind == "ray":
-        from pipeline.infra.executor_ray import RayExecutor
+        from pipeline.infra.executor_ray import RayExecutor  # lazy: loads ray
 
         return RayExecutor(cfg.workers, timeout, address=cfg.ray_address)
     raise ValueError(f"executor.kind: unknown {cfg.kind!r} (serial, process, ray)")

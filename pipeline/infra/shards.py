@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.infra.atomic import replace_dir, temp_sibling, write_json
+from pipeline.infra.executor import Task, TaskFailures
 from pipeline.infra.proc import dvc_ancestor
 
 log = logging.getLogger(__name__)
@@ -221,8 +222,6 @@ def run_shards(
     only after every shard has finished).  Raises the executor's
     ``TaskFailures`` naming the failed shards; finished ones are kept.
     """
-    from pipeline.infra.executor import Task
-
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     keep = list(keep_files)
@@ -259,8 +258,6 @@ def collect_shards(
     each shard built in this run by key); built and cached are None and the timings
     empty when some job failed.
     """
-    from pipeline.infra.executor import TaskFailures
-
     failures: dict[str, str] = {}
     timings: dict[str, dict] = {}
     try:

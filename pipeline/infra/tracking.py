@@ -39,7 +39,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import socket
 import subprocess
+import time
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -291,8 +293,6 @@ def changed_params(now: Mapping, root: Path) -> str:
 
 def process_tags() -> dict[str, str]:
     """This process's host, pid and start time (pids are reused; the pair is not)."""
-    import socket
-
     pid = os.getpid()
     return {HOST_TAG: socket.gethostname(), PID_TAG: str(pid), START_TAG: start_time(pid) or ""}
 
@@ -308,8 +308,6 @@ def _alive(tags: Mapping[str, str]) -> bool:
 def reap_stale_runs(client, exp_id: str) -> list[str]:
     """Set KILLED the RUNNING stage runs of this host whose process is gone, and their
     RUNNING parents; the ids set KILLED."""
-    import socket
-
     host = socket.gethostname().replace("'", "")
     query = (
         f"attributes.status = 'RUNNING' and tags.`{ROLE_TAG}` = 'stage' "
@@ -443,6 +441,4 @@ def _is_number(v) -> bool:
 
 
 def _now_ms() -> int:
-    import time
-
     return int(time.time() * 1000)

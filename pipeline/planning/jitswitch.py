@@ -45,7 +45,7 @@ def _load() -> ModuleType | None:
     if _state["missing"]:
         return None
     try:
-        from pipeline.planning import _minco_jit
+        from pipeline.planning import _minco_jit  # lazy: the switch loads numba on first use
     except ImportError as exc:  # numba missing or broken: stay correct, just slower
         warnings.warn(f"numba unavailable ({exc}); MINCO uses the numpy path", stacklevel=3)
         _state["missing"] = True
@@ -60,7 +60,7 @@ def fused() -> ModuleType | None:
         return None
     mod = _state["fused"]
     if mod is None:
-        from pipeline.planning import _fused_jit as mod
+        from pipeline.planning import _fused_jit as mod  # lazy: numba, on first use
 
         _state["fused"] = mod
     return mod

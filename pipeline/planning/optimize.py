@@ -337,7 +337,7 @@ class Problem:
         if jitswitch.fused() is None:
             return None
         if self._fused is None:
-            from pipeline.planning.fused import FusedEvaluator
+            from pipeline.planning.fused import FusedEvaluator  # lazy: loads numba's kernels
 
             self._fused = FusedEvaluator(self, MIN_DURATION, MAX_DURATION)
         return self._fused

@@ -14,7 +14,9 @@ deployable bundle and the closed-loop episode, one subpackage each.
 * ``settings``: the runtime's objects from the ``runtime`` config group.
 
 The command lines are :mod:`pipeline.cli`'s.  It builds on planning, expert, sim, data,
-robot, scene, tasks, :mod:`pipeline.config.schema` (``settings``) and :mod:`pipeline.policy`
+robot, scene, tasks, :mod:`pipeline.config` (the ``runtime`` group's records in
+:mod:`~pipeline.config.runtime_schema` are the components' own; ``settings`` validates a
+bundle's ``runtime.json`` with them) and :mod:`pipeline.policy`
 (the interface in ``inference``, the registry lazily; ``sources`` also reads the compact
 policy's RTC weights, lazily), and must not import the packages built on it: scenegraph,
 baseline, eval, aggregate and :mod:`pipeline.cli`.  ``serving.protocol`` and

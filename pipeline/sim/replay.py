@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, ImageDraw
 
 from pipeline import constants as C
 from pipeline.data.frames import read_frames_shard, write_frames_shard
@@ -179,8 +180,6 @@ def build_frame_set(rollouts_root: Path, root: Path, render, executor: Executor)
 def contact_sheet(shards, path: Path, per_episode: int = 4) -> Path:
     """A PNG grid to look at: per episode a dark band with its name, then a row of
     ``per_episode`` windows, base | wrist each (the label never covers a frame)."""
-    from PIL import Image, ImageDraw
-
     if not shards:
         raise ValueError("contact_sheet: no episodes to show")
     parts = []

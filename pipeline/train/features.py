@@ -333,9 +333,17 @@ def build_feature_store(
     }
 
 
-def features_stage(cfg, out: str | Path, extends: list[str | Path] | tuple = ()) -> dict:
-    """The ``features`` stage: the store of ``cfg.policy``'s frozen vision for the dataset
-    (``extends``: as :func:`build_feature_store`, for an aggregated dataset's new rows).
+def features_stage(
+    dataset: str | Path,
+    out: str | Path,
+    *,
+    repo_id: str,
+    policy_cfg,
+    extends: list[str | Path] | tuple = (),
+) -> dict:
+    """The ``features`` stage: the store of the ``policy`` group ``policy_cfg``'s frozen
+    vision for the LeRobot dataset ``dataset`` (``repo_id``; ``extends``: as
+    :func:`build_feature_store`, for an aggregated dataset's new rows).
 
     The policy is built as the train stage builds it (its pretrained backbones; the
     trained parts' initialisation does not touch the features).
@@ -344,7 +352,7 @@ def features_stage(cfg, out: str | Path, extends: list[str | Path] | tuple = ())
     from pipeline.policy.registry import make_policy
     from pipeline.policy.settings import policy_kwargs
 
-    processor = ChunkProcessor.from_dataset(cfg.paths.dataset)
-    name, kwargs = policy_kwargs(cfg.policy)
+    processor = ChunkProcessor.from_dataset(dataset)
+    name, kwargs = policy_kwargs(policy_cfg)
     policy = make_policy(name, kwargs, processor)
-    return build_feature_store(cfg.paths.dataset, cfg.dataset.repo_id, policy, out, extends=extends)
+    return build_feature_store(dataset, repo_id, policy, out, extends=extends)

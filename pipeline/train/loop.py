@@ -32,13 +32,14 @@ import numpy as np
 import torch
 
 from pipeline import constants as C
+from pipeline.config.schema import TrainConfig
 from pipeline.infra.atomic import write_json
 from pipeline.policy.processor import ChunkProcessor
 from pipeline.train import checkpoint as ckpt_io
 from pipeline.train.data import FEATURES_KEY, IMAGE_KEYS, TrainData
 from pipeline.train.plots import plot_loss
 from pipeline.train.schedule import make_scheduler
-from pipeline.train.settings import TrainSettings
+from pipeline.train.settings import resume_mismatch, schedule, to_json
 
 HISTORY_FILE = "history.json"
 PLOT_FILE = "loss_curve.png"
@@ -62,7 +63,7 @@ class TrainReport:
     per_step_logged: bool = False  # whether the tracker took per-update metrics
 
 
-def make_accelerator(settings: TrainSettings):
+def make_accelerator(settings: TrainConfig):
     """An ``Accelerator`` for ``settings.device`` with bf16 where the device has it."""
     from accelerate import Accelerator
 
@@ -111,7 +112,7 @@ def train(
     policy,
     processor: ChunkProcessor,
     data: TrainData,
-    settings: TrainSettings,
+    settings: TrainConfig,
     *,
     out_dir: str | Path,
     tracker=None,
@@ -151,7 +152,7 @@ def train(
         eps=settings.eps,
         weight_decay=settings.weight_decay,
     )
-    scheduler = make_scheduler(optimizer, settings.schedule())
+    scheduler = make_scheduler(optimizer, schedule(settings))
     sampler = data.sampler(settings.batch_size, settings.seed, settings.event_repeat)
     history = {"step": [], "loss": [], "lr": [], "grad_norm": []}
     if state is not None:
@@ -237,7 +238,7 @@ def _write_outputs(out_dir: Path, history: dict, metrics: dict, tracker) -> Path
     return plot
 
 
-def _resume_policy(ckpt, policy, processor: ChunkProcessor, settings: TrainSettings):
+def _resume_policy(ckpt, policy, processor: ChunkProcessor, settings: TrainConfig):
     """Check a checkpoint against this run, then load its policy (module doc of .checkpoint)."""
     state = ckpt_io.read_trainer_state(ckpt)
     if state.get("policy_type") != policy.policy_type:
@@ -245,7 +246,7 @@ def _resume_policy(ckpt, policy, processor: ChunkProcessor, settings: TrainSetti
             f"{ckpt}: a {state.get('policy_type')!r} checkpoint, this run trains "
             f"{policy.policy_type!r}"
         )
-    diff = settings.resume_mismatch(state.get("settings", {}))
+    diff = resume_mismatch(settings, state.get("settings", {}))
     if diff:
         raise ckpt_io.CheckpointError(f"{ckpt}: train settings differ (checkpoint, now): {diff}")
     if ckpt_io.load_processor(ckpt).to_json() != processor.to_json():
@@ -278,7 +279,7 @@ class _Run:
     sampler: object
     processor: ChunkProcessor
     data: TrainData
-    settings: TrainSettings
+    settings: TrainConfig
 
     def update(self) -> tuple[float, float, float]:
         """One optimiser update: (loss averaged over processes, its lr, gradient norm)."""
@@ -311,7 +312,7 @@ class _Run:
                 optimizer=self.optimizer,
                 scheduler=self.scheduler,
                 sampler_state=self.sampler.state_dict(),
-                settings=self.settings.to_json(),
+                settings=to_json(self.settings),
                 history=history,
                 rng=rng,
             )

@@ -28,14 +28,23 @@ from pipeline.train.data import TrainData, feature_hook
 from pipeline.train.features import build_feature_store
 from pipeline.train.loop import train
 from pipeline.train.offline_eval import offline_eval
-from pipeline.train.settings import TrainSettings
 
 FINAL_DIR = "final"
 DEPLOYED_STATS = "stats.json"  # beside a deployed policy's final/: its dataset's stats
 
 
-def train_stage(cfg, out: Path, tracker=None, *, features: Path | list[Path] | None = None) -> dict:
-    """Train ``cfg.policy`` on ``cfg.paths.dataset`` into ``out``; the stage's metrics.
+def train_stage(
+    dataset: str | Path,
+    out: Path,
+    *,
+    repo_id: str,
+    train_cfg,
+    policy_cfg,
+    tracker=None,
+    features: Path | list[Path] | None = None,
+) -> dict:
+    """Train the ``policy`` group ``policy_cfg`` with the ``train`` group ``train_cfg`` on
+    the LeRobot dataset ``dataset`` (``repo_id``) into ``out``; the stage's metrics.
 
     ``features`` is the dataset's feature store (the ``features`` stage), or a chain of
     stores (an aggregated dataset: :func:`~pipeline.train.features.open_store`).  Without
@@ -45,16 +54,16 @@ def train_stage(cfg, out: Path, tracker=None, *, features: Path | list[Path] | N
     out = Path(out)
     if out.exists():
         shutil.rmtree(out)  # a fresh run (DVC removes it too); resume is train(resume_from=)
-    settings = TrainSettings.from_config(cfg.train)
+    settings = train_cfg  # the train group's TrainConfig is the recipe as it is
     torch.manual_seed(settings.seed)
-    processor = ChunkProcessor.from_dataset(cfg.paths.dataset)
-    name, kwargs = policy_kwargs(cfg.policy)
+    processor = ChunkProcessor.from_dataset(dataset)
+    name, kwargs = policy_kwargs(policy_cfg)
     policy = make_policy(name, kwargs, processor)
-    with _store(cfg, policy, features, out) as store:
+    with _store(dataset, repo_id, policy, features, out) as store:
         t0 = time.perf_counter()
         data = TrainData.load(
-            cfg.paths.dataset,
-            cfg.dataset.repo_id,
+            dataset,
+            repo_id,
             holdout_every=settings.holdout_every,
             features=store,
         )
@@ -65,7 +74,7 @@ def train_stage(cfg, out: Path, tracker=None, *, features: Path | list[Path] | N
 
 
 @contextlib.contextmanager
-def _store(cfg, policy, features, out: Path) -> Iterator[Path | list[Path] | None]:
+def _store(dataset, repo_id: str, policy, features, out: Path) -> Iterator[Path | list | None]:
     """The feature store to train from: ``features``, a temporary one, or None (images)."""
     if features is not None or feature_hook(policy) is None:
         yield features
@@ -73,7 +82,7 @@ def _store(cfg, policy, features, out: Path) -> Iterator[Path | list[Path] | Non
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.features-") as tmp:
         store = Path(tmp) / "features"
-        build_feature_store(cfg.paths.dataset, cfg.dataset.repo_id, policy, store)
+        build_feature_store(dataset, repo_id, policy, store)
         yield store
 
 

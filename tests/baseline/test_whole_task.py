@@ -27,7 +27,10 @@ REPO_ID = "local/uam-whole-task"
 
 
 def _build(root: Path):
-    return W.build_whole_task_rollouts([MISSION], 1, SEED_BASE, root, SerialExecutor())
+    runtime = load_config([]).runtime  # the default composition, as the stage's params.yaml
+    return W.build_whole_task_rollouts(
+        [MISSION], 1, SEED_BASE, root, SerialExecutor(), runtime=runtime
+    )
 
 
 @pytest.fixture(scope="module")

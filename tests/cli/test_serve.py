@@ -1,22 +1,21 @@
 """``uam-serve``: arguments, refused bundles and the wiring to the server.
 
-The wiring tests replace the server and inference modules by recording stand-ins in
-``sys.modules`` (:mod:`pipeline.runtime.serving.serving` imports them lazily), so no socket is
-opened; one real serve of a bundle is ``tests/runtime/serving/test_serving.py``'s.
+The wiring tests replace the server and inference classes that
+:mod:`pipeline.runtime.serving.serving` uses by recording stand-ins, so no socket is opened; one
+real serve of a bundle is ``tests/runtime/serving/test_serving.py``'s.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import sys
-import types
 from typing import ClassVar
 
 import pytest
 
 from pipeline.cli import serve
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE
+from pipeline.runtime.serving import serving
 from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 from tests.runtime.bundle_support import (  # noqa: F401 (fixtures)
     RUNTIME,
@@ -97,12 +96,8 @@ class _Server:
 
 @pytest.fixture
 def stand_ins(monkeypatch):
-    inference = types.ModuleType("pipeline.runtime.serving.inference")
-    inference.PolicyInference = _Inference
-    server = types.ModuleType("pipeline.runtime.serving.server")
-    server.PolicyServer = _Server
-    monkeypatch.setitem(sys.modules, "pipeline.runtime.serving.inference", inference)
-    monkeypatch.setitem(sys.modules, "pipeline.runtime.serving.server", server)
+    monkeypatch.setattr(serving, "PolicyInference", _Inference)
+    monkeypatch.setattr(serving, "PolicyServer", _Server)
     _Inference.made, _Server.made = [], []
     return _Inference, _Server
 

@@ -18,6 +18,7 @@ from pipeline.data.frames import png_path, read_frames_shard
 from pipeline.data.lerobot_export import (
     dataset_features,
     export_dataset,
+    export_frame_set,
     round_robin,
     select_episodes,
 )
@@ -275,6 +276,20 @@ def test_round_robin_interleaves_skills_so_a_budget_thins_each_alike(tmp_path):
     ]
     kept = select_episodes(round_robin(shards), 8)
     assert [s.name for s in kept] == ["grasp_bottle/0", "water_plant/10"]
+
+
+def test_a_frame_set_exports_its_indexed_episodes_skills_interleaved(tmp_path):
+    frames = tmp_path / "frames"
+    keys = ["grasp_bottle/0", "grasp_bottle/1", "water_plant/10"]  # the index: skill by skill
+    for key in keys:
+        task, seed = key.split("/")
+        make_shard(frames, task=task, seed=int(seed), n=4)
+    (frames / "index.json").write_text(json.dumps({"episodes": [{"key": k} for k in keys]}))
+    report = export_frame_set(frames, tmp_path / "ds", repo_id=REPO, max_windows=8, progress=False)
+    assert report.episodes == ("grasp_bottle/0", "water_plant/10")  # each skill thinned alike
+    assert load_dataset(tmp_path / "ds", REPO).meta.total_episodes == 2
+    with pytest.raises(FileNotFoundError, match="run the render stage first"):
+        export_frame_set(tmp_path / "none", tmp_path / "ds2", repo_id=REPO, progress=False)
 
 
 def test_the_encoder_prints_no_info_lines_and_the_logged_codec_is_the_files(

@@ -35,8 +35,21 @@ def evaluated(tmp_path_factory):
     missions = base / "missions"
     build_mission_set(cfg.mission, missions)
     root, report = base / "eval", base / "report"
-    metrics, path = run_evaluation(cfg, root, report, SerialExecutor(), None, missions)
+    metrics, path = _evaluate(cfg, root, report, missions)
     return cfg, base, root, report, metrics, path
+
+
+def _evaluate(cfg, root, report, missions):
+    """The evaluation without a bundle: the oracle's trials, the config's runtime."""
+    return run_evaluation(
+        cfg.eval,
+        SerialExecutor(),
+        root=root,
+        report_dir=report,
+        runtime=cfg.runtime,
+        preset=cfg.preset,
+        missions=missions,
+    )
 
 
 def test_the_full_system_and_the_ablation_run_paired_on_the_scene(evaluated):
@@ -71,9 +84,7 @@ def test_the_report_lays_out_tables_one_and_four(evaluated):
 
 def test_a_second_run_reuses_every_shard(evaluated):
     cfg, base, root, _, _, _ = evaluated
-    metrics, _ = run_evaluation(
-        cfg, root, base / "report2", SerialExecutor(), None, base / "missions"
-    )
+    metrics, _ = _evaluate(cfg, root, base / "report2", base / "missions")
     assert metrics["n_built"] == 0 and metrics["n_cached"] == 1 + 2
 
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
 
+from pipeline.config.compose import load_config
+from pipeline.config.runtime_schema import RuntimeConfig
 from pipeline.planning.bounds import ArmBounds, BaseBounds
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
 from pipeline.robot.params import DEFAULT_PARAMS
@@ -14,6 +17,12 @@ from pipeline.runtime.realization.realize import Limits
 from pipeline.runtime.realization.trajectory import CommandState, HoldTrajectory
 
 Z3 = np.zeros(3)
+
+
+@functools.cache
+def runtime_config() -> RuntimeConfig:
+    """The smoke preset's ``runtime`` group: the values the YAML states, not the classes."""
+    return load_config(["preset=smoke"]).runtime
 
 
 def chunk_arrays(k: int = 10, speed: float = 0.3):

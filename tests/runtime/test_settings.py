@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
+from omegaconf import OmegaConf
 
 from pipeline.config.compose import load_config
-from pipeline.config.validate import to_dict
+from pipeline.config.errors import ConfigError
+from pipeline.config.schema import Config
+from pipeline.config.validate import build, to_dict
 from pipeline.runtime.settings import BODY_GROUPS, runtime_settings
 from pipeline.scene.randomiser import layout_for_seed
 
@@ -42,12 +46,43 @@ def test_no_envelope_when_off_without_a_layout_or_for_a_whole_mission(runtime):
 
 def test_a_bundle_without_the_new_keys_is_a_clear_error(runtime):
     old = {**runtime, "limits": {k: v for k, v in runtime["limits"].items() if k != "whole_body"}}
-    with pytest.raises(ValueError, match=r"limits\.whole_body.*rebuild the bundle"):
+    with pytest.raises(ConfigError, match=r"^runtime\.limits\.whole_body: missing key$"):
         runtime_settings(old)
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ({"latency": {"native": "wall"}}, r"runtime\.latency\.native: 'wall' is not one of"),
+        ({"realize": {"max_iter": 1.5}}, r"runtime\.realize\.max_iter: expected int"),
+        ({"bridge": {"rates": []}}, r"runtime\.bridge: durations and rates must be non-empty"),
+        ({"oracle": {"noise_pso": 0.1}}, r"runtime\.oracle\.noise_pso: unknown key"),
+        ({"t_target": float("nan")}, r"runtime\.t_target: expected a finite number"),
+    ],
+)
+def test_a_bad_runtime_json_gets_the_errors_of_bad_yaml(runtime, tmp_path, edit, message):
+    """A bundle's runtime.json goes through the schema's validation, as the YAML does."""
+    data = {
+        k: {**v, **edit[k]} if isinstance(v, dict) and k in edit else v for k, v in runtime.items()
+    }
+    data.update({k: v for k, v in edit.items() if not isinstance(v, dict)})
+    path = tmp_path / "runtime.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ConfigError, match=message) as from_json:
+        runtime_settings(json.loads(path.read_text()))
+    with pytest.raises(ConfigError) as from_yaml:
+        build(Config, {**to_dict(load_config(["preset=smoke"])), "runtime": data})
+    assert str(from_json.value) == str(from_yaml.value)
+
+
+def test_the_schema_record_is_taken_as_it_is_and_the_mapping_round_trips(runtime):
+    cfg = load_config(["preset=smoke"]).runtime
+    assert runtime_settings(cfg).config is cfg
+    assert runtime_settings(runtime).config == cfg
+    assert runtime_settings(OmegaConf.create(runtime)).config == cfg
+
+
 def test_the_check_fraction_is_validated():
-    from pipeline.config.errors import ConfigError
     from pipeline.config.runtime_schema import LimitsConfig
 
     good = dict(
@@ -66,9 +101,8 @@ def test_the_check_fraction_is_validated():
         LimitsConfig(**good, whole_body_check=1.5)
 
 
-def test_runtime_parameters_missing_a_limit_or_group_are_refused_naming_them(runtime):
+def test_runtime_parameters_missing_a_group_are_refused_naming_it(runtime):
     old = {k: v for k, v in runtime.items() if k != "oracle"}
-    old["limits"] = {k: v for k, v in runtime["limits"].items() if k != "whole_body_check"}
-    with pytest.raises(ValueError, match=r"lack \['oracle', 'limits.whole_body_check'\]"):
+    with pytest.raises(ConfigError, match=r"^runtime\.oracle: missing key$"):
         runtime_settings(old)
-    assert runtime_settings(runtime).realization == runtime["realization"]
+    assert runtime_settings(runtime).config.realization == runtime["realization"]

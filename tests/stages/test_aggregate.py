@@ -8,7 +8,6 @@ import shutil
 import numpy as np
 
 from pipeline import constants as C
-from pipeline.aggregate.stage import aggregate_stage
 from pipeline.config import load_config
 from pipeline.data.frames import read_frames_shard
 from pipeline.data.lerobot_read import load_dataset
@@ -16,6 +15,7 @@ from pipeline.infra.executor import SerialExecutor
 from pipeline.policy.registry import load_policy
 from pipeline.train.features import open_store
 from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
+from stages.aggregate import aggregate
 
 SMOKE = load_config(["preset=smoke"])
 
@@ -77,7 +77,7 @@ def test_a_second_run_reuses_the_round_and_writes_the_same_bytes(smoke_run, tmp_
         shutil.copytree(smoke_run.root / rel, tmp_path / rel)
     shutil.copytree(smoke_run.root / SMOKE.paths.policy, tmp_path / SMOKE.paths.policy)
     monkeypatch.chdir(tmp_path)
-    metrics = aggregate_stage(SMOKE, SerialExecutor())
+    metrics = aggregate(SMOKE, SerialExecutor())
     assert (metrics["round1_reused"], metrics["round1_built"]) == (1, 0)
     for name in ("rounds.json", "rounds.png"):  # what the cache held is not in them
         again = (tmp_path / SMOKE.paths.aggregate / name).read_bytes()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import random
 
@@ -13,7 +14,7 @@ from pipeline.policy.base import PROCESSOR_FILE, WEIGHTS_FILE
 from pipeline.policy.processor import ChunkProcessor
 from pipeline.train import checkpoint as ck
 from pipeline.train.loop import train
-from pipeline.train.settings import TrainSettings
+from pipeline.train.settings import from_json, schedule
 from tests.train.test_loop import SETTINGS, _policy
 from tests.train.toy import OtherPolicy, ToyPolicy
 
@@ -51,9 +52,9 @@ def test_the_checkpoint_holds_everything_and_round_trips(trained, processor):
     assert ck.load_processor(path).to_json() == processor.to_json()
     state = ck.read_trainer_state(path)
     assert state["step"] == 3 and state["policy_type"] == "toy"
-    assert state["next_lr"] == pytest.approx(SETTINGS.schedule()(4))
+    assert state["next_lr"] == pytest.approx(schedule(SETTINGS)(4))
     assert state["sampler"] == {"epoch": 1, "position": 0, "seed": 7, "batch_size": 4, "n_rows": 16}
-    assert TrainSettings.from_json(state["settings"]) == SETTINGS
+    assert from_json(state["settings"]) == SETTINGS
     assert state["history"]["step"] == [0, 1, 2, 3] and len(state["rng"]) == 1
     opt = torch.optim.AdamW(policy.trainable_parameters(), lr=SETTINGS.lr_peak)
     ck.load_optimizer_state(path, policy, opt)
@@ -118,7 +119,7 @@ def test_missing_files_are_named(copy, trained):
 
 
 def test_resuming_with_other_settings_or_stats_is_refused(copy, train_data, processor, tmp_path):
-    other = TrainSettings(**{**SETTINGS.to_json(), "lr_peak": 1e-2})
+    other = dataclasses.replace(SETTINGS, lr_peak=1e-2)
     with pytest.raises(ck.CheckpointError, match=r"train settings differ.*lr_peak"):
         train(ToyPolicy(), processor, train_data, other, out_dir=tmp_path, resume_from=copy)
     stats = processor.to_json()

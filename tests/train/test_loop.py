@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -10,10 +11,11 @@ from PIL import Image
 
 from pipeline.train import checkpoint as ck
 from pipeline.train.loop import HISTORY_FILE, PLOT_FILE, train
-from pipeline.train.settings import TrainSettings
+from pipeline.train.settings import schedule
+from tests.train.support import recipe
 from tests.train.toy import ToyFeaturePolicy, ToyGeneratorPolicy, ToyPolicy
 
-SETTINGS = TrainSettings(
+SETTINGS = recipe(
     steps=8, batch_size=4, lr_peak=3e-3, lr_final=3e-4, warmup_steps=2, seed=7, holdout_every=3,
     log_every=2,
 )  # fmt: skip
@@ -51,11 +53,11 @@ def test_the_same_seed_gives_the_same_losses(train_data, processor, tmp_path):
         _policy(),
         processor,
         train_data,
-        TrainSettings(**{**SETTINGS.to_json(), "seed": 8}),
+        dataclasses.replace(SETTINGS, seed=8),
         out_dir=tmp_path / "c",
     )
     assert c.losses != a.losses
-    assert a.lrs == pytest.approx([SETTINGS.schedule()(s) for s in range(8)], rel=1e-12)
+    assert a.lrs == pytest.approx([schedule(SETTINGS)(s) for s in range(8)], rel=1e-12)
 
 
 def test_n_straight_equals_half_resume_half(train_data, processor, tmp_path):
@@ -93,7 +95,7 @@ def test_a_policys_own_generator_resumes_too(train_data, processor, tmp_path):
 
 
 def test_outputs_plot_final_checkpoint_and_per_step_metrics(train_data, processor, tmp_path):
-    settings = TrainSettings(**{**SETTINGS.to_json(), "final_step": 5, "ckpt_every": 3})
+    settings = dataclasses.replace(SETTINGS, final_step=5, ckpt_every=3)
     tracker = StepTracker()
     rep = train(_policy(), processor, train_data, settings, out_dir=tmp_path, tracker=tracker)
     names = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
@@ -132,7 +134,7 @@ def test_a_finished_range_and_a_missing_cuda_are_refused(train_data, processor, 
     with pytest.raises(ValueError, match="nothing to train"):
         train(_policy(), processor, train_data, SETTINGS, out_dir=tmp_path, stop_at=0)
     if not torch.cuda.is_available():
-        cuda = TrainSettings(**{**SETTINGS.to_json(), "device": "cuda"})
+        cuda = dataclasses.replace(SETTINGS, device="cuda")
         with pytest.raises(RuntimeError, match="no CUDA device"):
             train(_policy(), processor, train_data, cuda, out_dir=tmp_path)
 
@@ -147,7 +149,7 @@ def test_the_stage_run_gets_the_summary_and_the_plot(
     from tests.mlflow_query import runs_of
 
     cfg = load_config(["preset=smoke"])
-    settings = TrainSettings(**{**SETTINGS.to_json(), "steps": 3, "warmup_steps": 1})
+    settings = dataclasses.replace(SETTINGS, steps=3, warmup_steps=1)
     with tracking.stage_run("train", cfg, ("train",)) as run:
         train(_policy(), processor, train_data, settings, out_dir=tmp_path, tracker=run)
     child = runs_of(mlflow_db, f"run:{tracked}")["train"]

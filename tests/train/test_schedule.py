@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from pipeline.train.schedule import WarmupCosine, make_scheduler
-from pipeline.train.settings import TrainSettings
+from pipeline.train.settings import from_json, schedule, to_json
+from tests.train.support import recipe
 
 PAPER = WarmupCosine(lr_peak=2.5e-5, lr_final=2.5e-6, warmup_steps=1000, steps=30000)
 
@@ -60,18 +61,15 @@ def test_bad_schedules_and_optimizer_lr_are_refused():
 def test_settings_from_the_config_group_and_the_final_step():
     from pipeline.config import load_config
 
-    paper = TrainSettings.from_config(load_config(["preset=paper"]).train)
+    paper = load_config(["preset=paper"]).train
     assert (paper.steps, paper.batch_size, paper.warmup_steps) == (30000, 32, 1000)
     assert (paper.lr_peak, paper.lr_final, paper.final_step_index) == (2.5e-5, 2.5e-6, 29999)
-    assert paper.schedule()(1000) == pytest.approx(2.5e-5)
-    default = TrainSettings.from_config(load_config(["preset=default"]).train)
+    assert schedule(paper)(1000) == pytest.approx(2.5e-5)
+    default = load_config(["preset=default"]).train
     assert default.steps < paper.steps and default.device == "cpu"
-    assert TrainSettings.from_json(paper.to_json()) == paper
+    assert from_json(to_json(paper)) == paper
+    assert (paper.betas, paper.eps) == ((0.9, 0.95), 1e-8)  # the class's: not in the YAML
     with pytest.raises(ValueError, match="final_step"):
-        TrainSettings(
-            steps=10, batch_size=2, lr_peak=1e-3, lr_final=1e-4, warmup_steps=1, final_step=10
-        )
+        recipe(steps=10, batch_size=2, lr_peak=1e-3, lr_final=1e-4, warmup_steps=1, final_step=10)
     with pytest.raises(ValueError, match="holdout_every"):
-        TrainSettings(
-            steps=10, batch_size=2, lr_peak=1e-3, lr_final=1e-4, warmup_steps=1, holdout_every=1
-        )
+        recipe(steps=10, batch_size=2, lr_peak=1e-3, lr_final=1e-4, warmup_steps=1, holdout_every=1)

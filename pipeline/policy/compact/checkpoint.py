@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 import torch
+from safetensors import safe_open
 
 from pipeline.policy.base import CONFIG_FILE
 from pipeline.policy.compact.backbones import backbone_identity
@@ -57,8 +58,6 @@ def read_weights(
     path: Path, expected: dict[str, torch.Tensor], policy_type: str
 ) -> dict[str, torch.Tensor]:
     """All tensors of ``path``, checked against ``expected`` (name -> parameter)."""
-    from safetensors import safe_open
-
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: not a policy checkpoint folder")
     try:

@@ -151,7 +151,7 @@ class CompactConfig:
     @property
     def vision_dim(self) -> int:
         """Channels of a vision token (the layer's, :data:`backbones.VISION_LAYERS`)."""
-        from pipeline.policy.compact.backbones import VISION_LAYERS
+        from pipeline.policy.compact.backbones import VISION_LAYERS  # lazy: backbones loads torch
 
         return VISION_LAYERS[self.vision_layer][1]
 

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from safetensors.torch import save_file
 
 from pipeline import constants as C
 from pipeline.infra.atomic import write_json
@@ -372,8 +373,6 @@ class CompactPolicy(ChunkPolicy):
 
     # -- persistence --------------------------------------------------------------------------
     def save_pretrained(self, directory: str | Path) -> None:
-        from safetensors.torch import save_file
-
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         params = dict(self.named_parameters())

@@ -184,7 +184,13 @@ def _load_base(policy, path: Path) -> None:
 def byte_tokenizer():
     """A byte-level tokenizer (4 specials + 256 bytes) shaped like PaliGemma's: pad 0, eos 1,
     bos 2 prepended.  Built locally, so the tiny configuration needs no hub download."""
-    from tokenizers import Tokenizer, decoders, models, pre_tokenizers, processors
+    from tokenizers import (  # lazy: only the tiny test tokenizer
+        Tokenizer,
+        decoders,
+        models,
+        pre_tokenizers,
+        processors,
+    )
     from transformers import PreTrainedTokenizerFast
 
     specials = ["<pad>", "<eos>", "<bos>", "<unk>"]

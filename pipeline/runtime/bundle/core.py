@@ -29,6 +29,7 @@ import dataclasses
 import json
 import os
 import shutil
+import time
 import typing
 from collections.abc import Collection, Sequence
 from pathlib import Path
@@ -100,7 +101,7 @@ def build_bundle(
     creation info (e.g. ``config_hash``), recorded with ``commit``, the git commit of the
     code that built it (None: unknown).  The same inputs give the same bytes (no timestamps).
     """
-    from pipeline.policy.registry import read_policy_type
+    from pipeline.policy.registry import read_policy_type  # lazy: the policy package loads torch
 
     out_dir, policy_dir = Path(out_dir), Path(policy_dir)
     try:
@@ -282,7 +283,7 @@ class Bundle:
 
     def load_policy(self, device: str = "cpu"):
         """``(policy, processor)`` of the bundled checkpoint (eval mode)."""
-        from pipeline.policy.registry import load_policy
+        from pipeline.policy.registry import load_policy  # lazy: loads torch
 
         policy, processor = load_policy(self.policy_dir, device=device)
         return policy.eval(), processor
@@ -350,6 +351,16 @@ def load_bundle(path: str | Path, *, strict_versions: bool = True) -> Bundle:
         return _verified(root, label, strict_versions, path)
     except BundleError:  # the cached copy may have been altered since: extract it again
         return _verified(_extract_cached(path, fresh=True), label, strict_versions, path)
+
+
+def timed_load(path: str | Path) -> tuple[float, float]:
+    """Seconds to load and verify the bundle at ``path`` as a robot would (hashes, versions),
+    then to load its policy on the CPU."""
+    t0 = time.perf_counter()
+    with load_bundle(path) as bundle:
+        verify_s = time.perf_counter() - t0
+        bundle.load_policy(device="cpu")
+        return verify_s, time.perf_counter() - t0 - verify_s
 
 
 def _verified(root: Path, label: str, strict_versions: bool, source: Path) -> Bundle:

@@ -15,44 +15,20 @@ All randomness comes from the ``numpy.random.Generator`` passed in.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config.runtime_schema import LatencyConfig
+
 CONDITIONS = ("C0", "C1", "C2", "C3")
 EXTRA_LATENCY = {"C0": 0.0, "C1": 0.25, "C2": 0.5, "C3": 0.5}
-
-
-@dataclass(frozen=True)
-class LatencySettings:
-    """Native latency model and the C3 hold."""
-
-    native: str = "distribution"  # "distribution" or "measured"
-    native_median: float = 0.08  # s
-    native_log_sd: float = 0.2
-    native_min: float = 0.03  # s
-    hold: float = 0.25  # s, the C3 command stall
-    hold_window: tuple[float, float] = (1.0, 4.0)  # s, when the stall may start
-
-    def __post_init__(self) -> None:
-        if self.native not in ("distribution", "measured"):
-            raise ValueError(
-                f"latency.native must be 'distribution' or 'measured', got {self.native!r}"
-            )
-        for name in ("native_median", "native_log_sd", "native_min", "hold"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"latency.{name} must be finite and >= 0, got {v!r}")
-        lo, hi = self.hold_window
-        if not 0 <= lo <= hi:
-            raise ValueError(f"latency.hold_window must be 0 <= lo <= hi, got {self.hold_window}")
 
 
 class LatencyModel:
     """The latency of each chunk and the hold window of one episode under one condition."""
 
     def __init__(
-        self, condition: str, settings: LatencySettings, rng: np.random.Generator, t0: float = 0.0
+        self, condition: str, settings: LatencyConfig, rng: np.random.Generator, t0: float = 0.0
     ) -> None:
         """``t0``: the episode's start on the simulated clock (the hold window is after it)."""
         if condition not in CONDITIONS:

@@ -17,23 +17,23 @@ from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.runtime.episode.latency import LatencyModel
 from pipeline.runtime.episode.loop import AsyncEpisode, AsyncEpisodeResult, EpisodeSettings
 from pipeline.runtime.episode.sources import OracleSource
-from pipeline.runtime.settings import RuntimeSettings
+from pipeline.runtime.settings import Runtime
 
 LATENCY_STREAM = 0x7A7E  # the latency draws' own stream, apart from the oracle noise
 _NOISE_STREAM = 0x0AC1E
 
 
 def run_episode(
-    scene, source, method: str, condition: str, settings: RuntimeSettings, seed: int, *,
+    scene, source, method: str, condition: str, settings: Runtime, seed: int, *,
     instruction: str = "", episode: EpisodeSettings | None = None,
     params: UAMParams = DEFAULT_PARAMS, renderer=None,
 ) -> AsyncEpisodeResult:  # fmt: skip
     """One episode on a compiled ``scene`` (paired across methods: same seed, same draws)."""
     takeover = settings.method(method, condition, scene.layout, params)
     rng = np.random.default_rng([seed, LATENCY_STREAM])
-    latency = LatencyModel(condition, settings.latency, rng)
+    latency = LatencyModel(condition, settings.config.latency, rng)
     episode = EpisodeSettings() if episode is None else episode
-    episode = dataclasses.replace(episode, obs_period=settings.obs_period)
+    episode = dataclasses.replace(episode, obs_period=settings.config.obs_period)
     ep = AsyncEpisode(
         scene,
         source,
@@ -42,7 +42,7 @@ def run_episode(
         instruction=instruction,
         skill=scene.layout.task,
         settings=episode,
-        scales=settings.takeover.scales,
+        scales=settings.scales,
         params=params,
         renderer=renderer,
     )
@@ -54,7 +54,7 @@ def oracle_episode(
     plan,
     method: str,
     condition: str,
-    settings: RuntimeSettings,
+    settings: Runtime,
     seed: int,
     *,
     slack: float = 4.0,
@@ -62,10 +62,9 @@ def oracle_episode(
     params: UAMParams = DEFAULT_PARAMS,
 ) -> AsyncEpisodeResult:
     """:func:`run_episode` with the oracle source of ``plan``, timed out ``slack`` s after it."""
-    noise = settings.oracle_noise
-    noisy = noise.pos or noise.yaw or noise.joint
-    rng = np.random.default_rng([seed, _NOISE_STREAM]) if noisy else None
-    source = OracleSource(plan, noise=noise, rng=rng, scales=settings.takeover.scales)
+    noise = settings.config.oracle
+    rng = None if noise.exact else np.random.default_rng([seed, _NOISE_STREAM])
+    source = OracleSource(plan, noise=noise, rng=rng, scales=settings.scales)
     episode = EpisodeSettings(timeout=plan.duration + slack)
     return run_episode(
         scene,

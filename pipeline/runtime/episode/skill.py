@@ -184,7 +184,7 @@ def run_skill(
     from pipeline.tasks.skills import instruction
 
     settings = runtime_settings(bundle.runtime)
-    method = method or settings.realization
+    method = method or settings.config.realization
     out_dir.mkdir(parents=True, exist_ok=True)
     layout = layout_for_seed(task, seed)
     text = instruction(layout, np.random.default_rng([seed, INSTRUCTION_STREAM]))

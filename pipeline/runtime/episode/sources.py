@@ -25,6 +25,7 @@ from typing import Protocol
 import numpy as np
 
 from pipeline import constants as C
+from pipeline.config.runtime_schema import OracleConfig
 from pipeline.data.encoding import WorldChunk, decode_to_world, encode_chunk64
 from pipeline.robot.state import WholeBodyState
 from pipeline.runtime.realization.path import DEFAULT_SCALES, DisagreementScales, HandoffState
@@ -79,17 +80,10 @@ def handoff_state(state: WholeBodyState) -> HandoffState:
     )
 
 
-@dataclass(frozen=True)
-class OracleNoise:
-    """Standard deviations of the noise added to the trained-form chunk (0: exact)."""
-
-    pos: float = 0.0  # m, on dp^B
-    yaw: float = 0.0  # rad
-    joint: float = 0.0  # rad
-
-    def sample(self, rng: np.random.Generator, shape) -> np.ndarray:
-        sd = np.array([self.joint] * 3 + [0.0] + [self.pos] * 3 + [self.yaw])
-        return rng.standard_normal(shape) * sd if sd.any() else np.zeros(shape)
+def oracle_noise(noise: OracleConfig, rng: np.random.Generator, shape) -> np.ndarray:
+    """Noise of the trained-form chunk (standard deviations ``noise``; zeros when exact)."""
+    sd = np.array([noise.noise_joint] * 3 + [0.0] + [noise.noise_pos] * 3 + [noise.noise_yaw])
+    return rng.standard_normal(shape) * sd if sd.any() else np.zeros(shape)
 
 
 class OracleSource:
@@ -104,14 +98,14 @@ class OracleSource:
         self,
         plan,
         *,
-        noise: OracleNoise = OracleNoise(),
+        noise: OracleConfig | None = None,
         rng=None,
         scales: DisagreementScales = DEFAULT_SCALES,
         search: float = 1.0,
         grid: float = 0.01,
         t0: float = 0.0,
     ) -> None:
-        if rng is None and (noise.pos or noise.yaw or noise.joint):
+        if rng is None and noise is not None and not noise.exact:
             raise ValueError("OracleSource: noise needs an explicit numpy Generator (rng)")
         self.plan, self.noise, self.rng, self.search = plan, noise, rng, float(search)
         self.times = np.arange(0.0, plan.duration + grid, grid)
@@ -155,8 +149,8 @@ class OracleSource:
         world = self.targets(self.progress(request.t_obs, state))
         anchor = anchor_of(state)
         chunk = encode_chunk64(world, anchor, state.theta)
-        if self.rng is not None:
-            chunk = chunk + self.noise.sample(self.rng, chunk.shape)
+        if self.rng is not None and self.noise is not None:
+            chunk = chunk + oracle_noise(self.noise, self.rng, chunk.shape)
         if request.prefix is not None and request.prefix_len + request.soft_len > 0:
             chunk = inpaint(
                 chunk,

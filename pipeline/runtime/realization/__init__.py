@@ -6,6 +6,8 @@ the progress-parameterised MINCO realization (+ :mod:`._tracking_jit`, its compi
 kernel); :mod:`.clearance` and :mod:`.envelope` the collision terms; :mod:`.trajectory`
 the committed command trajectory; :mod:`.rtc_direct` the RTC baseline.
 
-It builds on planning, expert (the whole-body groups), robot and scene; it must not import
-serving, bundle, episode (other than lazily for the expected latency), torch or mujoco.
+It builds on planning, expert (the whole-body groups), robot, scene and
+:mod:`pipeline.config.runtime_schema` (its projection, bridge and realize records); it must
+not import serving, bundle, episode (other than lazily for the expected latency), torch or
+mujoco.
 """

@@ -25,10 +25,11 @@ every step of Sec. V-B/C:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config.runtime_schema import BridgeConfig, ProjectionConfig, RuntimeConfig
 from pipeline.data.encoding import WorldChunk
 from pipeline.planning.feasibility import FeasibilityReport, check_feasibility
 from pipeline.planning.poly import PolyTrajectory, deriv_factors
@@ -36,6 +37,7 @@ from pipeline.robot.state import wrap_angle
 from pipeline.runtime.realization.clearance import with_clearance, with_envelope
 from pipeline.runtime.realization.path import (
     ARM,
+    DEFAULT_SCALES,
     POS,
     YAW,
     DisagreementScales,
@@ -44,44 +46,8 @@ from pipeline.runtime.realization.path import (
     disagreement,
     project,
 )
-from pipeline.runtime.realization.realize import Limits, ProgressProblem, RealizeWeights
+from pipeline.runtime.realization.realize import Limits, ProgressProblem
 from pipeline.runtime.realization.trajectory import CommandState, RealizedTrajectory
-
-
-@dataclass(frozen=True)
-class ProjectionSettings:
-    """The window W(s_nom) and the acceptance rule of the measured-progress projection."""
-
-    back: float = 0.5  # s of phase before s_nom
-    ahead: float = 0.5  # s of phase after s_nom
-    min_improvement: float = 0.1  # D(s_hat) must be below (1 - this) D(s_nom)
-    max_disagreement: float = 400.0  # recovery bound on D(s_hat): beyond, the path is not ours
-    step: float = 0.005  # s, projection grid
-
-
-@dataclass(frozen=True)
-class BridgeSettings:
-    """Candidate bridge durations (s) and join rates: s_join = s_from + rate * T_b."""
-
-    durations: tuple[float, ...] = (0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.2)
-    rates: tuple[float, ...] = (1.0, 0.6)  # progress rates ds/dt at the join, tried in order
-    min_suffix: float = 0.5  # s of path that must remain after the join
-    check_dt: float = 0.02
-
-
-@dataclass(frozen=True)
-class TakeoverSettings:
-    """Everything a :class:`Takeover` needs besides the limits."""
-
-    t_target: float = 0.3
-    t_lead: float = 0.1
-    projection: ProjectionSettings = field(default_factory=ProjectionSettings)
-    bridge: BridgeSettings = field(default_factory=BridgeSettings)
-    scales: DisagreementScales = field(default_factory=DisagreementScales)
-    realize: RealizeWeights = field(default_factory=RealizeWeights)
-    check_dt: float = 0.01  # s, dense feasibility check before commitment
-    cull_distance: float = 0.5  # m: obstacles farther than this at 0.1 s samples are not checked
-    check_before_commit: bool = True
 
 
 def schedule_handoff(t_o: float, t_r: float, active_end: float, t_target: float, t_lead: float):
@@ -135,7 +101,7 @@ def align_phase(
     path: WholeBodyPath,
     x_hat: HandoffState,
     s_nom: float,
-    ps: ProjectionSettings,
+    ps: ProjectionConfig,
     scales: DisagreementScales,
 ) -> Alignment:
     """Eq. 3 with its acceptance rule (module doc)."""
@@ -197,7 +163,7 @@ def _bridge_ok(base, yaw, arm, limits: Limits, dt: float) -> bool:
 
 
 def search_bridge(
-    path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeSettings, limits: Limits
+    path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeConfig, limits: Limits
 ) -> Bridge | None:
     """The shortest admissible bridge from the command at t_h onto the path (module doc)."""
     for t_b in bs.durations:
@@ -235,14 +201,15 @@ class Takeover:
 
     def __init__(
         self,
-        settings: TakeoverSettings,
+        settings: RuntimeConfig,
         opt_limits: Limits,
         check_limits: Limits,
         *,
         align: bool = True,
+        scales: DisagreementScales = DEFAULT_SCALES,
     ) -> None:
         self.settings, self.opt_limits, self.check_limits = settings, opt_limits, check_limits
-        self.align = align
+        self.align, self.scales = align, scales
         self.spheres = check_limits.spheres
 
     @property
@@ -269,7 +236,7 @@ class Takeover:
         s_tilde = float(path.clip(s_nom))
         if self.align:
             x_hat = predict_handoff(measured, cmd_r, cmd_h, t_h - t_r)
-            alignment = align_phase(path, x_hat, s_nom, st.projection, st.scales)
+            alignment = align_phase(path, x_hat, s_nom, st.projection, self.scales)
             s_tilde = alignment.s_hat
         bridge = search_bridge(path, cmd_h, s_tilde, st.bridge, self.opt_limits)
         if bridge is None:

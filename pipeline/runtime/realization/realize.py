@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pipeline.config.runtime_schema import RealizeConfig
 from pipeline.expert.obstacles import GroupedCollisionPenalty
 from pipeline.planning import jitswitch
 from pipeline.planning import minco as mc
@@ -64,42 +65,6 @@ from pipeline.runtime.realization.clearance import BodySpheres, obstacle_subset
 from pipeline.runtime.realization.envelope import SkillEnvelope
 from pipeline.runtime.realization.path import ARM, POS, YAW, WholeBodyPath
 from pipeline.runtime.realization.trajectory import CommandState
-
-
-@dataclass(frozen=True)
-class RealizeWeights:
-    """Weights of eq. 6 and the problem's size."""
-
-    intervals: int = 4  # M, tracking intervals after the join
-    energy: float = 1e-3  # J_smooth per trajectory
-    time: float = 1.0  # J_smooth time term, per second
-    cross_track: float = 400.0  # J_cont, per m^2 s
-    along_track: float = 40.0
-    yaw: float = 40.0  # per rad^2 s
-    joint: float = 40.0
-    rate: float = 4.0  # J_prog: (ds/dt - 1)^2 per interval
-    rate_variation: float = 4.0
-    stagnation: float = 100.0
-    min_rate: float = 0.3
-    reach: float = 10.0
-    limits: float = 1e3  # J_feas limit penalties
-    collision: float = 1e4
-    activation: float = 0.15  # m: the collision term is priced when the path comes this close
-    final_rest: float = 0.6  # s, initial duration of the final interval to rest
-    n_intervals: int = 8  # samples per piece of the sampled terms
-    max_iter: int = 12
-    rel_tol: float = 1e-4
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.intervals, int) and self.intervals >= 1):
-            raise ValueError(f"RealizeWeights.intervals must be >= 1, got {self.intervals!r}")
-        for name, v in self.__dict__.items():
-            if name in ("intervals", "n_intervals", "max_iter"):
-                continue
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"RealizeWeights.{name} must be finite and >= 0, got {v!r}")
-        if not self.cross_track >= self.along_track:
-            raise ValueError("RealizeWeights: cross_track must weigh at least as much as along")
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,7 +158,7 @@ class PathTracking(SampledPenalty):
     included).  Pieces where ``tracked`` is False (the bridge) cost nothing.
     """
 
-    def __init__(self, path: WholeBodyPath, w: RealizeWeights, tracked: np.ndarray, k_int: int):
+    def __init__(self, path: WholeBodyPath, w: RealizeConfig, tracked: np.ndarray, k_int: int):
         self.path, self.weight = path, 1.0
         self.w_ct, self.w_at = float(w.cross_track), float(w.along_track)
         self.w_yaw, self.w_arm = float(w.yaw), float(w.joint)
@@ -300,7 +265,7 @@ def vertex_phases_grad(g_phi: np.ndarray, c, pi, rho, s_join, s_end):
     return g_z[:-1], g_rho * rho * (1.0 - rho)
 
 
-def progress_cost(phi_all: np.ndarray, T: np.ndarray, rho: float, w: RealizeWeights):
+def progress_cost(phi_all: np.ndarray, T: np.ndarray, rho: float, w: RealizeConfig):
     """J_prog on the tracking intervals: (cost, dJ/dphi_all, dJ/dT, dJ/drho).
 
     ``phi_all`` = [s_join, s_1, .., s_M] and ``T`` their M interval durations.
@@ -352,7 +317,7 @@ class ProgressProblem:
         s_join: float,
         t_bridge: float,
         limits: Limits,
-        weights: RealizeWeights = RealizeWeights(),
+        weights: RealizeConfig,
     ) -> None:
         m = weights.intervals
         if not path.s0 - 1e-9 <= s_join < path.s_end:

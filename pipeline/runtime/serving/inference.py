@@ -42,6 +42,7 @@ from pipeline import constants as C
 from pipeline.data.encoding import encode_chunk
 from pipeline.policy.base import ChunkPolicy
 from pipeline.policy.processor import ChunkProcessor
+from pipeline.policy.registry import load_policy
 
 # --- observation keys --------------------------------------------------------------------------
 OBS_IMAGE_BASE = C.OBS_IMAGE_BASE  # (H, W, 3) uint8
@@ -288,8 +289,6 @@ class PolicyInference:
         num_steps: int | None = None,
     ) -> PolicyInference:
         """The policy and processor saved in ``directory`` (any registered policy_type)."""
-        from pipeline.policy.registry import load_policy
-
         policy, processor = load_policy(directory, device=device)
         return cls(policy, processor, seed=seed, num_steps=num_steps)
 

@@ -39,6 +39,7 @@ import torch
 
 from pipeline import constants as C
 from pipeline.data.encoding import chunk_from_stock, decode_chunk, encode_chunk64
+from pipeline.runtime.episode.sources import inpaint
 from pipeline.runtime.serving import inference as I
 
 CONFIG_FILE = "config.json"  # LeRobot's policy config (with its "type")
@@ -201,8 +202,6 @@ class LeRobotInference:
     @staticmethod
     def _blend(trained: np.ndarray, v: Mapping[str, Any]) -> np.ndarray:
         """The committed prefix blended in, in the trained form (module doc)."""
-        from pipeline.runtime.episode.sources import inpaint
-
         n = v[I.RTC_PREFIX_LEN]
         soft = C.CHUNK_LEN - n if v[I.RTC_SOFT_LEN] is None else v[I.RTC_SOFT_LEN]
         prefix = encode_chunk64(v[I.RTC_PREFIX], v[I.OBS_ANCHOR], v[I.OBS_STATE][0:3])

@@ -17,8 +17,12 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+from pipeline.policy.base import CONFIG_FILE
 from pipeline.runtime.bundle.core import Bundle
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE
+from pipeline.runtime.serving.inference import PolicyInference
+from pipeline.runtime.serving.lerobot_stock import LeRobotInference
+from pipeline.runtime.serving.server import PolicyServer
 
 
 def bundle_metadata(bundle: Bundle) -> dict:
@@ -47,15 +51,9 @@ def make_server(
     """A :class:`~pipeline.runtime.serving.server.PolicyServer` of the bundle's policy (not
     started), or of the stock LeRobot checkpoint ``lerobot_policy``; ``token``: the server's API
     key."""
-    from pipeline.runtime.serving.server import PolicyServer
-
     if lerobot_policy:
-        from pipeline.runtime.serving.lerobot_stock import LeRobotInference
-
         inference = LeRobotInference.from_pretrained(lerobot_policy, device, seed=seed)
     else:
-        from pipeline.runtime.serving.inference import PolicyInference
-
         policy, processor = bundle.load_policy(device=device)
         inference = PolicyInference(policy, processor, seed=seed, num_steps=num_steps)
     metadata = {**inference.metadata, "bundle": bundle_metadata(bundle)}
@@ -81,11 +79,7 @@ def checkpoint_inference(
             f"pretrained_model folder (got {lerobot_policy!r})"
         )
     if lerobot_policy:
-        from pipeline.runtime.serving.lerobot_stock import LeRobotInference
-
         return LeRobotInference.from_pretrained(lerobot_policy, device, seed=seed)
-    from pipeline.policy.base import CONFIG_FILE
-    from pipeline.runtime.serving.inference import PolicyInference
 
     directory = Path(policy)
     if not (directory / CONFIG_FILE).is_file():

@@ -296,23 +296,23 @@ class SceneGraph:
 
     # --- persistence (pipeline.scenegraph.graph.codec) ------------------------------------
     def to_json(self) -> dict:
-        from pipeline.scenegraph.graph.codec import graph_to_json
+        from pipeline.scenegraph.graph.codec import graph_to_json  # cycle: codec imports model
 
         return graph_to_json(self)
 
     @classmethod
     def from_json(cls, data) -> SceneGraph:
-        from pipeline.scenegraph.graph.codec import graph_from_json
+        from pipeline.scenegraph.graph.codec import graph_from_json  # cycle: codec imports model
 
         return graph_from_json(data)
 
     def save(self, path) -> Path:
-        from pipeline.scenegraph.graph.codec import save
+        from pipeline.scenegraph.graph.codec import save  # cycle: codec imports model
 
         return save(self, path)
 
     @classmethod
     def load(cls, path) -> SceneGraph:
-        from pipeline.scenegraph.graph.codec import load
+        from pipeline.scenegraph.graph.codec import load  # cycle: codec imports model
 
         return load(path)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.planning.sdf import quat_to_matrix
+
 NODE_KINDS = ("object", "furniture")
 GRIPPER = "gripper"  # the support of a held object
 
@@ -83,8 +85,6 @@ class Box:
             raise ValueError(f"Box.quat must be a unit quaternion, got {self.quat}")
 
     def rotation(self) -> np.ndarray:
-        from pipeline.planning.sdf import quat_to_matrix
-
         return quat_to_matrix(self.quat)
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:

@@ -365,7 +365,7 @@ def composer_from_config(config: Mapping | None) -> Composer:
     if kind == "fixed":
         return FixedPlanComposer(**config)
     if kind == "llm":
-        from pipeline.scenegraph.language.llm import LlmComposer
+        from pipeline.scenegraph.language.llm import LlmComposer  # cycle: llm imports composer
 
         return LlmComposer(config)
     raise CompositionError(f"unknown composer kind {kind!r} (known: rules, fixed, llm)")

@@ -58,7 +58,7 @@ from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.runtime.episode.latency import LatencyModel
 from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
 from pipeline.runtime.episode.sources import OracleSource
-from pipeline.runtime.settings import RuntimeSettings
+from pipeline.runtime.settings import Runtime
 from pipeline.scene.layout import SceneLayout, UAMInitialState
 from pipeline.scenegraph.graph.model import SceneGraph
 from pipeline.scenegraph.language.plan import ExecuteVLA, MissionPlan, Navigate, Recover
@@ -128,7 +128,7 @@ class OracleSkills:
     renderer = None
 
     def __init__(
-        self, settings: RuntimeSettings, params: UAMParams = DEFAULT_PARAMS, slack: float = 4.0
+        self, settings: Runtime, params: UAMParams = DEFAULT_PARAMS, slack: float = 4.0
     ) -> None:
         self.settings, self.params, self.slack = settings, params, float(slack)
 
@@ -140,13 +140,12 @@ class OracleSkills:
             plan = plan_skill(layout, interaction_goal(layout), self.params)
         except ValueError as exc:
             raise SkillUnavailable(f"the expert cannot plan {layout.task}: {exc}") from exc
-        noise = self.settings.oracle_noise
-        noisy = noise.pos or noise.yaw or noise.joint
+        noise = self.settings.config.oracle
         src = OracleSource(
             plan,
             noise=noise,
-            rng=rng if noisy else None,
-            scales=self.settings.takeover.scales,
+            rng=None if noise.exact else rng,
+            scales=self.settings.scales,
             t0=t0,
         )
         return src, plan.duration + self.slack
@@ -206,7 +205,7 @@ class MissionExecutor:
         self,
         scene,
         graph: SceneGraph,
-        runtime: RuntimeSettings,
+        runtime: Runtime,
         skills,
         settings: ExecutorSettings = ExecutorSettings(),
         params: UAMParams = DEFAULT_PARAMS,
@@ -438,9 +437,9 @@ class MissionExecutor:
             return st.continue_after_failure
         takeover = self.runtime.method(st.method, st.condition, view, self.params)
         lat_rng = np.random.default_rng([int(seed), _LATENCY_STREAM, i])
-        latency = LatencyModel(st.condition, self.runtime.latency, lat_rng, t0=t0)
+        latency = LatencyModel(st.condition, self.runtime.config.latency, lat_rng, t0=t0)
         episode = EpisodeSettings(
-            timeout=timeout, obs_period=self.runtime.obs_period, record_every=st.record_every
+            timeout=timeout, obs_period=self.runtime.config.obs_period, record_every=st.record_every
         )
         ep = AsyncEpisode(
             self.scene,
@@ -450,7 +449,7 @@ class MissionExecutor:
             instruction=step.instruction,
             skill=step.skill,
             settings=episode,
-            scales=self.runtime.takeover.scales,
+            scales=self.runtime.scales,
             params=self.params,
             renderer=getattr(self.skills, "renderer", None),
             runner=runner,

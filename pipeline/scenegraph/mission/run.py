@@ -110,12 +110,16 @@ class PolicySkills:
         return PolicySource(self.client, seed=self.seed), self.timeout
 
 
-def mission_runtime(bundle):
-    """The runtime settings of ``bundle``'s ``runtime.json`` or, without a bundle, the config."""
-    from pipeline.config.compose import load_config
+def mission_runtime(bundle, runtime=None):
+    """The runtime settings of ``bundle``'s ``runtime.json`` or, without a bundle, of
+    ``runtime`` (the caller's ``runtime`` config group: the library loads no config)."""
     from pipeline.runtime.settings import runtime_settings
 
-    return runtime_settings(bundle.runtime if bundle is not None else load_config([]).runtime)
+    if bundle is not None:
+        return runtime_settings(bundle.runtime)
+    if runtime is None:
+        raise ValueError("a mission without a bundle needs the runtime config group (runtime=)")
+    return runtime_settings(runtime)
 
 
 def write_mission_outputs(out: Path, ms: MissionScene, plan, res) -> None:

@@ -47,6 +47,7 @@ def run_standalone_mission(
     out: Path,
     bundle=None,
     *,
+    runtime=None,
     source: str = "oracle",
     method: str | None = None,
     condition: str = "C0",
@@ -58,8 +59,9 @@ def run_standalone_mission(
     """Prepare, compose, execute and write the mission ``(mission, seed)`` into ``out``.
 
     ``source`` ``"policy"`` takes the skills from ``bundle``'s policy (``timeout`` simulated s per
-    skill), ``"oracle"`` from the expert; the runtime settings are ``bundle``'s or, without one, the
-    config's, the realization ``method`` (default: theirs) under latency ``condition``.
+    skill), ``"oracle"`` from the expert; the runtime settings are ``bundle``'s or, without one,
+    ``runtime``'s (the caller's ``runtime`` config group), the realization ``method`` (default:
+    theirs) under latency ``condition``.
     ``ablation`` is ``-G``, ``-R``, ``-H`` or None (the full system).  Raises
     :class:`~pipeline.scenegraph.language.plan.CompositionError` naming the instruction when it
     cannot be composed (nothing written then but the scene), ValueError when ``"policy"`` has no
@@ -71,7 +73,7 @@ def run_standalone_mission(
     if source == "policy" and bundle is None:
         raise ValueError("a mission with source 'policy' needs a bundle (its policy)")
     out.mkdir(parents=True, exist_ok=True)
-    runtime = mission_runtime(bundle)
+    runtime = mission_runtime(bundle, runtime)
     client = renderer = None
     try:
         if source == "policy":
@@ -102,7 +104,7 @@ def run_standalone_mission(
             skills,
             seed,
             ablation=ablation,
-            method=method or runtime.realization,
+            method=method or runtime.config.realization,
             condition=condition,
         )
     finally:

@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from pipeline.runtime.episode.latency import CONDITIONS, LatencyModel, LatencySettings
+from pipeline.config.errors import ConfigError
+from pipeline.runtime.episode.latency import CONDITIONS, LatencyModel
+from tests.runtime.support import runtime_config
+
+
+def _latency(**kw):
+    return dataclasses.replace(runtime_config().latency, **kw)
 
 
 def _model(cond, seed=0, **kw):
-    return LatencyModel(cond, LatencySettings(**kw), np.random.default_rng(seed))
+    return LatencyModel(cond, _latency(**kw), np.random.default_rng(seed))
 
 
 def test_conditions_add_250_and_500_ms_to_the_native_latency():
@@ -42,14 +50,14 @@ def test_same_seed_same_latencies_and_measured_mode():
 def test_bad_settings_are_refused():
     with pytest.raises(ValueError, match="unknown latency condition 'C4'"):
         _model("C4")
-    with pytest.raises(ValueError, match="native"):
-        LatencySettings(native="wall")
-    with pytest.raises(ValueError, match="hold_window"):
-        LatencySettings(hold_window=(3.0, 1.0))
+    with pytest.raises(ConfigError, match=r"runtime\.latency\.native"):
+        _latency(native="wall")
+    with pytest.raises(ConfigError, match=r"runtime\.latency\.hold_window"):
+        _latency(hold_window=(3.0, 1.0))
 
 
 def test_an_episode_starting_later_holds_after_its_own_start():
     first = _model("C3", seed=3)
-    later = LatencyModel("C3", LatencySettings(), np.random.default_rng(3), t0=20.0)
+    later = LatencyModel("C3", _latency(), np.random.default_rng(3), t0=20.0)
     assert later.hold == pytest.approx((first.hold[0] + 20.0, first.hold[1] + 20.0))
     assert not later.held(first.hold[0]) and later.held(first.hold[0] + 20.0)

@@ -111,8 +111,8 @@ def test_c3_holds_the_commands_once(setup):
 
 def test_rejected_chunks_leave_the_robot_on_its_committed_hover(setup):
     scene, plan, settings = setup
-    lim = dict(settings.limits_cfg, a_max=0.02)  # no bridge can be admissible
-    strict = dataclasses.replace(settings, limits_cfg=lim)
+    lim = dataclasses.replace(settings.config.limits, a_max=0.02)  # no bridge is admissible
+    strict = dataclasses.replace(settings, config=dataclasses.replace(settings.config, limits=lim))
     out = oracle_episode(scene, plan, "mpar", "C1", strict, seed=0, slack=-(plan.duration - 3.0))
     m = out.metrics
     assert m.chunks >= 3 and m.rejected == m.chunks and m.handoffs == 0

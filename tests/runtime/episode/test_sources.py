@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from pipeline import constants as C
+from pipeline.config.runtime_schema import OracleConfig
 from pipeline.data.encoding import encode_chunk64
 from pipeline.expert.wholebody import plan_skill
 from pipeline.robot.state import WholeBodyState, rot_to_quat, rot_z
 from pipeline.runtime.episode.sources import (
     ChunkReply,
     ChunkRequest,
-    OracleNoise,
     OracleSource,
     ShadowedSource,
     inpaint,
@@ -56,12 +56,15 @@ def test_progress_follows_the_robot_not_the_clock(plan):
     assert src.tau == pytest.approx(0.6, abs=0.011)
 
 
+NOISE = OracleConfig(noise_pos=0.01, noise_yaw=0.0, noise_joint=0.0)
+
+
 def test_noise_is_seeded_and_needs_a_generator(plan):
     with pytest.raises(ValueError, match="Generator"):
-        OracleSource(plan, noise=OracleNoise(pos=0.01))
+        OracleSource(plan, noise=NOISE)
     out = []
     for _ in range(2):
-        src = OracleSource(plan, noise=OracleNoise(pos=0.01), rng=np.random.default_rng(1))
+        src = OracleSource(plan, noise=NOISE, rng=np.random.default_rng(1))
         out.append(src.infer(ChunkRequest(1.0, _state_at(plan, 1.0))).chunk.pos)
     np.testing.assert_array_equal(out[0], out[1])
     clean = OracleSource(plan).infer(ChunkRequest(1.0, _state_at(plan, 1.0))).chunk.pos

@@ -12,7 +12,15 @@ from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.realization import mpar as M
 from pipeline.runtime.realization.path import DEFAULT_SCALES, HandoffState
 from pipeline.runtime.realization.trajectory import CommandState
-from tests.runtime.support import Fixed, chunk_arrays, hold_at, limits, make_path, state_on
+from tests.runtime.support import (
+    Fixed,
+    chunk_arrays,
+    hold_at,
+    limits,
+    make_path,
+    runtime_config,
+    state_on,
+)
 
 Z3 = np.zeros(3)
 DEFAULT_ALL = DEFAULT_PARAMS.collision_spheres
@@ -56,7 +64,7 @@ def test_residual_propagation_follows_equation_2():
 def test_projection_is_accepted_when_it_improves_and_within_the_bound():
     path = make_path()
     x = state_on(path, 1.0).handoff()
-    ps = M.ProjectionSettings()
+    ps = runtime_config().projection
     a = M.align_phase(path, x, 1.3, ps, DEFAULT_SCALES)  # nominal is 0.3 s ahead of truth
     assert a.accepted and a.s_hat == pytest.approx(1.0, abs=5e-3) and a.d_hat < a.d_nom
     on = M.align_phase(path, x, 1.0, ps, DEFAULT_SCALES)  # nominal already right
@@ -88,17 +96,17 @@ def test_the_bridge_is_c2_at_both_ends(rate):
 def test_bridge_search_respects_the_limits_or_finds_none():
     path = make_path()
     cmd = state_on(path, 0.5, rate=0.0)  # at rest on the path
-    b = M.search_bridge(path, cmd, 0.5, M.BridgeSettings(), limits())
+    b = M.search_bridge(path, cmd, 0.5, runtime_config().bridge, limits())
     assert b is not None and b.s_join == pytest.approx(0.5 + b.rate * b.t_b)
     t = np.linspace(0, b.t_b, 100)
     assert np.linalg.norm(b.base.evaluate(t, 1), axis=1).max() <= 1.0
     assert np.linalg.norm(b.base.evaluate(t, 2), axis=1).max() <= 2.0
-    assert M.search_bridge(path, cmd, 0.5, M.BridgeSettings(), limits(a_max=0.01)) is None
+    assert M.search_bridge(path, cmd, 0.5, runtime_config().bridge, limits(a_max=0.01)) is None
 
 
 def _takeover(align=True, lim=None, **kw):
     lim = limits() if lim is None else lim
-    return M.Takeover(dataclasses.replace(M.TakeoverSettings(), **kw), lim, lim, align=align)
+    return M.Takeover(dataclasses.replace(runtime_config(), **kw), lim, lim, align=align)
 
 
 def test_an_accepted_takeover_continues_the_active_command_exactly():
@@ -188,12 +196,10 @@ def test_dense_check_before_commitment_and_unsafe_publication():
     path = make_path()
     active = Fixed(state_on(path, 0.8))
     opt, check = limits(v_max=1.0), limits(v_max=0.05)  # the check's limit is far tighter
-    tk = M.Takeover(M.TakeoverSettings(), opt, check)
+    tk = M.Takeover(runtime_config(), opt, check)
     res = tk(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
     assert not res.accepted and res.reason.startswith("dense check") and not res.feasibility.ok
-    loose = M.Takeover(
-        dataclasses.replace(M.TakeoverSettings(), check_before_commit=False), opt, check
-    )
+    loose = M.Takeover(dataclasses.replace(runtime_config(), check_before_commit=False), opt, check)
     res = loose(_chunk(), 0.0, 0.6, _measured(active.command(0.6)), active)
     assert res.accepted and res.unsafe
 

@@ -7,16 +7,24 @@ import dataclasses
 import numpy as np
 import pytest
 
+from pipeline.config.errors import ConfigError
 from pipeline.planning import jitswitch
 from pipeline.runtime.realization import realize as R
-from tests.runtime.support import limits, make_path, state_on, table_below, wall_beside
+from tests.runtime.support import (
+    limits,
+    make_path,
+    runtime_config,
+    state_on,
+    table_below,
+    wall_beside,
+)
 
 
 def _problem(scene=None, jitter: float = 0.0, envelope=None, path=None, **w):
     path = make_path() if path is None else path
     head = state_on(path, 0.55, rate=0.9)
     head = dataclasses.replace(head, pos=head.pos + np.array([0.02, -0.01, 0.005]))
-    weights = dataclasses.replace(R.RealizeWeights(), **w)
+    weights = dataclasses.replace(runtime_config().realize, **w)
     lim = dataclasses.replace(limits(scene), envelope=envelope)
     return R.ProgressProblem(path, head, 0.55, 0.8, 0.25, lim, weights)
 
@@ -79,7 +87,8 @@ def test_phase_and_progress_gradients_match_finite_differences():
     _, c, pi, rho = R.vertex_phases(eta, eta_rho, 0.8, 2.5)
     g_eta, g_rho = R.vertex_phases_grad(g_phi, c, pi, rho, 0.8, 2.5)
     np.testing.assert_allclose(np.append(g_eta, g_rho), _fd(lin, v), rtol=1e-6, atol=1e-8)
-    w = R.RealizeWeights(min_rate=0.9)  # some intervals below the anti-stagnation rate
+    # some intervals below the anti-stagnation rate
+    w = dataclasses.replace(runtime_config().realize, min_rate=0.9)
     phi_all = np.array([0.8, 1.0, 1.5, 1.7, 2.3])
     T = np.array([0.3, 0.4, 0.5, 0.35])
 
@@ -167,12 +176,15 @@ def test_clear_pose_moves_a_hover_out_of_the_envelopes_margins():
 
 
 def test_weights_are_validated():
-    with pytest.raises(ValueError, match="cross_track"):
-        R.RealizeWeights(cross_track=1.0, along_track=2.0)
-    with pytest.raises(ValueError, match="intervals"):
-        R.RealizeWeights(intervals=0)
+    w = runtime_config().realize
+    with pytest.raises(ConfigError, match=r"runtime\.realize\.cross_track"):
+        dataclasses.replace(w, cross_track=1.0, along_track=2.0)
+    with pytest.raises(ConfigError, match=r"runtime\.realize\.intervals"):
+        dataclasses.replace(w, intervals=0)
+    with pytest.raises(ConfigError, match=r"runtime\.realize\.collision must be finite"):
+        dataclasses.replace(w, collision=float("inf"))
     with pytest.raises(ValueError, match="s_join"):
-        R.ProgressProblem(make_path(), state_on(make_path(), 0.5), 0.5, 2.6, 0.2, limits())
+        R.ProgressProblem(make_path(), state_on(make_path(), 0.5), 0.5, 2.6, 0.2, limits(), w)
 
 
 def test_the_rest_at_the_path_end_is_held_inside_the_joint_limits():
