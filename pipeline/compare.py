@@ -75,10 +75,10 @@ def _fmt(v: float | None) -> str:
 
 def plot(runs: Sequence[RunRecord], metrics: Sequence[str], path: Path) -> Path:
     """One bar chart per metric, one bar per run; written atomically as PNG."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     labels = [run_label(r) for r in runs]
     fig, axes = plt.subplots(

@@ -24,6 +24,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from tqdm.auto import tqdm
 
 from pipeline import constants as C
 from pipeline.data.frames import FramesShard
@@ -49,10 +52,9 @@ def append_round(
 
     Returns the figures of the new dataset: episodes and frames in all and added.
     """
-    from lerobot.configs import RGBEncoderConfig
+    from lerobot.configs import RGBEncoderConfig  # lazy: lerobot, only on this path
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.utils import SuppressProgressBars
-    from tqdm.auto import tqdm
 
     if round_index < 1:
         raise ValueError(f"append_round: round must be >= 1, got {round_index}")
@@ -96,7 +98,7 @@ def _start_from(previous: Path, tmp: Path, repo_id: str) -> None:
     if C.SOURCE in ds.meta.features:
         shutil.copytree(previous, tmp)
         return
-    from lerobot.datasets.dataset_tools import add_features
+    from lerobot.datasets.dataset_tools import add_features  # lazy: lerobot, only on this path
 
     zeros = np.zeros((int(ds.meta.total_frames), 1), dtype=np.int64)
     with no_backend_fallback_warning():  # add_features opens the copy with no backend
@@ -113,8 +115,6 @@ def _add_source_episode_stats(root: Path) -> None:
     ones LeRobot writes for the other per-frame features (min, max, mean, std, count and
     the quantiles), for a constant 0.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
 
     for path in sorted((root / "meta" / "episodes").glob("*/*.parquet")):
         table = pq.read_table(path)

@@ -23,7 +23,10 @@ import numpy as np
 
 from pipeline import constants as C
 from pipeline.data.encoding import encode_chunk
+from pipeline.expert.wholebody import plan_skill
+from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.episode.sources import OracleSource, anchor_of
+from pipeline.scene.layout import UAMInitialState
 
 KNOCK_M = 0.03  # the object moved this far before the plan grasps it: the plan is void
 DROP_M = 0.10  # a held object this far from the TCP: dropped
@@ -142,9 +145,6 @@ def replan_error(layout, goal, state, relabel: Relabel, params=None) -> dict[str
     Returns the mean base-target distance [m], the mean joint-target difference [rad]
     and the gripper agreement of the two chunks.
     """
-    from pipeline.expert.wholebody import plan_skill
-    from pipeline.robot.params import DEFAULT_PARAMS
-    from pipeline.scene.layout import UAMInitialState
 
     pos, theta = (tuple(float(v) for v in a) for a in (state.pos, state.theta))
     start = UAMInitialState(pos, float(state.yaw), theta, layout.uam.grip_closed)

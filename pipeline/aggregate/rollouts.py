@@ -23,6 +23,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from pipeline import constants as C
 from pipeline.aggregate.relabel import (
@@ -32,9 +33,17 @@ from pipeline.aggregate.relabel import (
     unrecoverable,
     window_arrays,
 )
+from pipeline.data.frames import write_frames_shard
 from pipeline.data.windows import EpisodeWindows
 from pipeline.infra.atomic import write_json
+from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime import RUNTIME_CODE
+from pipeline.runtime.episode.latency import LatencyModel
+from pipeline.runtime.episode.policy_source import PolicySource
+from pipeline.runtime.serving.client import InProcessClient
+from pipeline.runtime.settings import runtime_settings
+from pipeline.tasks.goals import interaction_goal
+from pipeline.tasks.skills import instruction
 
 ROLLOUT_FILE = "rollout.json"
 CUT_S = 0.5  # s of windows dropped before a collision or an unrecoverable state
@@ -119,8 +128,8 @@ def condition_of(seed: int, conditions) -> str:
 @functools.lru_cache(maxsize=2)
 def _inference(policy_dir: str, sha: str):
     """The policy of ``policy_dir`` wrapped for inference, once per worker process."""
-    from pipeline.policy.registry import load_policy
-    from pipeline.runtime.serving.inference import PolicyInference
+    from pipeline.policy.registry import load_policy  # lazy: loads torch
+    from pipeline.runtime.serving.inference import PolicyInference  # lazy: loads torch
 
     policy, processor = load_policy(Path(policy_dir), device="cpu")
     return PolicyInference(policy, processor, seed=0)
@@ -128,8 +137,7 @@ def _inference(policy_dir: str, sha: str):
 
 def run_rollout(folder: Path, inputs: Mapping) -> dict:
     """One rollout into ``folder`` (module doc); its record.  One BLAS/torch thread."""
-    import torch
-    from threadpoolctl import threadpool_limits
+    import torch  # lazy: only this path needs torch
 
     torch.set_num_threads(1)
     with threadpool_limits(1):
@@ -137,19 +145,14 @@ def run_rollout(folder: Path, inputs: Mapping) -> dict:
 
 
 def _run_rollout(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.data.frames import write_frames_shard
-    from pipeline.robot.params import DEFAULT_PARAMS
-    from pipeline.runtime.episode.latency import LatencyModel
-    from pipeline.runtime.episode.local import LATENCY_STREAM
-    from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
-    from pipeline.runtime.episode.policy_source import PolicySource
-    from pipeline.runtime.serving.client import InProcessClient
-    from pipeline.runtime.settings import runtime_settings
-    from pipeline.scene.randomiser import layout_for_seed
-    from pipeline.sim.render import MultiViewRenderer
-    from pipeline.sim.synthesis import build_scene, plan_for
-    from pipeline.tasks.goals import interaction_goal
-    from pipeline.tasks.skills import instruction
+    from pipeline.runtime.episode.local import LATENCY_STREAM  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.runtime.episode.loop import (  # lazy: loads mujoco, pxr, trimesh
+        AsyncEpisode,
+        EpisodeSettings,
+    )
+    from pipeline.scene.randomiser import layout_for_seed  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
+    from pipeline.sim.synthesis import build_scene, plan_for  # lazy: loads mujoco, pxr, trimesh
 
     skill, seed, cond = inputs["skill"], int(inputs["seed"]), inputs["condition"]
     settings = runtime_settings(inputs["runtime"])

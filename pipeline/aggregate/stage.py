@@ -20,6 +20,7 @@ rollouts' success (the previous round's policy on fresh training scenes) per rou
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import uuid
@@ -29,8 +30,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.aggregate.dataset import append_round
 from pipeline.aggregate.rollouts import ROLLOUT_CODE, condition_of, run_rollout
 from pipeline.config import to_dict
+from pipeline.data.frames import read_frames_shard
 from pipeline.data.stats import STATS_PATH
 from pipeline.infra.atomic import replace_dir, write_json
 from pipeline.infra.shards import (
@@ -132,7 +135,6 @@ def crashed_rollout(job: ShardJob, reason: str) -> dict:
 
 def _policy_sha(policy_dir: Path) -> str:
     """sha256 of a checkpoint's files (names and bytes): the rollouts' cache key."""
-    import hashlib
 
     h = hashlib.sha256()
     for f in sorted(p for p in Path(policy_dir).rglob("*") if p.is_file()):
@@ -217,7 +219,7 @@ def _scalar(v) -> bool:
 
 def _start_key(policy_dir: Path, dataset: Path, store: Path) -> str:
     """What round 1 starts from: the train stage's policy, the dataset and its features."""
-    from pipeline.train.features import dataset_identity, read_meta, store_id
+    from pipeline.train.features import dataset_identity, read_meta, store_id  # lazy: loads torch
 
     inputs = {
         "policy": _policy_sha(policy_dir),
@@ -246,10 +248,8 @@ def _one_round(recipe, r, root, policy_dir, dataset, stores, prev_key, executor,
     same bytes whatever the cache held) and its key.  A round whose rollouts, inputs,
     settings and code are those it was built with is reused whole, not rebuilt, unless
     ``dvc repro --force`` (or ``$UAM_REBUILD_SHARDS``) asks for the rollouts again."""
-    from pipeline.aggregate.dataset import append_round
-    from pipeline.data.frames import read_frames_shard
-    from pipeline.train.features import features_stage
-    from pipeline.train.stage import train_stage
+    from pipeline.train.features import features_stage  # lazy: loads torch
+    from pipeline.train.stage import train_stage  # lazy: loads torch
 
     rdir = round_dir(root, r)
     rollouts = rdir / "rollouts"
@@ -327,10 +327,10 @@ def _deploy(final: Path, dataset: Path, out: Path, n_rounds: int) -> None:
 
 def _plot_rounds(rounds: list[dict], path: Path) -> None:
     """Success of each round's rollouts (the previous round's policy), per skill."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     skills = sorted({k for r in rounds for k in r["by_skill"]})  # as rounds.json has them
     fig, ax = plt.subplots(figsize=(6.5, 3.2))

@@ -49,8 +49,10 @@ from pipeline.config.validate import to_dict
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, run_shards, shard_hash
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
+from pipeline.runtime.settings import runtime_settings
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.schema import STAGE_FILE
+from pipeline.scenegraph.language.composer import CompositionError
 from pipeline.scenegraph.mission.mission_executor import (
     ExecutorSettings,
     MissionExecutor,
@@ -203,7 +205,6 @@ def record_mission(
     empty unless the mission succeeded.  ``planning_s`` is the wall time of the
     scene, graph and composition; ``execution_s`` that of the run (local plans included).
     """
-    from pipeline.scenegraph.language.composer import CompositionError
 
     t0 = time.perf_counter()
     ms = prepare(mission, seed, workdir, offscreen=(64, 64))
@@ -252,7 +253,6 @@ def record_mission(
 
 def record_episode(folder: Path, inputs: Mapping) -> dict:
     """Build a whole-task shard in ``folder`` (a :class:`~pipeline.infra.shards.ShardJob` build)."""
-    from pipeline.runtime.settings import runtime_settings
 
     folder = Path(folder)
     rec, res = record_mission(

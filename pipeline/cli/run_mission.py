@@ -23,6 +23,10 @@ from pathlib import Path
 
 from pipeline import constants as C
 from pipeline.cli import fail
+from pipeline.config import load_config
+from pipeline.eval.mission_plot import plot_mission
+from pipeline.scenegraph.language.composer import CompositionError
+from pipeline.scenegraph.mission.standalone_mission import run_standalone_mission
 
 PROG = "uam-run-mission"
 
@@ -46,11 +50,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mission and print its outcome; 0 on success, 1 on failure, 2 on bad input."""
     args = parser().parse_args(argv)
-    from pipeline.config import load_config
-    from pipeline.eval.mission_plot import plot_mission
-    from pipeline.runtime.bundle.core import BundleError, load_bundle
-    from pipeline.scenegraph.language.composer import CompositionError
-    from pipeline.scenegraph.mission.standalone_mission import run_standalone_mission
+    from pipeline.runtime.bundle.core import BundleError, load_bundle  # lazy: loads mujoco
 
     if args.source == "policy" and not args.bundle:
         return fail(PROG, "--source policy needs --bundle")

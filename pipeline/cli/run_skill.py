@@ -66,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.lerobot_policy and (args.server or args.source == "oracle"):
         p.error("--lerobot-policy is the in-process policy: not with --server or --source oracle")
-    from pipeline.runtime.bundle.core import BundleError, load_bundle
+    from pipeline.runtime.bundle.core import BundleError, load_bundle  # lazy: loads mujoco
 
     try:
         bundle = load_bundle(args.bundle)

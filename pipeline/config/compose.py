@@ -33,7 +33,7 @@ PARAMS_FILE = "params.yaml"
 
 def compose_dict(overrides: Sequence[str] = (), config_dir: Path = CONFIG_DIR) -> dict:
     """The composed (and resolved) configuration as a plain mapping."""
-    from omegaconf import OmegaConf
+    from omegaconf import OmegaConf  # lazy: omegaconf, only on this path
 
     return OmegaConf.to_container(_compose(overrides, config_dir), resolve=True)
 
@@ -45,7 +45,7 @@ def load_config(overrides: Sequence[str] = (), config_dir: Path = CONFIG_DIR) ->
 
 def params_text(overrides: Sequence[str] = (), config_dir: Path = CONFIG_DIR) -> str:
     """``params.yaml`` for ``overrides``, exactly as DVC's Hydra composition dumps it."""
-    from omegaconf import OmegaConf
+    from omegaconf import OmegaConf  # lazy: omegaconf, only on this path
 
     cfg = _compose(overrides, config_dir)
     OmegaConf.resolve(cfg)
@@ -105,8 +105,8 @@ def check_overrides(overrides: Sequence[str], config_dir: Path = CONFIG_DIR) -> 
 
 
 def _compose(overrides: Sequence[str], config_dir: Path):
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
+    from hydra import compose, initialize_config_dir  # lazy: hydra, only on this path
+    from hydra.errors import HydraException  # lazy: hydra, only on this path
 
     overrides = list(overrides)
     check_overrides(overrides, config_dir)

@@ -310,7 +310,7 @@ def quiet_encoders() -> None:
     prints the MP4 muxer's "Starting second pass: moving the moov atom" twice an episode:
     FFmpeg's level goes to errors.
     """
-    import av
+    import av  # lazy: av, only on this path
 
     os.environ.setdefault("SVT_LOG", SVT_LOG_LEVEL)
     av.logging.set_libav_level(av.logging.ERROR)
@@ -319,9 +319,9 @@ def quiet_encoders() -> None:
 def _write_lerobot(shards, tmp: Path, *, repo_id, fps, vcodec, progress, streaming) -> None:
     """Create, fill and finalize the LeRobot dataset in ``tmp`` (a path that must not exist)."""
     quiet_encoders()
-    from lerobot.configs import RGBEncoderConfig
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot.utils.utils import SuppressProgressBars
+    from lerobot.configs import RGBEncoderConfig  # lazy: lerobot, only on this path
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot, only on this path
+    from lerobot.utils.utils import SuppressProgressBars  # lazy: lerobot, only on this path
 
     height, width = shards[0].size
     with _only_codec_logged(vcodec):

@@ -60,7 +60,7 @@ def load_dataset(root: str | Path, repo_id: str, chunk: bool = False, **kwargs):
     With ``chunk=True``, ``action`` is gathered at k / fps for k = 0..CHUNK_LEN-1 (with
     LeRobot's ``action_is_pad``), the input of ``encoding.chunk_from_stock``.
     """
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot, only on this path
 
     if chunk:
         fps = read_info(root)["fps"]
@@ -101,7 +101,7 @@ def episode_frames(ds, cols: dict, episode, episodes=None):
     One PyAV pass per episode and camera through LeRobot's ``decode_video_frames`` at
     the frames' timestamps; nothing is kept between episodes.
     """
-    from lerobot.datasets.video_utils import decode_video_frames
+    from lerobot.datasets.video_utils import decode_video_frames  # lazy: lerobot, only on this path
 
     episode = np.asarray(episode)
     timestamps = np.asarray(cols["timestamp"])

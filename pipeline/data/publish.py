@@ -73,7 +73,7 @@ def export_hf_dataset(
     ``datasets.Image`` (the video decoded with PyAV, as ``LeRobotDataset`` serves it, stored
     as PNG).  Written atomically.
     """
-    import datasets
+    import datasets  # lazy: datasets, only on this path
 
     root, dest = _check_root(root), Path(dest)
     ds = load_dataset(root, repo_id)
@@ -125,8 +125,8 @@ def push_to_hub(
     """
     import httpx  # lazy: only a hub push needs the HTTP stack
     import requests  # lazy: only a hub push needs the HTTP stack
-    from huggingface_hub import constants
-    from huggingface_hub.errors import HfHubHTTPError, LocalTokenNotFoundError
+    from huggingface_hub import constants  # lazy: huggingface_hub, only on this path
+    from huggingface_hub.errors import HfHubHTTPError, LocalTokenNotFoundError  # lazy: huggingface_hub, only on this path
 
     root = _check_root(root)
     before = dataset_manifest(root)

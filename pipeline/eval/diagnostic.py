@@ -74,10 +74,10 @@ def markdown(entries: Sequence[Mapping], methods: Sequence[str]) -> list[str]:
 
 def plot(entries: Sequence[Mapping], methods: Sequence[str], out: Path) -> Path:
     """``diagnostic.png``: mean base error and gripper agreement against the distance bin."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(8, 3.2))
     labels = []

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.eval.aggregation_report import aggregation_section
 from pipeline.eval.local_skills import LOCAL_SKILLS, bundle_runtime, collect
 from pipeline.eval.missions import MISSIONS
 from pipeline.eval.monolithic import WHOLE_TASK
+from pipeline.eval.report import write_report
 from pipeline.eval.trial_kind import EvalRun, TrialKind
 
 KINDS: tuple[TrialKind, ...] = (LOCAL_SKILLS, MISSIONS, WHOLE_TASK)  # run and reported in order
@@ -56,7 +58,7 @@ def run_evaluation(
     first column on the same scenes); ``rounds``: the aggregate stage's ``rounds.json``
     (the report's aggregation section); ``preset``: named in the report.
     """
-    from pipeline.eval.report import write_report
+    # lazy: loads mujoco, pxr, trimesh
     from pipeline.scenegraph.mission.mission_set import read_mission_set
 
     params, sha = bundle_runtime(runtime, bundle)
@@ -84,8 +86,6 @@ def run_evaluation(
     metrics.update(n_built=built, n_cached=cached)
     extra = [line for s in summaries.values() for line in s.lines]
     if rounds is not None:
-        from pipeline.eval.aggregation_report import aggregation_section
-
         extra += aggregation_section(rounds, run.report_dir)
     t = summaries[LOCAL_SKILLS.name].tables
     report = write_report(

@@ -17,17 +17,33 @@ on simulator state, never by what a component reports.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
+from pipeline.config.errors import ConfigError
+from pipeline.config.validate import to_dict
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
+from pipeline.eval import diagnostic
+from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
+from pipeline.expert.wholebody import plan_skill
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, collect_shards, shard_hash
 from pipeline.runtime import RUNTIME_CODE
+from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 from pipeline.runtime.episode.metrics import without_wall_clock
+from pipeline.runtime.episode.policy_source import PolicySource
+from pipeline.runtime.episode.skill import result_dict
+from pipeline.runtime.episode.sources import OracleSource, ShadowedSource
+from pipeline.runtime.serving.client import InProcessClient
+from pipeline.runtime.settings import runtime_settings
+from pipeline.tasks.goals import interaction_goal
+from pipeline.tasks.skills import instruction
 
 NAME = "local_skills"  # the trial kind (:data:`LOCAL_SKILLS`)
 PREFIX = ""  # its shard keys: <task>/<seed>/<condition>/<method>, under no prefix
@@ -96,8 +112,8 @@ def trial_jobs(
 @functools.lru_cache(maxsize=2)
 def _policy(bundle: str, sha: str | None):
     """The bundle's policy wrapped for inference, loaded once per worker process."""
-    from pipeline.runtime.bundle.core import load_bundle
-    from pipeline.runtime.serving.inference import PolicyInference
+    from pipeline.runtime.bundle.core import load_bundle  # lazy: loads mujoco
+    from pipeline.runtime.serving.inference import PolicyInference  # lazy: loads torch
 
     with load_bundle(bundle) as b:
         policy, processor = b.load_policy("cpu")
@@ -107,7 +123,7 @@ def _policy(bundle: str, sha: str | None):
 @functools.lru_cache(maxsize=2)
 def _stock(path: str, sha: str):
     """The stock LeRobot checkpoint wrapped for inference, loaded once per worker process."""
-    from pipeline.runtime.serving.lerobot_stock import LeRobotInference
+    from pipeline.runtime.serving.lerobot_stock import LeRobotInference  # lazy: loads torch
 
     return LeRobotInference.from_pretrained(path, "cpu", seed=0)
 
@@ -126,8 +142,7 @@ def lerobot_checkpoint(ev) -> tuple[str | None, str | None]:
     """
     if ev.source != "lerobot":
         return None, None
-    from pipeline.config.errors import ConfigError
-    from pipeline.runtime.serving.lerobot_stock import checkpoint_digest
+    from pipeline.runtime.serving.lerobot_stock import checkpoint_digest  # lazy: loads torch
 
     try:
         return str(Path(ev.lerobot_policy).resolve()), checkpoint_digest(ev.lerobot_policy)
@@ -165,8 +180,7 @@ def run_trial(folder: Path, inputs: Mapping) -> dict:
     One BLAS and one torch thread per trial: the executor already runs one trial per
     core, and oversubscribed threads made the realization several times slower.
     """
-    import torch
-    from threadpoolctl import threadpool_limits
+    import torch  # lazy: only this path needs torch
 
     torch.set_num_threads(1)
     with threadpool_limits(1):
@@ -174,17 +188,14 @@ def run_trial(folder: Path, inputs: Mapping) -> dict:
 
 
 def _run_trial(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.runtime.episode.local import oracle_episode, run_episode
-    from pipeline.runtime.episode.loop import EpisodeSettings
-    from pipeline.runtime.episode.policy_source import PolicySource
-    from pipeline.runtime.episode.skill import result_dict
-    from pipeline.runtime.serving.client import InProcessClient
-    from pipeline.runtime.settings import runtime_settings
-    from pipeline.scene.randomiser import layout_for_seed
-    from pipeline.sim.render import MultiViewRenderer
-    from pipeline.sim.synthesis import build_scene
-    from pipeline.tasks.goals import interaction_goal
-    from pipeline.tasks.skills import instruction
+    from pipeline.runtime.episode.local import (  # lazy: loads mujoco, pxr, trimesh
+        oracle_episode,
+        run_episode,
+    )
+    from pipeline.runtime.episode.loop import EpisodeSettings  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.scene.randomiser import layout_for_seed  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
+    from pipeline.sim.synthesis import build_scene  # lazy: loads mujoco, pxr, trimesh
 
     task, seed = inputs["task"], int(inputs["seed"])
     settings = runtime_settings(inputs["runtime"])
@@ -192,15 +203,10 @@ def _run_trial(folder: Path, inputs: Mapping) -> dict:
     text = instruction(layout, np.random.default_rng([seed, _SCENE_STREAM]))
     method, cond = inputs["method"], inputs["condition"]
     if inputs["source"] == "oracle":
-        from pipeline.expert.wholebody import plan_skill
-
         scene = build_scene(layout, folder)
         plan = plan_skill(layout, interaction_goal(layout))
         out = oracle_episode(scene, plan, method, cond, settings, seed, instruction=text)
     else:
-        from pipeline.expert.wholebody import plan_skill
-        from pipeline.runtime.episode.sources import OracleSource, ShadowedSource
-
         inference = _inference(inputs)
         h, w = inference.metadata["image_size"]
         scene = build_scene(layout, folder, offscreen=(w, h))
@@ -387,10 +393,6 @@ def crashed_trial(job: ShardJob, reason: str) -> dict:
 def bundle_runtime(runtime, bundle_dir: Path | None) -> tuple[dict, str | None]:
     """(runtime parameters, manifest sha256): the bundle's when there is one, else those of
     the ``runtime`` group ``runtime``."""
-    import hashlib
-
-    from pipeline.config.validate import to_dict
-    from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 
     if bundle_dir is None:
         return to_dict(runtime), None
@@ -422,7 +424,6 @@ def local_jobs(run: EvalRun) -> list[ShardJob]:
 def local_results(ev, index: Sequence[Mapping], preset: str | None = None) -> tuple[dict, dict]:
     """(metrics, tables) of the local-skill trials of the ``eval`` group ``ev``: Tables II and
     III, failures, collisions; ``preset`` is named in the report."""
-    from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
 
     success = success_table(index, ev.methods, ev.tasks, ev.conditions)
     mech_conds = tuple(c for c in ("C2", "C3") if c in ev.conditions) or tuple(ev.conditions)
@@ -464,7 +465,6 @@ def local_results(ev, index: Sequence[Mapping], preset: str | None = None) -> tu
 def summarise_local(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
     """The local-skill figures (:func:`local_results`, the realization's timings of the
     trials built in this run) and the tables report.md lays out."""
-    from pipeline.eval import diagnostic
 
     local = trials[NAME]
     metrics, tables = local_results(run.ev, local, run.preset)
@@ -478,6 +478,5 @@ LOCAL_SKILLS = TrialKind(NAME, PREFIX, local_jobs, run_trial, crashed_trial, sum
 
 def json_runtime(bundle_dir: Path) -> dict:
     """The runtime parameters the bundle deploys (``runtime.json``)."""
-    import json
 
     return json.loads((Path(bundle_dir) / "runtime.json").read_text(encoding="utf-8"))

@@ -27,6 +27,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from pipeline.infra.atomic import write_with
 from pipeline.scenegraph.graph.model import Node, SceneGraph
@@ -47,7 +48,6 @@ def _short(text, n: int = 70) -> str:
 
 def _hull(points: np.ndarray) -> np.ndarray | None:
     """The 2-D convex hull's vertices in order, None when the points are degenerate."""
-    from scipy.spatial import ConvexHull, QhullError
 
     pts = np.unique(np.round(np.asarray(points, float), 9), axis=0)
     if len(pts) < 3:
@@ -140,8 +140,8 @@ def _route_style(i: int, r: Mapping) -> tuple[str, str, str]:
 
 
 def _draw_top(ax, graph: SceneGraph, routes, pos, t, norm) -> object:
-    from matplotlib import colors as mcolors
-    from matplotlib.patches import Polygon, Rectangle
+    from matplotlib import colors as mcolors  # lazy: matplotlib, only on this path
+    from matplotlib.patches import Polygon, Rectangle  # lazy: matplotlib, only on this path
 
     lo, hi = np.asarray(graph.lower), np.asarray(graph.upper)
     ax.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ls=":", ec="0.5", lw=0.8))
@@ -260,7 +260,7 @@ def _draw_top(ax, graph: SceneGraph, routes, pos, t, norm) -> object:
 
 def _draw_path(ax, xy: np.ndarray, t: np.ndarray, norm):
     """The path coloured by time, its start (circle) and end (square); the mappable."""
-    from matplotlib.collections import LineCollection
+    from matplotlib.collections import LineCollection  # lazy: matplotlib, only on this path
 
     if len(xy) == 0:
         return None
@@ -277,8 +277,8 @@ def _draw_path(ax, xy: np.ndarray, t: np.ndarray, norm):
 
 
 def _draw_side(ax, graph: SceneGraph, routes, pos, t, norm) -> None:
-    from matplotlib import colors as mcolors
-    from matplotlib.patches import Polygon
+    from matplotlib import colors as mcolors  # lazy: matplotlib, only on this path
+    from matplotlib.patches import Polygon  # lazy: matplotlib, only on this path
 
     lo, hi = np.asarray(graph.lower), np.asarray(graph.upper)
     ax.axhline(lo[2], color="0.3", lw=1.0)
@@ -353,11 +353,11 @@ def plot_mission(graph: SceneGraph, result, path: str | os.PathLike, *, dpi: int
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower() or "png"
 
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import Normalize
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
+    from matplotlib.colors import Normalize  # lazy: matplotlib, only on this path
 
     lo, hi = np.asarray(graph.lower), np.asarray(graph.upper)
     dy, dz = hi[1] - lo[1] + 0.2, hi[2] - lo[2] + 0.2

@@ -13,6 +13,8 @@ import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import numpy as np
+
 from pipeline.eval.mission_tables import (
     FAMILY_NAMES,
     PAPER_ABLATION,
@@ -69,11 +71,10 @@ def ablation_markdown(table: Mapping, families: Sequence[str]) -> list[str]:
 
 
 def stage_plot(table: Mapping, out: Path) -> Path:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     variants = [v for v in PAPER_VARIANTS if v in table]
     keys = [*STAGES, "interface", "mission"]

@@ -21,12 +21,27 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
+from pipeline.eval.local_skills import _policy
+from pipeline.eval.mission_plot import plot_mission
+from pipeline.eval.mission_report import mission_section
+from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
 from pipeline.eval.monolithic import NAME as BASELINE
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
+from pipeline.eval.video import render_video
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
+from pipeline.runtime.serving.client import InProcessClient
+from pipeline.runtime.settings import runtime_settings
+from pipeline.scenegraph.graph.codec import load
+from pipeline.scenegraph.language.composer import RuleComposer
+from pipeline.scenegraph.mission.run import (
+    MISSION_TEXT_STREAM,
+    PolicySkills,
+    mission_instruction,
+)
 
 NAME = "missions"  # the trial kind (:data:`MISSIONS`)
 PREFIX = "missions/"  # its shard keys: missions/<family>/<seed>/<variant>
@@ -85,8 +100,7 @@ def mission_jobs(
 
 def run_mission_trial(folder: Path, inputs: Mapping) -> dict:
     """One mission trial into ``folder`` (``mission.json``, ``mission.png``); its summary."""
-    import torch
-    from threadpoolctl import threadpool_limits
+    import torch  # lazy: only this path needs torch
 
     torch.set_num_threads(1)
     with threadpool_limits(1):
@@ -95,11 +109,10 @@ def run_mission_trial(folder: Path, inputs: Mapping) -> dict:
 
 def _graph(inputs: Mapping):
     """The Scene Graph the bundle carries for this scene (the missions stage's without one)."""
-    from pipeline.scenegraph.graph.codec import load
 
     name = Path(inputs["graph"]).name
     if inputs["bundle"]:
-        from pipeline.runtime.bundle.core import load_bundle
+        from pipeline.runtime.bundle.core import load_bundle  # lazy: loads mujoco
 
         with load_bundle(inputs["bundle"]) as b:
             carried = {p.name: p for p in b.scene_graph_paths}
@@ -111,30 +124,19 @@ def _graph(inputs: Mapping):
 
 
 def _run(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.eval.mission_plot import plot_mission
-    from pipeline.runtime.serving.client import InProcessClient
-    from pipeline.runtime.settings import runtime_settings
-    from pipeline.scene.compiler import compile_stage
-    from pipeline.scenegraph.language.composer import RuleComposer
-    from pipeline.scenegraph.mission.mission_executor import (
+    from pipeline.scene.compiler import compile_stage  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.scenegraph.mission.mission_executor import (  # lazy: loads mujoco, pxr, trimesh
         ExecutorSettings,
         MissionExecutor,
         OracleSkills,
     )
-    from pipeline.scenegraph.mission.run import (
-        MISSION_TEXT_STREAM,
-        PolicySkills,
-        mission_instruction,
-    )
-    from pipeline.sim.render import MultiViewRenderer
+    from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
 
     seed, variant = int(inputs["seed"]), inputs["variant"]
     runtime = runtime_settings(inputs["runtime"])
     graph = _graph(inputs)
     renderer = None
     if inputs["source"] == "policy":
-        from pipeline.eval.local_skills import _policy
-
         inference = _policy(inputs["bundle"], inputs["bundle_sha"])
         h, w = inference.metadata["image_size"]
         scene = compile_stage(inputs["stage"], offscreen=(w, h))
@@ -163,8 +165,6 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     write_json(folder / MISSION_FILE, record)
     plot_mission(graph, record, folder / PLOT_FILE)
     if inputs.get("video") and len(res.trace["t"]) >= 2:
-        from pipeline.eval.video import render_video
-
         render_video(inputs["stage"], res.trace["t"], res.trace["qpos"], folder / VIDEO_FILE)
     return {**mission_summary(record), TIMING: {"wall_s": wall}}
 
@@ -243,8 +243,6 @@ ABLATION_FIGURES = (
 def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
     """Tables I (beside the monolithic baseline's trials) and IV, their figures and the
     report's mission section (its plots drawn into the report's folder)."""
-    from pipeline.eval.mission_report import mission_section
-    from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
 
     missions, mcfg = trials[NAME], run.ev.missions
     if not missions:

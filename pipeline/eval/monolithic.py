@@ -24,12 +24,20 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
+from pipeline.eval.stats import wilson
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
 from pipeline.runtime import RUNTIME_CODE
+from pipeline.runtime.episode.latency import LatencyModel
 from pipeline.runtime.episode.metrics import without_wall_clock
+from pipeline.runtime.episode.policy_source import PolicySource
+from pipeline.runtime.serving.client import InProcessClient
+from pipeline.runtime.settings import runtime_settings
+from pipeline.scenegraph.mission.run import MISSION_TEXT_STREAM, mission_instruction
+from pipeline.tasks.monitors import build_collision_monitor, build_predicate
 
 NAME = "whole_task"  # the trial kind (:data:`WHOLE_TASK`)
 PREFIX = "whole_task/"  # its shard keys: whole_task/<family>/<seed>
@@ -89,8 +97,10 @@ class MilestoneSequence:
 
 def milestone_sequence(layout) -> MilestoneSequence:
     """The milestone predicates of a mission layout, in order."""
-    from pipeline.scenegraph.mission.mission_scene import mission_truth, step_layout
-    from pipeline.tasks.monitors import build_predicate
+    from pipeline.scenegraph.mission.mission_scene import (  # lazy: loads mujoco, pxr, trimesh
+        mission_truth,
+        step_layout,
+    )
 
     truth = mission_truth(layout)
     preds = [
@@ -152,8 +162,8 @@ def whole_task_jobs(
 
 @functools.lru_cache(maxsize=1)
 def _inference(policy_dir: str, sha: str):
-    from pipeline.policy.registry import load_policy
-    from pipeline.runtime.serving.inference import PolicyInference
+    from pipeline.policy.registry import load_policy  # lazy: loads torch
+    from pipeline.runtime.serving.inference import PolicyInference  # lazy: loads torch
 
     policy, processor = load_policy(policy_dir, device="cpu")
     return PolicyInference(policy.eval(), processor, seed=0)
@@ -161,8 +171,7 @@ def _inference(policy_dir: str, sha: str):
 
 def run_whole_task_trial(folder: Path, inputs: Mapping) -> dict:
     """One monolithic mission trial into ``folder``; its index entry."""
-    import torch
-    from threadpoolctl import threadpool_limits
+    import torch  # lazy: only this path needs torch
 
     torch.set_num_threads(1)
     with threadpool_limits(1):
@@ -170,17 +179,14 @@ def run_whole_task_trial(folder: Path, inputs: Mapping) -> dict:
 
 
 def _run(folder: Path, inputs: Mapping) -> dict:
-    from pipeline.runtime.episode.latency import LatencyModel
-    from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
-    from pipeline.runtime.episode.policy_source import PolicySource
-    from pipeline.runtime.serving.client import InProcessClient
-    from pipeline.runtime.settings import runtime_settings
-    from pipeline.scene.compiler import compile_stage
-    from pipeline.scenegraph.mission.run import MISSION_TEXT_STREAM, mission_instruction
-    from pipeline.sim.render import MultiViewRenderer
-    from pipeline.sim.runner import EpisodeRunner
-    from pipeline.tasks.contacts import StepInfoExtractor
-    from pipeline.tasks.monitors import build_collision_monitor
+    from pipeline.runtime.episode.loop import (  # lazy: loads mujoco, pxr, trimesh
+        AsyncEpisode,
+        EpisodeSettings,
+    )
+    from pipeline.scene.compiler import compile_stage  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
+    from pipeline.sim.runner import EpisodeRunner  # lazy: loads mujoco
+    from pipeline.tasks.contacts import StepInfoExtractor  # lazy: loads mujoco
 
     seed = int(inputs["seed"])
     settings = runtime_settings(inputs["runtime"])
@@ -287,7 +293,6 @@ def _jobs(run: EvalRun) -> list[ShardJob]:
 def summarise_whole_task(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
     """The baseline's mission success (Table I's first column, which the mission trials'
     summary lays out beside theirs)."""
-    from pipeline.eval.stats import wilson
 
     whole = trials[NAME]
     if not whole:

@@ -178,10 +178,10 @@ def no_data(ax, message: str) -> None:
 
 def approach_plot(entries: Sequence[Mapping], methods, out: Path) -> Path:
     """``approach.png``: every trial's closest approach by task and method, o success, x not."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     tasks = list(dict.fromkeys(e["task"] for e in entries))
     fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -214,10 +214,10 @@ def approach_plot(entries: Sequence[Mapping], methods, out: Path) -> Path:
 
 
 def plots(entries: Sequence[Mapping], methods, conditions, out: Path) -> list[Path]:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     paths = []
     fig, ax = plt.subplots(figsize=(6, 3.5))

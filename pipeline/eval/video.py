@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from pipeline.infra.atomic import write_with
 
@@ -35,9 +36,9 @@ def _frames(
     elevation: float,
     smoothing: float = 0.5,
 ):
-    from pipeline.mj import mujoco
-    from pipeline.robot.mjio import UAMInterface
-    from pipeline.scene.compiler import compile_stage
+    from pipeline.mj import mujoco  # lazy: loads mujoco
+    from pipeline.robot.mjio import UAMInterface  # lazy: loads mujoco
+    from pipeline.scene.compiler import compile_stage  # lazy: loads mujoco, pxr, trimesh
 
     t, qpos = np.asarray(t, float), np.asarray(qpos, float)
     if t.ndim != 1 or qpos.ndim != 2 or len(t) != len(qpos) or len(t) < 2:
@@ -91,7 +92,7 @@ def render_video(
     elevation: float = -62.0,
 ) -> Path:
     """The trace as an H.264 MP4 at ``path`` (module doc); returns the path."""
-    import av
+    import av  # lazy: av, only on this path
 
     if width % 2 or height % 2:
         raise ValueError(f"video size must be even for yuv420p, got {width}x{height}")
@@ -113,7 +114,6 @@ def render_video(
 
 def keyframe_strip(stage, t, qpos, path: str | Path, n: int = 6, size=(240, 180)) -> Path:
     """``n`` evenly spaced frames of the trace side by side as one PNG."""
-    from PIL import Image
 
     t = np.asarray(t, float)
     fps = (n - 1) / max(t[-1] - t[0], 1e-6)

@@ -55,7 +55,7 @@ def forwarded_env(environ=os.environ) -> dict[str, str]:
 def call_on_node(fn, task, timeout_s, cwd: str):
     """:func:`~pipeline.infra.executor.call_task` on a Ray worker, in the driver's working
     folder ``cwd`` (the stages' relative data paths), with the node's id."""
-    import ray
+    import ray  # lazy: ray, only on this path
 
     os.chdir(cwd)
     return call_task(fn, task, timeout_s), ray.get_runtime_context().get_node_id()
@@ -76,7 +76,7 @@ class RayExecutor(Executor):
         return self
 
     def _init(self) -> None:
-        import ray
+        import ray  # lazy: ray, only on this path
 
         if not ray.is_initialized():
             os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -94,7 +94,7 @@ class RayExecutor(Executor):
             self._remote = ray.remote(num_cpus=1, max_retries=RETRIES)(call_on_node)
 
     def _map(self, fn, tasks, bar):
-        import ray
+        import ray  # lazy: ray, only on this path
 
         self._init()
         cwd, timeout = os.getcwd(), self.task_timeout_s
@@ -124,7 +124,7 @@ class RayExecutor(Executor):
 
     def close(self) -> None:
         if self._started:
-            import ray
+            import ray  # lazy: ray, only on this path
 
             ray.shutdown()
             self._started = False

@@ -136,7 +136,7 @@ class StageRun:
 
         With ``step`` (a training curve), only on the child run, at that step.
         """
-        from mlflow.entities import Metric
+        from mlflow.entities import Metric  # lazy: mlflow, only on this path
 
         now = _now_ms()
         numeric = {k: float(v) for k, v in metrics.items() if _is_number(v)}
@@ -170,7 +170,7 @@ def stage_run(stage: str, cfg: Config, params: Sequence[str]) -> Iterator[StageR
         yield NullRun()
         return
     set_env_defaults()
-    from mlflow import MlflowClient
+    from mlflow import MlflowClient  # lazy: mlflow, only on this path
 
     root = repo_root()
     uri = tracking_uri(cfg, root)
@@ -208,7 +208,7 @@ def record_refused_params(stage: str, raw, error: str) -> str | None:
     if it is valid and enabled; otherwise nothing is recorded (None).  The params logged
     are the file's, as strings; ``params.changed`` and the tags are as for any run.
     """
-    from mlflow import MlflowClient
+    from mlflow import MlflowClient  # lazy: mlflow, only on this path
 
     if not isinstance(raw, dict):
         return None
@@ -242,7 +242,7 @@ def one_line(exc: BaseException) -> str:
 def log_cached_stages(client, exp_id: str, parent: str, folder: Path) -> list[str]:
     """Log on ``parent`` the metrics files of the stages it has no child run of (module
     doc); returns those stages."""
-    from mlflow.entities import Metric
+    from mlflow.entities import Metric  # lazy: mlflow, only on this path
 
     query = f"tags.`mlflow.parentRunId` = '{parent}'"
     ran = {
@@ -345,7 +345,7 @@ def find_runs(
     """Pipeline (parent) runs of ``experiment``, or the child runs of ``stage``; oldest first."""
     set_env_defaults()
     check_uri(uri)
-    from mlflow import MlflowClient
+    from mlflow import MlflowClient  # lazy: mlflow, only on this path
 
     client = MlflowClient(tracking_uri=uri)
     exp = client.get_experiment_by_name(experiment)
@@ -429,7 +429,7 @@ def _parent(client, exp_id: str, tags: dict[str, str], flat: Mapping, preset: st
 
 
 def _log_params(client, run_id: str, params: Mapping) -> None:
-    from mlflow.entities import Param
+    from mlflow.entities import Param  # lazy: mlflow, only on this path
 
     items = [Param(k, str(v)[:6000]) for k, v in params.items()]
     for i in range(0, len(items), 100):

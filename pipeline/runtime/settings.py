@@ -104,6 +104,7 @@ class Runtime:
         if name not in METHODS:
             raise ValueError(f"unknown realization method {name!r}; expected one of {METHODS}")
         if name == "rtc_direct":
+            # lazy: loads mujoco, pxr, trimesh
             from pipeline.runtime.episode.loop import expected_latency
 
             rt = self.config

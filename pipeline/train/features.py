@@ -37,6 +37,7 @@ from tqdm import tqdm
 
 from pipeline.data.lerobot_read import dataset_columns, episode_frames, load_dataset
 from pipeline.infra.atomic import replace_dir, temp_sibling
+from pipeline.policy.settings import policy_kwargs
 
 FORMAT = "uam-feature-store/1"
 ARRAY_FILE = "features.npy"
@@ -348,9 +349,8 @@ def features_stage(
     The policy is built as the train stage builds it (its pretrained backbones; the
     trained parts' initialisation does not touch the features).
     """
-    from pipeline.policy.processor import ChunkProcessor
-    from pipeline.policy.registry import make_policy
-    from pipeline.policy.settings import policy_kwargs
+    from pipeline.policy.processor import ChunkProcessor  # lazy: loads torch
+    from pipeline.policy.registry import make_policy  # lazy: loads torch
 
     processor = ChunkProcessor.from_dataset(dataset)
     name, kwargs = policy_kwargs(policy_cfg)

@@ -65,7 +65,7 @@ class TrainReport:
 
 def make_accelerator(settings: TrainConfig):
     """An ``Accelerator`` for ``settings.device`` with bf16 where the device has it."""
-    from accelerate import Accelerator
+    from accelerate import Accelerator  # lazy: accelerate, only on this path
 
     cuda = settings.device == "cuda"
     if cuda and not torch.cuda.is_available():
@@ -299,7 +299,7 @@ class _Run:
         return float(acc.reduce(loss.detach(), reduction="mean")), lr, gnorm
 
     def save(self, out_dir: Path, step: int, history: dict, policy) -> Path:
-        from accelerate.utils import gather_object
+        from accelerate.utils import gather_object  # lazy: accelerate, only on this path
 
         path = ckpt_io.checkpoint_dir(out_dir, step)
         rng = gather_object([ckpt_io.rng_state(policy)])  # one per process, in rank order

@@ -28,8 +28,8 @@ def plot_loss(
 
     Uses matplotlib's object API with the Agg canvas, so no global backend is touched.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # lazy: matplotlib
+    from matplotlib.figure import Figure  # lazy: matplotlib, only on this path
 
     fig = Figure(figsize=(7.0, 4.0), dpi=110)
     FigureCanvasAgg(fig)

@@ -65,7 +65,7 @@ def make_scheduler(optimizer, schedule: WarmupCosine):
     ``schedule(s)``.  Its ``state_dict`` is plain JSON (the lambda is a bound method and
     is not stored), which :mod:`pipeline.train.checkpoint` relies on.
     """
-    from torch.optim.lr_scheduler import LambdaLR
+    from torch.optim.lr_scheduler import LambdaLR  # lazy: torch, only on this path
 
     for group in optimizer.param_groups:
         base = group.get("initial_lr", group["lr"])

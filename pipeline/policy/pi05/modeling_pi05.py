@@ -72,7 +72,7 @@ def _tiny_pi05(tiny: TinyDims):
     the two HF model classes (to shrink SigLIP, its projector and the vocabularies
     after PI05 has written its hard-coded 2B values into the configs).
     """
-    from lerobot.policies.pi05 import modeling_pi05 as m
+    from lerobot.policies.pi05 import modeling_pi05 as m  # lazy: lerobot, only on this path
 
     orig_pg, orig_ex = m.PaliGemmaForConditionalGenerationWithPiGemma, m.PiGemmaForCausalLM
 
@@ -122,7 +122,10 @@ def _patch(module, name, value):
 
 def pi05_lerobot_config(cfg: Pi05ChunkConfig):
     """The ``PI05Config`` for our features: two cameras, 8-D state, (10, 8) action."""
-    from lerobot.configs import FeatureType, PolicyFeature
+    from lerobot.configs import (  # lazy: lerobot, only on this path
+        FeatureType,
+        PolicyFeature,
+    )
     from lerobot.policies.pi05.configuration_pi05 import PI05Config
 
     img = PolicyFeature(type=FeatureType.VISUAL, shape=(3, cfg.resolution, cfg.resolution))
@@ -156,7 +159,7 @@ def resolve_base_weights(pretrained: str) -> Path:
             raise FileNotFoundError(f"pretrained base {pretrained!r}: no {WEIGHTS_FILE} in {local}")
         return path
     try:
-        from huggingface_hub import hf_hub_download
+        from huggingface_hub import hf_hub_download  # lazy: huggingface_hub, only on this path
 
         return Path(hf_hub_download(repo_id=pretrained, filename=WEIGHTS_FILE))
     except Exception as e:  # offline, gated, unknown id, no network: all the same to the user
@@ -221,7 +224,7 @@ def load_tokenizer(cfg: Pi05ChunkConfig):
             raise ValueError(f"tiny.vocab_size {cfg.tiny.vocab_size} < tokenizer size {len(tok)}")
         return tok
     try:
-        from transformers import AutoTokenizer
+        from transformers import AutoTokenizer  # lazy: transformers, only on this path
 
         return AutoTokenizer.from_pretrained(name)
     except Exception as e:
@@ -288,6 +291,7 @@ class PI05ChunkPolicy(ChunkPolicy):
 
     def __init__(self, config: Pi05ChunkConfig):
         super().__init__()
+        # lazy: lerobot, only on this path
         from lerobot.policies.pi05.modeling_pi05 import PI05Policy
 
         self.config = config
@@ -359,7 +363,7 @@ class PI05ChunkPolicy(ChunkPolicy):
 
     def _inputs(self, batch: dict):
         """Images, image masks, prompt tokens and masks in PI05's form."""
-        from lerobot.lerobot_types import TransitionKey
+        from lerobot.lerobot_types import TransitionKey  # lazy: lerobot, only on this path
         from lerobot.policies.pi05.processor_pi05 import Pi05PrepareStateTokenizerProcessorStep
 
         dev = self.device
@@ -421,6 +425,7 @@ class PI05ChunkPolicy(ChunkPolicy):
     # -- ChunkPolicy ---------------------------------------------------------------------
     def forward(self, batch: dict, *, generator: torch.Generator | None = None):
         """Masked flow-matching loss: mean over real (unpadded) entries and the 8 real dims."""
+        # lazy: lerobot, only on this path
         from lerobot.policies.common.vla_utils import pad_vector
 
         images, img_masks, tokens, masks = self._inputs(batch)
@@ -473,7 +478,7 @@ class PI05ChunkPolicy(ChunkPolicy):
         only; the noise is the one :meth:`sample_chunk` draws for the same generator,
         so ``max_guidance=0`` reproduces :meth:`sample_chunk` exactly.
         """
-        from lerobot.policies.common.vla_utils import (
+        from lerobot.policies.common.vla_utils import (  # lazy: lerobot, only on this path
             make_att_2d_masks,
             pad_vector,
             prepare_attention_masks_4d,

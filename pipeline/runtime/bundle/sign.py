@@ -23,6 +23,10 @@ import hashlib
 import json
 from pathlib import Path
 
+from cryptography.exceptions import InvalidSignature
+from cryptography.hazmat.primitives import serialization
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
+
 from pipeline.infra.atomic import write_json, write_with
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE, BundleError
 
@@ -38,8 +42,6 @@ def signature_path(bundle: str | Path) -> Path:
 
 def generate_keys(private_path: str | Path, public_path: str | Path) -> None:
     """A new Ed25519 key pair as PEM files (the private one 0600; neither overwritten)."""
-    from cryptography.hazmat.primitives import serialization
-    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
     private_path, public_path = Path(private_path), Path(public_path)
     for path in (private_path, public_path):
@@ -60,12 +62,6 @@ def generate_keys(private_path: str | Path, public_path: str | Path) -> None:
 
 
 def _load_key(path: str | Path, private: bool):
-    from cryptography.hazmat.primitives import serialization
-    from cryptography.hazmat.primitives.asymmetric.ed25519 import (
-        Ed25519PrivateKey,
-        Ed25519PublicKey,
-    )
-
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -86,7 +82,6 @@ def _load_key(path: str | Path, private: bool):
 
 
 def _raw_public(key) -> bytes:
-    from cryptography.hazmat.primitives import serialization
 
     return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw)
 
@@ -112,7 +107,6 @@ def sign_bundle(bundle, private_key: str | Path, out: str | Path | None = None) 
 
 def verify_manifest(manifest: bytes, signature: str | Path, public_key: str | Path) -> None:
     """BundleError unless ``signature`` (a sidecar file) is ``public_key``'s of ``manifest``."""
-    from cryptography.exceptions import InvalidSignature
 
     signature = Path(signature)
     if not signature.is_file():

@@ -13,7 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.expert.wholebody import plan_skill
 from pipeline.infra.atomic import write_json
+from pipeline.runtime.episode.policy_source import PolicySource
+from pipeline.runtime.serving.client import InProcessClient, PolicyClient
+from pipeline.runtime.settings import runtime_settings
+from pipeline.tasks.goals import interaction_goal
+from pipeline.tasks.skills import instruction
 
 INSTRUCTION_STREAM = 0x1A57  # seed stream of the instruction draw, beside the scene seed
 
@@ -30,17 +36,14 @@ def policy_client(
     checkpoint in process (``lerobot_policy``) or the bundle's policy in process, on
     ``device`` and seeded by ``seed``."""
     if server:
-        from pipeline.runtime.serving.client import PolicyClient
-
         host, _, port = server.rpartition(":")
         return PolicyClient(host or "127.0.0.1", int(port))
-    from pipeline.runtime.serving.client import InProcessClient
 
     if lerobot_policy:
-        from pipeline.runtime.serving.lerobot_stock import LeRobotInference
+        from pipeline.runtime.serving.lerobot_stock import LeRobotInference  # lazy: loads torch
 
         return InProcessClient(LeRobotInference.from_pretrained(lerobot_policy, device, seed=seed))
-    from pipeline.runtime.serving.inference import PolicyInference
+    from pipeline.runtime.serving.inference import PolicyInference  # lazy: loads torch
 
     policy, processor = bundle.load_policy(device)
     return InProcessClient(PolicyInference(policy, processor, seed=seed))
@@ -48,10 +51,10 @@ def policy_client(
 
 def plot_episode(layout, out, path: Path) -> Path:
     """The static scene's footprints from above with the executed base path."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, only on this path
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
     fig, ax = plt.subplots(figsize=(6, 6))
     for s in layout.static:
@@ -111,10 +114,8 @@ def oracle_skill_episode(
     instruction: str,
 ):
     """The expert oracle's episode on ``layout``'s scene, compiled under ``out_dir``."""
-    from pipeline.expert.wholebody import plan_skill
-    from pipeline.runtime.episode.local import oracle_episode
-    from pipeline.sim.synthesis import build_scene
-    from pipeline.tasks.goals import interaction_goal
+    from pipeline.runtime.episode.local import oracle_episode  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.sim.synthesis import build_scene  # lazy: loads mujoco, pxr, trimesh
 
     scene = build_scene(layout, out_dir)
     plan = plan_skill(layout, interaction_goal(layout))
@@ -136,11 +137,10 @@ def policy_skill_episode(
     instruction: str,
 ):
     """``client``'s episode on ``layout``'s scene, with cameras at the policy's image size."""
-    from pipeline.runtime.episode.local import run_episode
-    from pipeline.runtime.episode.loop import EpisodeSettings
-    from pipeline.runtime.episode.policy_source import PolicySource
-    from pipeline.sim.render import MultiViewRenderer
-    from pipeline.sim.synthesis import build_scene
+    from pipeline.runtime.episode.local import run_episode  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.runtime.episode.loop import EpisodeSettings  # lazy: loads mujoco, pxr, trimesh
+    from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
+    from pipeline.sim.synthesis import build_scene  # lazy: loads mujoco, pxr, trimesh
 
     h, w = client.metadata["image_size"]
     scene = build_scene(layout, out_dir, offscreen=(w, h))
@@ -179,9 +179,7 @@ def run_skill(
     (:func:`result_dict`) and ``trajectory.png`` (:func:`plot_episode`) to ``out_dir`` and
     returns the :class:`~pipeline.runtime.episode.loop.AsyncEpisodeResult`.
     """
-    from pipeline.runtime.settings import runtime_settings
-    from pipeline.scene.randomiser import layout_for_seed
-    from pipeline.tasks.skills import instruction
+    from pipeline.scene.randomiser import layout_for_seed  # lazy: loads mujoco, pxr, trimesh
 
     settings = runtime_settings(bundle.runtime)
     method = method or settings.config.realization

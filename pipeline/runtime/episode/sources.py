@@ -164,7 +164,7 @@ class OracleSource:
 
 def inpaint(chunk: np.ndarray, prefix: np.ndarray, prefix_len: int, soft_len: int) -> np.ndarray:
     """The ideal RTC result in trained form: W * prefix + (1 - W) * chunk (module doc)."""
-    from pipeline.policy.compact.rtc import prefix_weights
+    from pipeline.policy.compact.rtc import prefix_weights  # lazy: loads torch
 
     w = prefix_weights(int(prefix_len), int(soft_len), chunk.shape[0]).numpy().astype(float)
     return w[:, None] * prefix + (1.0 - w[:, None]) * chunk

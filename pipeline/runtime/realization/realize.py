@@ -209,7 +209,7 @@ class PathTracking(SampledPenalty):
         return f, {"base": {0: g_p}, "yaw": {0: g_yaw}, "arm": {0: g_arm}}
 
     def _evaluate_jit(self, samples):
-        from pipeline.runtime.realization._tracking_jit import track_eval
+        from pipeline.runtime.realization._tracking_jit import track_eval  # lazy: loads numba
 
         base, yaw, arm = samples["base"][0], samples["yaw"][0], samples["arm"][0]
         f = np.empty(base.shape[:2])
@@ -418,6 +418,7 @@ class ProgressProblem:
         out = np.empty(x.size)
         out[: g.size] = g
         if jitswitch.kernels() is not None:
+            # lazy: loads numba
             from pipeline.runtime.realization._tracking_jit import progress_eval
 
             w = self.w

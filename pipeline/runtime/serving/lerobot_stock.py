@@ -124,8 +124,12 @@ class LeRobotInference:
         cls, path: str | Path, device: str = "cpu", seed: int = 0, fps: float = 1.0 / C.CHUNK_DT
     ) -> LeRobotInference:
         """The policy and processors of a ``pretrained_model`` folder, as lerobot-eval loads."""
+        # lazy: lerobot, only on this path
         from lerobot.configs.policies import PreTrainedConfig
-        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+        from lerobot.policies.factory import (  # lazy: lerobot, only on this path
+            get_policy_class,
+            make_pre_post_processors,
+        )
 
         folder = check_checkpoint(path)
         config = PreTrainedConfig.from_pretrained(folder)
@@ -140,7 +144,7 @@ class LeRobotInference:
     @property
     def metadata(self) -> dict[str, Any]:
         """:class:`PolicyInference`'s metadata, with the stock policy's type and sampling."""
-        from lerobot import __version__
+        from lerobot import __version__  # lazy: lerobot, only on this path
 
         return {
             **I.contract_metadata(f"lerobot.{self.policy.config.type}", self.image_size),

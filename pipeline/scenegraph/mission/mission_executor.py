@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.expert.wholebody import plan_skill
 from pipeline.planning.bounds import BaseBounds
 from pipeline.planning.ik import RestPose
 from pipeline.robot.model import HOVER_ARM
@@ -86,6 +87,7 @@ from pipeline.scenegraph.navigation.transfer import (
 )
 from pipeline.sim.runner import EpisodeRunner
 from pipeline.tasks.contacts import StepInfoExtractor
+from pipeline.tasks.goals import interaction_goal
 from pipeline.tasks.monitors import build_collision_monitor, build_predicate
 from pipeline.tasks.skills import skill_spec
 
@@ -133,8 +135,6 @@ class OracleSkills:
         self.settings, self.params, self.slack = settings, params, float(slack)
 
     def __call__(self, layout: SceneLayout, instruction: str, t0: float, rng):
-        from pipeline.expert.wholebody import plan_skill
-        from pipeline.tasks.goals import interaction_goal
 
         try:
             plan = plan_skill(layout, interaction_goal(layout), self.params)

@@ -20,6 +20,12 @@ import numpy as np
 
 from pipeline import constants as C
 from pipeline.infra.atomic import write_json
+from pipeline.runtime.episode.policy_source import PolicySource
+from pipeline.runtime.settings import runtime_settings
+from pipeline.scenegraph.graph.builder import build_scene_graph
+from pipeline.scenegraph.graph.codec import save as save_graph
+from pipeline.scenegraph.language.composer import FixedPlanComposer, RuleComposer
+from pipeline.tasks.referring import NOUNS
 
 MISSION_TEXT_STREAM = 0x3E55  # seed stream of the mission instruction, beside the mission seed
 
@@ -41,7 +47,6 @@ if set(PHRASINGS) != set(C.MISSIONS):  # pragma: no cover - a data contract
 
 def mission_instruction(layout, rng: np.random.Generator) -> str:
     """One of the family's phrasings, naming the object as ``the <colour> <noun>``."""
-    from pipeline.tasks.referring import NOUNS
 
     target = layout.asset(layout.target_id)
     options = PHRASINGS[layout.task]
@@ -68,9 +73,11 @@ def prepare(
     unique: bool = False,
 ) -> MissionScene:
     """Write, compile and graph the mission scene of ``(mission, seed)`` under ``workdir``."""
-    from pipeline.scenegraph.graph.builder import build_scene_graph
-    from pipeline.scenegraph.mission.mission_scene import mission_layout, receptacle_ids
-    from pipeline.sim.synthesis import build_scene
+    from pipeline.scenegraph.mission.mission_scene import (  # lazy: loads mujoco, pxr, trimesh
+        mission_layout,
+        receptacle_ids,
+    )
+    from pipeline.sim.synthesis import build_scene  # lazy: loads mujoco, pxr, trimesh
 
     layout = mission_layout(mission, seed, unique=unique)
     scene = build_scene(layout, Path(workdir), offscreen=offscreen)
@@ -83,7 +90,6 @@ def prepare(
 def compose(ms: MissionScene, instruction: str, composer: str = "rules"):
     """The mission plan of ``instruction``: composed by the rules, or the family's fixed plan
     (YAML) narrowed by the instruction's references so that it grounds on this scene."""
-    from pipeline.scenegraph.language.composer import FixedPlanComposer, RuleComposer
 
     if composer == "fixed":
         return FixedPlanComposer().compose(instruction, ms.graph)
@@ -92,7 +98,10 @@ def compose(ms: MissionScene, instruction: str, composer: str = "rules"):
 
 def run_mission(ms: MissionScene, plan, runtime, skills, seed: int, **settings):
     """Execute ``plan`` on the prepared scene; ``settings`` go to ExecutorSettings."""
-    from pipeline.scenegraph.mission.mission_executor import ExecutorSettings, MissionExecutor
+    from pipeline.scenegraph.mission.mission_executor import (  # lazy: loads mujoco, pxr, trimesh
+        ExecutorSettings,
+        MissionExecutor,
+    )
 
     ex = MissionExecutor(ms.scene, ms.graph, runtime, skills, ExecutorSettings(**settings))
     return ex.run(plan, seed, ms.expected)
@@ -105,7 +114,6 @@ class PolicySkills:
         self.client, self.renderer, self.seed, self.timeout = client, renderer, seed, timeout
 
     def __call__(self, layout, instruction: str, t0: float, rng):
-        from pipeline.runtime.episode.policy_source import PolicySource
 
         return PolicySource(self.client, seed=self.seed), self.timeout
 
@@ -113,7 +121,6 @@ class PolicySkills:
 def mission_runtime(bundle, runtime=None):
     """The runtime settings of ``bundle``'s ``runtime.json`` or, without a bundle, of
     ``runtime`` (the caller's ``runtime`` config group: the library loads no config)."""
-    from pipeline.runtime.settings import runtime_settings
 
     if bundle is not None:
         return runtime_settings(bundle.runtime)
@@ -125,7 +132,6 @@ def mission_runtime(bundle, runtime=None):
 def write_mission_outputs(out: Path, ms: MissionScene, plan, res) -> None:
     """``scene_graph.json``, ``plan.json`` and ``result.json`` in ``out`` (the plot of the run,
     :func:`pipeline.eval.mission_plot.plot_mission`, is the caller's: evaluation draws it)."""
-    from pipeline.scenegraph.graph.codec import save as save_graph
 
     save_graph(ms.graph, out / "scene_graph.json")
     write_json(out / "plan.json", plan.to_json())

@@ -18,7 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.runtime.episode.skill import policy_client
 from pipeline.scenegraph.graph.model import SceneGraph
+from pipeline.scenegraph.language.composer import CompositionError
 from pipeline.scenegraph.mission.outcome import MissionResult
 from pipeline.scenegraph.mission.run import (
     MISSION_TEXT_STREAM,
@@ -67,7 +69,7 @@ def run_standalone_mission(
     cannot be composed (nothing written then but the scene), ValueError when ``"policy"`` has no
     bundle.
     """
-    from pipeline.scenegraph.language.composer import CompositionError
+    # lazy: loads mujoco, pxr, trimesh
     from pipeline.scenegraph.mission.mission_executor import OracleSkills
 
     if source == "policy" and bundle is None:
@@ -77,8 +79,7 @@ def run_standalone_mission(
     client = renderer = None
     try:
         if source == "policy":
-            from pipeline.runtime.episode.skill import policy_client
-            from pipeline.sim.render import MultiViewRenderer
+            from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
 
             client = policy_client(bundle, seed=seed)
             h, w = client.metadata["image_size"]
