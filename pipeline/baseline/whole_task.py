@@ -70,8 +70,6 @@ from pipeline.sim.expert import REF_KEYS, Outcome, coarse_reason
 from pipeline.sim.rollouts import ROLLOUT_FILE, RolloutSetReport, failure_summary
 from pipeline.sim.runner import EpisodeRunner
 from pipeline.sim.synthesis import EpisodeRecord, save_record
-from pipeline.tasks.contacts import StepInfoExtractor
-from pipeline.tasks.monitors import build_collision_monitor
 
 MISSION_FILE = "mission.json"
 SCENE_DIR = "scene"  # prepare() writes the stage here, inside the shard
@@ -147,18 +145,10 @@ class RecordingExecutor(MissionExecutor):
     """The mission executor on a :class:`RecordingRunner` (kept in ``self.runner``)."""
 
     runner: RecordingRunner | None = None
+    runner_type = RecordingRunner
 
-    def _runner(self) -> EpisodeRunner:  # as MissionExecutor._runner, recording
-        lay, model = self.layout, self.scene.model
-        self.runner = RecordingRunner(
-            model,
-            self.params,
-            keyframe=self.scene.init_key,
-            snapshot=StepInfoExtractor(model, tuple(a.instance_id for a in lay.assets)),
-            predicate=None,
-            collision_monitor=build_collision_monitor(lay),
-            record_every=self.settings.record_every,
-        )
+    def _runner(self) -> EpisodeRunner:  # as MissionExecutor._runner, kept
+        self.runner = super()._runner()
         return self.runner
 
 

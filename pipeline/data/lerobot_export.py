@@ -12,9 +12,9 @@ frame timestamps are the window times).  Features (:func:`dataset_features`):
   trained form, kept under prefixes that ``dataset_to_policy_features`` skips.  The chunk
   (CHUNK_LEN x ACTION_DIM) is stored flat, as CHUNK_LEN * ACTION_DIM named values
   ``k<k>.<action>`` in row-major order (:func:`pipeline.data.lerobot_read.chunk_of` gives
-  it its shape back): a 2-D feature becomes a ``datasets`` Array2D, which pandas reads as an extension dtype that
-  LeRobot's own dataset tools (``lerobot-edit-dataset`` delete_episodes, split) cannot
-  index.
+  it its shape back): a 2-D feature becomes a ``datasets`` Array2D, which pandas reads
+  as an extension dtype that LeRobot's own dataset tools (``lerobot-edit-dataset``
+  delete_episodes, split) cannot index.
 
 ``meta/stats.json`` gets exact statistics (:mod:`pipeline.data.stats`) for the state,
 the action, the anchor and the chunk (over its non-padded entries only); LeRobot's
@@ -135,7 +135,9 @@ def exact_feature_stats(shards: Sequence[FramesShard]) -> dict[str, dict[str, np
     """Exact stats of the windows of ``shards`` (:func:`window_stats`)."""
     fields = ("state", "action", "base_pose", "chunk", "chunk_is_pad")
     cat = {f: np.concatenate([getattr(s.windows, f) for s in shards]) for f in fields}
-    return window_stats(cat["state"], cat["action"], cat["chunk"], cat["chunk_is_pad"], cat["base_pose"])
+    return window_stats(
+        cat["state"], cat["action"], cat["chunk"], cat["chunk_is_pad"], cat["base_pose"]
+    )
 
 
 def window_stats(state, action, chunk, chunk_is_pad, base_pose) -> dict[str, dict[str, np.ndarray]]:
@@ -234,29 +236,15 @@ def export_dataset(
 
 
 def export_frame_set(
-    frames: str | Path,
-    root: str | Path,
-    *,
-    repo_id: str,
-    fps: int = 4,
-    vcodec: str = "libsvtav1",
-    max_windows: int | None = None,
-    progress: bool = True,
+    frames: str | Path, root: str | Path, *, repo_id: str, **options
 ) -> ExportReport:
     """A render stage's frame set ``frames`` (its ``index.json`` and shards) as a LeRobot
     dataset at ``root``: every indexed episode, skills interleaved (:func:`round_robin`, so
-    ``max_windows`` thins each skill alike), through :func:`export_dataset`."""
+    ``max_windows`` thins each skill alike), through :func:`export_dataset` with its keyword
+    ``options``."""
     frames = Path(frames)
     shards = round_robin([read_frames_shard(frames / e["key"]) for e in load_frame_index(frames)])
-    return export_dataset(
-        shards,
-        root,
-        repo_id=repo_id,
-        fps=fps,
-        vcodec=vcodec,
-        max_windows=max_windows,
-        progress=progress,
-    )
+    return export_dataset(shards, root, repo_id=repo_id, **options)
 
 
 def _check_consistent(shards: Sequence[FramesShard], fps: int) -> None:

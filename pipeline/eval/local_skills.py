@@ -23,13 +23,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from pipeline.config.errors import ConfigError
 from pipeline.config.validate import to_dict
 from pipeline.constants import GRIPPER_CLOSE_THRESHOLD
 from pipeline.eval import diagnostic
 from pipeline.eval.tables import collision_runs, failure_counts, mechanism_table, success_table
+from pipeline.eval.threads import single_threaded
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.expert.wholebody import plan_skill
 from pipeline.infra.atomic import write_json
@@ -180,11 +180,7 @@ def run_trial(folder: Path, inputs: Mapping) -> dict:
     One BLAS and one torch thread per trial: the executor already runs one trial per
     core, and oversubscribed threads made the realization several times slower.
     """
-    import torch  # lazy: only this path needs torch
-
-    torch.set_num_threads(1)
-    with threadpool_limits(1):
-        return _run_trial(folder, inputs)
+    return single_threaded(_run_trial, folder, inputs)
 
 
 def _run_trial(folder: Path, inputs: Mapping) -> dict:

@@ -216,46 +216,57 @@ def _draw_top(ax, graph: SceneGraph, routes, pos, t, norm) -> object:
         )
     # routes: region, polyline, handoff
     for i, r in enumerate(routes):
-        colour, ls, label = _route_style(i, r)
-        region = _points(r.get("region"), f"route {i} 'region'")
-        if len(region):
-            ax.scatter(region[:, 0], region[:, 1], s=5, c=colour, alpha=0.5, lw=0, zorder=5)
-        pts = _points(r.get("points"), f"route {i} 'points'")
-        if len(pts):
-            marker = "x" if r.get("kind") == "straight" else "."
-            ax.plot(
-                pts[:, 0],
-                pts[:, 1],
-                ls=ls,
-                marker=marker,
-                ms=5,
-                color=colour,
-                lw=1.6,
-                label=label,
-                zorder=8,
-            )
-        hand = _points(r.get("handoff"), f"route {i} 'handoff'")
-        if len(hand):
-            ax.scatter(
-                hand[:, 0],
-                hand[:, 1],
-                s=160,
-                marker="*",
-                c=colour,
-                edgecolors="k",
-                linewidths=0.7,
-                zorder=10,
-                label=f"handoff pose (route {i})",
-            )
+        _draw_route(ax, i, r, 1, labelled=True)
     # the executed path
     mappable = _draw_path(ax, pos[:, :2], t, norm)
+    _frame(ax, lo, hi, 1, "top view (x-y)")
+    return mappable
+
+
+def _draw_route(ax, i: int, r: Mapping, dim_y: int, *, labelled: bool) -> None:
+    """Route ``i``'s candidate region, polyline and handoff poses, x against dimension
+    ``dim_y``; the polyline named in the legend where ``labelled``."""
+    colour, ls, label = _route_style(i, r)
+    region = _points(r.get("region"), f"route {i} 'region'")
+    if len(region):
+        ax.scatter(region[:, 0], region[:, dim_y], s=5, c=colour, alpha=0.5, lw=0, zorder=5)
+    pts = _points(r.get("points"), f"route {i} 'points'")
+    if len(pts):
+        marker = "x" if r.get("kind") == "straight" else "."
+        ax.plot(
+            pts[:, 0],
+            pts[:, dim_y],
+            ls=ls,
+            marker=marker,
+            ms=5,
+            color=colour,
+            lw=1.6,
+            label=label if labelled else None,
+            zorder=8,
+        )
+    hand = _points(r.get("handoff"), f"route {i} 'handoff'")
+    if len(hand):
+        ax.scatter(
+            hand[:, 0],
+            hand[:, dim_y],
+            s=160,
+            marker="*",
+            c=colour,
+            edgecolors="k",
+            linewidths=0.7,
+            zorder=10,
+            label=f"handoff pose (route {i})",
+        )
+
+
+def _frame(ax, lo, hi, dim_y: int, title: str) -> None:
+    """Limits (x against dimension ``dim_y`` of the bounds), equal aspect, labels, title."""
     ax.set_xlim(lo[0] - 0.1, hi[0] + 0.1)
-    ax.set_ylim(lo[1] - 0.1, hi[1] + 0.1)
+    ax.set_ylim(lo[dim_y] - 0.1, hi[dim_y] + 0.1)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title("top view (x-y)", fontsize=9)
-    return mappable
+    ax.set_ylabel(f"{'xyz'[dim_y]} [m]")
+    ax.set_title(title, fontsize=9)
 
 
 def _draw_path(ax, xy: np.ndarray, t: np.ndarray, norm):
@@ -309,36 +320,9 @@ def _draw_side(ax, graph: SceneGraph, routes, pos, t, norm) -> None:
         colour = n.colour if mcolors.is_color_like(n.colour) else "C1"
         ax.scatter(n.pos[0], n.pos[2], s=28, c=[colour], edgecolors="k", linewidths=0.6, zorder=6)
     for i, r in enumerate(routes):
-        colour, ls, _ = _route_style(i, r)
-        region = _points(r.get("region"), f"route {i} 'region'")
-        if len(region):
-            ax.scatter(region[:, 0], region[:, 2], s=5, c=colour, alpha=0.5, lw=0, zorder=5)
-        pts = _points(r.get("points"), f"route {i} 'points'")
-        if len(pts):
-            marker = "x" if r.get("kind") == "straight" else "."
-            ax.plot(
-                pts[:, 0], pts[:, 2], ls=ls, marker=marker, ms=5, color=colour, lw=1.6, zorder=8
-            )
-        hand = _points(r.get("handoff"), f"route {i} 'handoff'")
-        if len(hand):
-            ax.scatter(
-                hand[:, 0],
-                hand[:, 2],
-                s=160,
-                marker="*",
-                c=colour,
-                edgecolors="k",
-                linewidths=0.7,
-                zorder=10,
-                label=f"handoff pose (route {i})",
-            )
+        _draw_route(ax, i, r, 2, labelled=False)
     _draw_path(ax, pos[:, [0, 2]], t, norm)
-    ax.set_xlim(lo[0] - 0.1, hi[0] + 0.1)
-    ax.set_ylim(lo[2] - 0.1, hi[2] + 0.1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.set_title("side view (x-z)", fontsize=9)
+    _frame(ax, lo, hi, 2, "side view (x-z)")
 
 
 def plot_mission(graph: SceneGraph, result, path: str | os.PathLike, *, dpi: int = 100) -> Path:

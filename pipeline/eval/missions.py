@@ -21,13 +21,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from pipeline.eval.local_skills import _policy
 from pipeline.eval.mission_plot import plot_mission
 from pipeline.eval.mission_report import mission_section
 from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
 from pipeline.eval.monolithic import NAME as BASELINE
+from pipeline.eval.threads import single_threaded
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.eval.video import render_video
 from pipeline.infra.atomic import write_json
@@ -100,11 +100,7 @@ def mission_jobs(
 
 def run_mission_trial(folder: Path, inputs: Mapping) -> dict:
     """One mission trial into ``folder`` (``mission.json``, ``mission.png``); its summary."""
-    import torch  # lazy: only this path needs torch
-
-    torch.set_num_threads(1)
-    with threadpool_limits(1):
-        return _run(folder, inputs)
+    return single_threaded(_run, folder, inputs)
 
 
 def _graph(inputs: Mapping):

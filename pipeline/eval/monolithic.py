@@ -24,9 +24,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from pipeline.eval.stats import wilson
+from pipeline.eval.threads import single_threaded
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.infra.atomic import write_json
 from pipeline.infra.shards import ShardJob, code_fingerprint, shard_hash
@@ -171,11 +171,7 @@ def _inference(policy_dir: str, sha: str):
 
 def run_whole_task_trial(folder: Path, inputs: Mapping) -> dict:
     """One monolithic mission trial into ``folder``; its index entry."""
-    import torch  # lazy: only this path needs torch
-
-    torch.set_num_threads(1)
-    with threadpool_limits(1):
-        return _run(folder, inputs)
+    return single_threaded(_run, folder, inputs)
 
 
 def _run(folder: Path, inputs: Mapping) -> dict:

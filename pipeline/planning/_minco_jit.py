@@ -161,18 +161,23 @@ def band_factor(tp, s, fac, ab2, piv):
 
 
 @njit(**_JIT)
+def _swap_rows(b, j, p):
+    """Swap rows ``j`` and ``p`` of ``b`` in place (LAPACK's row interchange; none if equal)."""
+    if p != j:
+        for d in range(b.shape[1]):
+            tmp = b[p, d]
+            b[p, d] = b[j, d]
+            b[j, d] = tmp
+
+
+@njit(**_JIT)
 def _lu_solve(ab, piv, b):
     """Overwrite ``b`` (n, m) with A^-1 b for :func:`band_factor`'s factors (``dgbtrs`` 'N')."""
     n, m = b.shape
     kv = 2 * (ab.shape[1] - 1) // 3
     kl = kv // 2
     for j in range(n - 1):
-        p = piv[j]
-        if p != j:
-            for d in range(m):
-                tmp = b[p, d]
-                b[p, d] = b[j, d]
-                b[j, d] = tmp
+        _swap_rows(b, j, piv[j])
         for r in range(1, min(kl, n - 1 - j) + 1):
             lv = ab[j, kv + r]
             if lv != 0.0:
@@ -214,12 +219,7 @@ def _lu_solve_t(ab, piv, b):
                     acc[d] += b[j + r, d] * lv
         for d in range(m):
             b[j, d] -= acc[d]
-        p = piv[j]
-        if p != j:
-            for d in range(m):
-                tmp = b[p, d]
-                b[p, d] = b[j, d]
-                b[j, d] = tmp
+        _swap_rows(b, j, piv[j])
 
 
 @njit(**_JIT)

@@ -25,6 +25,7 @@ signatures so the training loop, the server and the runtime can rely on them.
 
 from __future__ import annotations
 
+import json
 from abc import ABC, abstractmethod
 from pathlib import Path
 
@@ -34,6 +35,18 @@ from torch import nn
 CONFIG_FILE = "config.json"  # {"policy_type": ..., ...the policy's config...}
 WEIGHTS_FILE = "model.safetensors"  # trainable (or adapter) weights; never pickle
 PROCESSOR_FILE = "processor.json"  # the ChunkProcessor: stats, feature keys, image size
+
+
+def read_config_file(directory: str | Path) -> tuple[Path, object]:
+    """(path, parsed JSON) of a checkpoint folder's ``config.json``; errors name the file."""
+    path = Path(directory) / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: not a policy checkpoint folder")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    return path, data
 
 
 class ChunkPolicy(nn.Module, ABC):

@@ -18,10 +18,9 @@ the processor's ``processor.json`` (:mod:`pipeline.policy.base`).
 from __future__ import annotations
 
 import importlib
-import json
 from pathlib import Path
 
-from pipeline.policy.base import CONFIG_FILE, ChunkPolicy
+from pipeline.policy.base import ChunkPolicy, read_config_file
 from pipeline.policy.processor import ChunkProcessor
 
 POLICIES: dict[str, str] = {
@@ -67,13 +66,7 @@ def make_policy(policy_type: str, config_dict: dict, processor: ChunkProcessor) 
 
 def read_policy_type(directory: str | Path) -> str:
     """The ``policy_type`` recorded in a checkpoint folder's ``config.json``."""
-    path = Path(directory) / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: not a policy checkpoint folder")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    path, data = read_config_file(directory)
     if not isinstance(data, dict) or not isinstance(data.get("policy_type"), str):
         raise ValueError(f"{path}: no 'policy_type' string")
     return data["policy_type"]

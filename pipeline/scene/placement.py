@@ -94,6 +94,12 @@ def make_asset(
     )
 
 
+def _standing_at(rng, iid, ident, geometry, area, xy, support: StaticPrim, r: LayoutRanges):
+    """The asset at world ``xy`` of ``area``, standing on ``support``, its yaw drawn from ``r``."""
+    yaw = uniform(rng, r.object_yaw)
+    return make_asset(iid, ident, geometry, area, xy, support_top(support), yaw, support.name)
+
+
 def place_on_table(rng, iid, ident, table: StaticPrim, others, r: LayoutRanges, front: bool):
     """An upright asset on ``table`` clear of ``others`` ((asset, footprint) pairs), or None."""
     geometry = build_asset(ident.category, sample_dims(ident.category, rng))
@@ -113,16 +119,7 @@ def place_on_table(rng, iid, ident, table: StaticPrim, others, r: LayoutRanges, 
             else rng.uniform(-max(lim[1], 0.0), max(lim[1], 0.0))
         )
         xy = to_world_2d((lx, ly), table.pose.pos[:2], tyaw)
-        asset = make_asset(
-            iid,
-            ident,
-            geometry,
-            table.area,
-            xy,
-            support_top(table),
-            uniform(rng, r.object_yaw),
-            table.name,
-        )
+        asset = _standing_at(rng, iid, ident, geometry, table.area, xy, table, r)
         fp = footprint(asset, geometry)
         if not footprint_inside_rect(fp, table.pose.pos[:2], tyaw, (hx, hy), r.edge_margin):
             continue
@@ -144,16 +141,7 @@ def place_beside_table(
         lx = side * (hx + uniform(rng, r.bin_gap) + rad)
         ly = hy - rad - rng.uniform(0.0, 0.15)
         xy = to_world_2d((lx, ly), table.pose.pos[:2], tyaw)
-        asset = make_asset(
-            iid,
-            ident,
-            geometry,
-            table.area,
-            xy,
-            support_top(floor),
-            uniform(rng, r.object_yaw),
-            floor.name,
-        )
+        asset = _standing_at(rng, iid, ident, geometry, table.area, xy, floor, r)
         tall = [s for s in static if s.kind != "floor"]
         if all(
             rect_distance(xy, s.pose.pos[:2], quat_yaw(s.pose.quat), s.half_size[:2])

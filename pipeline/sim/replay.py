@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +44,7 @@ from pipeline.mj import mujoco
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.compiler import compile_stage
 from pipeline.sim.render import MultiViewRenderer
-from pipeline.sim.rollouts import ROLLOUT_CODE
+from pipeline.sim.rollouts import ROLLOUT_CODE, ShardSetReport
 from pipeline.sim.synthesis import load_record
 
 PREVIEW_FILE = "preview.png"  # a contact sheet of the first episode of every skill
@@ -59,17 +58,8 @@ FRAMES_CODE = (
 )
 
 
-@dataclass(frozen=True)
-class FrameSetReport:
-    """What one render stage run did: the index and how many shards were built or reused."""
-
-    index: list[dict]
-    built: int
-    cached: int
-    pruned: int
-    seconds: float
-    timings: dict[str, dict] = field(default_factory=dict)  # key -> seconds of a built one
-    repaired: int = 0
+class FrameSetReport(ShardSetReport):
+    """What one render stage run did (a :class:`ShardSetReport` of rendered episodes)."""
 
     @property
     def n_windows(self) -> int:

@@ -60,8 +60,8 @@ _PERTURB_STREAM = 0xDA27  # the execution's perturbation (planner.perturb)
 
 
 @dataclass(frozen=True)
-class RolloutSetReport:
-    """What one plan stage run did: the index and how many shards were built or reused."""
+class ShardSetReport:
+    """What one shard stage run did: the index and how many shards were built or reused."""
 
     index: list[dict]
     built: int
@@ -70,6 +70,10 @@ class RolloutSetReport:
     seconds: float
     timings: dict[str, dict] = field(default_factory=dict)  # key -> seconds of a built one
     repaired: int = 0
+
+
+class RolloutSetReport(ShardSetReport):
+    """What one plan stage run did (a :class:`ShardSetReport` of rollouts)."""
 
     @property
     def kept(self) -> list[dict]:

@@ -74,36 +74,26 @@ class SkillSpec:
 
 _GRASP_TEMPLATES = ("pick up {target}", "grasp {target}", "grab {target}", "lift {target}")
 
+
+def _grasp_skill(name: str, category: str, template: str) -> SkillSpec:
+    """A grasp of a free ``category`` object: the shared grasp phrasings plus ``template``."""
+    return SkillSpec(
+        name,
+        target_category=category,
+        receptacle_category=None,
+        target_held=False,
+        predicate="grasp",
+        time_limit=20.0,
+        templates=(*_GRASP_TEMPLATES, template),
+    )
+
+
 SKILL_SPECS: dict[str, SkillSpec] = {
     s.name: s
     for s in (
-        SkillSpec(
-            "grasp_bottle",
-            target_category="bottle",
-            receptacle_category=None,
-            target_held=False,
-            predicate="grasp",
-            time_limit=20.0,
-            templates=(*_GRASP_TEMPLATES, "take hold of {target} from the side"),
-        ),
-        SkillSpec(
-            "grasp_rect_block",
-            target_category="rect_block",
-            receptacle_category=None,
-            target_held=False,
-            predicate="grasp",
-            time_limit=20.0,
-            templates=(*_GRASP_TEMPLATES, "grasp {target} from above"),
-        ),
-        SkillSpec(
-            "grasp_fan_block",
-            target_category="fan_block",
-            receptacle_category=None,
-            target_held=False,
-            predicate="grasp",
-            time_limit=20.0,
-            templates=(*_GRASP_TEMPLATES, "grasp {target} from above"),
-        ),
+        _grasp_skill("grasp_bottle", "bottle", "take hold of {target} from the side"),
+        _grasp_skill("grasp_rect_block", "rect_block", "grasp {target} from above"),
+        _grasp_skill("grasp_fan_block", "fan_block", "grasp {target} from above"),
         SkillSpec(
             "water_plant",
             target_category="bottle",
@@ -153,12 +143,17 @@ if tuple(SKILL_SPECS) != C.SKILLS:
     raise RuntimeError("SKILL_SPECS must cover constants.SKILLS in order")
 
 
+def _look_up(specs: dict, name: str, what: str, known: tuple[str, ...]):
+    """``specs[name]``; ``ValueError`` naming the ``known`` names for an unknown one."""
+    try:
+        return specs[name]
+    except KeyError:
+        raise ValueError(f"unknown {what} {name!r} (known: {known})") from None
+
+
 def skill_spec(name: str) -> SkillSpec:
     """The :class:`SkillSpec` of ``name``; ``ValueError`` for an unknown skill."""
-    try:
-        return SKILL_SPECS[name]
-    except KeyError:
-        raise ValueError(f"unknown skill {name!r} (known: {C.SKILLS})") from None
+    return _look_up(SKILL_SPECS, name, "skill", C.SKILLS)
 
 
 def check_layout(layout: SceneLayout, spec: SkillSpec) -> None:
@@ -293,7 +288,4 @@ if tuple(MISSION_SPECS) != C.MISSIONS:
 
 def mission_spec(name: str) -> MissionSpec:
     """The :class:`MissionSpec` of ``name``; ``ValueError`` for an unknown mission."""
-    try:
-        return MISSION_SPECS[name]
-    except KeyError:
-        raise ValueError(f"unknown mission {name!r} (known: {C.MISSIONS})") from None
+    return _look_up(MISSION_SPECS, name, "mission", C.MISSIONS)

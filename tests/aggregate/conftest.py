@@ -5,30 +5,20 @@ from __future__ import annotations
 import pytest
 
 from tests.data.test_frames import make_shard
+from tests.train.dataset_support import (  # noqa: F401 (hub_offline: an autouse fixture)
+    export_tiny_dataset,
+    hub_offline,
+)
 
 REPO = "local/uam-aggregate-test"
 SIZE = 32
 
 
-@pytest.fixture(autouse=True)
-def _offline(monkeypatch):
-    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-
-
 @pytest.fixture(scope="session")
 def expert_root(tmp_path_factory):
     """3 expert episodes x 6 windows at 32x32, written by the export stage's library."""
-    import os
-
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    from pipeline.data.lerobot_export import export_dataset
-
-    parent = tmp_path_factory.mktemp("expert-shards")
     tasks = ("grasp_bottle", "water_plant", "store_block")
-    shards = [make_shard(parent, task=t, seed=s, n=6, size=SIZE)[0] for s, t in enumerate(tasks)]
-    root = tmp_path_factory.mktemp("expert") / "dataset"
-    export_dataset(shards, root, repo_id=REPO, progress=False)
-    return root
+    return export_tiny_dataset(tmp_path_factory, "expert", REPO, tasks, 6, SIZE)
 
 
 @pytest.fixture(scope="session")

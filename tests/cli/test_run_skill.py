@@ -25,48 +25,24 @@ def ckpt(tmp_path_factory):
     return save_tiny_act(tmp_path_factory.mktemp("act") / "pretrained_model")
 
 
+def _run(bundle, out, *args: str) -> tuple[int, dict]:
+    """``uam-run-skill`` of grasp_rect_block from ``bundle`` into ``out``: (exit code, record)."""
+    argv = ["--bundle", str(bundle), "--task", "grasp_rect_block", *args, "--out", str(out)]
+    code = run_skill.main(argv)
+    return code, json.loads((out / "result.json").read_text())
+
+
 def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):
     out = tmp_path / "out"
-    code = run_skill.main(
-        [
-            "--bundle",
-            str(bundle),
-            "--task",
-            "grasp_rect_block",
-            "--seed",
-            "0",
-            "--condition",
-            "C1",
-            "--timeout",
-            "1.5",
-            "--out",
-            str(out),
-        ]
-    )
+    code, rec = _run(bundle, out, "--seed", "0", "--condition", "C1", "--timeout", "1.5")
     assert code == 1  # an untrained policy does not grasp in 1.5 s
-    rec = json.loads((out / "result.json").read_text())
     assert rec["method"] == "mpar" and rec["condition"] == "C1" and not rec["success"]
     assert rec["metrics"]["chunks"] >= 2 and len(rec["chunks"]) == rec["metrics"]["chunks"]
     assert (out / "trajectory.png").stat().st_size > 1000
 
 
 def test_oracle_episode_from_the_bundle_succeeds(bundle, tmp_path):
-    out = tmp_path / "oracle"
-    code = run_skill.main(
-        [
-            "--bundle",
-            str(bundle),
-            "--task",
-            "grasp_rect_block",
-            "--source",
-            "oracle",
-            "--condition",
-            "C2",
-            "--out",
-            str(out),
-        ]
-    )
-    rec = json.loads((out / "result.json").read_text())
+    code, rec = _run(bundle, tmp_path / "oracle", "--source", "oracle", "--condition", "C2")
     assert code == 0 and rec["success"] and rec["metrics"]["handoffs"] > 3
 
 
@@ -76,23 +52,8 @@ def test_bad_bundle_is_a_clear_error(tmp_path, capsys):
 
 
 def test_an_episode_runs_with_the_stock_policy(bundle, ckpt, tmp_path):
-    out = tmp_path / "out"
-    code = run_skill.main(
-        [
-            "--bundle",
-            str(bundle),
-            "--lerobot-policy",
-            str(ckpt),
-            "--task",
-            "grasp_rect_block",
-            "--timeout",
-            "1.0",
-            "--out",
-            str(out),
-        ]
-    )
+    code, rec = _run(bundle, tmp_path / "out", "--lerobot-policy", str(ckpt), "--timeout", "1.0")
     assert code == 1  # an untrained policy does not grasp in 1 s
-    rec = json.loads((out / "result.json").read_text())
     assert rec["method"] == "mpar" and not rec["success"]
     assert rec["metrics"]["chunks"] >= 2 and len(rec["chunks"]) == rec["metrics"]["chunks"]
 

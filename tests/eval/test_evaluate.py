@@ -12,18 +12,9 @@ from pipeline.eval.local_skills import LOCAL_SKILLS
 from pipeline.eval.missions import MISSIONS
 from pipeline.eval.monolithic import WHOLE_TASK
 from pipeline.eval.trial_kind import EvalRun, Summary
+from tests.eval.eval_support import ORACLE_SMOKE
 
-OVERRIDES = [
-    "preset=smoke",
-    "eval.source=oracle",
-    "eval.tasks=[store_block]",
-    "eval.methods=[mpar]",
-    "eval.conditions=[C0]",
-    "eval.missions.source=oracle",
-    "eval.missions.variants=[full,-R]",
-    "eval.missions.ablation_families=[water_plant]",
-    "eval.missions.baseline=true",
-]
+OVERRIDES = [*ORACLE_SMOKE, "eval.missions.baseline=true"]
 SCENES = tuple(
     {"mission": m, "seed": s, "stage": f"{m}/{s}/scene.usda", "graph": f"g/{m}_{s}.json"}
     | {"expected": {}}

@@ -11,6 +11,7 @@ from matplotlib.image import imread
 from pipeline.eval.mission_plot import _title, plot_mission
 from pipeline.planning.ik import RestPose
 from pipeline.scenegraph.graph.builder import build_scene_graph
+from pipeline.scenegraph.mission.mission_executor import route_info
 from pipeline.scenegraph.mission.mission_scene import mission_layout
 from pipeline.scenegraph.navigation.regions import interaction_candidates
 from pipeline.scenegraph.navigation.routing import route
@@ -24,17 +25,7 @@ def scene():
     cands = interaction_candidates(graph, "water_plant", layout.target_id, "plant_pot_0", uam=None)
     pose = RestPose(layout.uam.pos, layout.uam.yaw, layout.uam.theta)
     r = route(graph, cands.attach(graph, pose), cands)
-    info = {
-        "kind": r.kind,
-        "cells": list(r.cells),
-        "points": r.points.round(4).tolist(),
-        "handoff": r.handoff.pos.round(4).tolist(),
-        "blocked": bool(r.blocked),
-        "region": [c.pos.round(4).tolist() for c in cands.candidates],
-        "purpose": "water_plant",
-        "step": 0,
-    }
-    return layout, graph, info
+    return layout, graph, route_info(r, cands, "water_plant", 0)
 
 
 def _result(info: dict, **over) -> dict:

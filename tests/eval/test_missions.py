@@ -12,17 +12,11 @@ from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
 from pipeline.infra.executor import SerialExecutor
 from pipeline.scenegraph.mission.mission_set import build_mission_set
+from tests.eval.eval_support import ORACLE_SMOKE
 
 OVERRIDES = [
-    "preset=smoke",
-    "eval.source=oracle",
-    "eval.tasks=[store_block]",
-    "eval.methods=[mpar]",
-    "eval.conditions=[C0]",
+    *ORACLE_SMOKE,
     "eval.timeout=20",
-    "eval.missions.source=oracle",
-    "eval.missions.variants=[full,-R]",
-    "eval.missions.ablation_families=[water_plant]",
     "eval.missions.ablation_per_family=1",
     "mission.seeds_per_family=1",
 ]

@@ -1,9 +1,10 @@
-"""Finite differences and random MINCO inputs shared by the planning tests."""
+"""Finite differences, MINCO inputs and the jit/numpy switch shared by the planning tests."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from pipeline.planning import jitswitch
 from pipeline.planning.minco import Minco
 
 
@@ -38,3 +39,32 @@ def random_minco(rng: np.random.Generator, s: int, n: int, dim: int, scale: floa
 
 def solve(s, head, tail, q, T) -> Minco:
     return Minco.solve(s, head, tail, q, T)
+
+
+def assert_matches_numpy(a, b, what: str, tol: float = 1e-10) -> None:
+    """The fast path's ``a`` equals the numpy path's ``b`` to ``tol``, relative to ``b``."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape, f"{what}: shapes {a.shape} vs {b.shape}"
+    scale = max(float(np.max(np.abs(b), initial=0.0)), 1e-300)
+    err = float(np.max(np.abs(a - b), initial=0.0)) / scale
+    assert err < tol, f"{what}: the fast path differs from numpy by {err:.2e} (relative)"
+
+
+def both_paths(fn):
+    """fn() with the kernels on, then on the numpy path: (fast, ref)."""
+    with jitswitch.enabled(True):
+        fast = fn()
+    with jitswitch.enabled(False):
+        ref = fn()
+    return fast, ref
+
+
+def valid_solve_args() -> dict:
+    """Keyword arguments of a valid ``Minco.solve`` (s=3, three unit pieces in 3-D)."""
+    return {
+        "s": 3,
+        "head": np.zeros((3, 3)),
+        "tail": np.ones((3, 3)),
+        "waypoints": np.zeros((2, 3)),
+        "durations": [1.0, 1.0, 1.0],
+    }

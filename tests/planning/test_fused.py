@@ -22,12 +22,11 @@ from pipeline.planning.fused import kernel_spec
 from pipeline.planning.optimize import Problem, TrajectorySpec
 from pipeline.planning.polytope import Polyhedron
 from pipeline.planning.timemap import tau_map
-from tests.planning.helpers import assert_grad_close, central_diff
+from tests.planning.helpers import assert_grad_close, assert_matches_numpy, both_paths, central_diff
 from tests.planning.test_optimize import _whole_body_problem
 
 pytestmark = pytest.mark.skipif(not jitswitch.available(), reason="numba unavailable")
 
-TOL = 1e-10
 ARM = ArmBounds((-0.3, -0.2, -0.4), (0.3, 0.4, 0.2), (0.5, 0.6, 0.4))
 HINGE = P.CubicHinge()
 
@@ -59,22 +58,6 @@ PENALTIES = {
     "corridor": (lambda n: _corridor(n, 3), "base", 3, 3),
     "corridor-2d": (lambda n: _corridor(n, 2), "base", 2, 2),
 }
-
-
-def _both(fn):
-    with jitswitch.enabled(True):
-        fast = fn()
-    with jitswitch.enabled(False):
-        ref = fn()
-    return fast, ref
-
-
-def _close(a, b, what: str, tol: float = TOL) -> None:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape, f"{what}: shapes {a.shape} vs {b.shape}"
-    scale = max(float(np.max(np.abs(b), initial=0.0)), 1e-300)
-    err = float(np.max(np.abs(a - b), initial=0.0)) / scale
-    assert err < tol, f"{what}: fused path differs from numpy by {err:.2e} (relative)"
 
 
 def _one_traj_problem(key: str, n: int = 3, seed: int = 0, **kw) -> Problem:
@@ -116,11 +99,11 @@ def test_penalties_without_a_kernel_stay_on_numpy():
         list(prob.specs.values()), prob.durations0, [Custom(0.3, weight=3.0), *prob.penalties]
     )
     x = prob.initial_guess()
-    (c_j, g_j), (c_n, g_n) = _both(lambda: prob.cost_and_grad(x))
+    (c_j, g_j), (c_n, g_n) = both_paths(lambda: prob.cost_and_grad(x))
     with jitswitch.enabled(True):
         assert len(prob.fused_evaluator()._py) == 1
-    _close(c_j, c_n, "cost")
-    _close(g_j, g_n, "gradient")
+    assert_matches_numpy(c_j, c_n, "cost")
+    assert_matches_numpy(g_j, g_n, "gradient")
 
 
 @pytest.mark.parametrize("key", sorted(PENALTIES))
@@ -142,12 +125,12 @@ def test_penalty_kernels_match_their_numpy_evaluate(key):
     assert not status
     val, grads = pen.evaluate({traj: x.transpose(0, 2, 3, 1)})
     assert np.any(val > 0), "choose samples that activate the penalty"
-    _close(v - v0, pen.weight * val, "values")
+    assert_matches_numpy(v - v0, pen.weight * val, "values")
     want = np.zeros_like(g0)
     for d, gd in grads[traj].items():
         want[d] = pen.weight * np.moveaxis(gd, -1, 0)
     assert set(grads[traj]) == set(spec.writes)
-    _close(g - g0, want, "sample gradients")
+    assert_matches_numpy(g - g0, want, "sample gradients")
 
 
 @pytest.mark.parametrize("key", sorted(PENALTIES))
@@ -159,9 +142,9 @@ def test_fused_gradient_of_every_penalty_matches_finite_differences(key):
         assert _penalty_part(prob, x) > 1e-3, "choose inputs that activate the penalty"
         fd = central_diff(lambda y: prob.cost_and_grad(y)[0], x)
     assert_grad_close(grad, fd, 2e-6, key)
-    (c_j, g_j), (c_n, g_n) = _both(lambda: prob.cost_and_grad(x))
-    _close(c_j, c_n, "cost")
-    _close(g_j, g_n, "gradient")
+    (c_j, g_j), (c_n, g_n) = both_paths(lambda: prob.cost_and_grad(x))
+    assert_matches_numpy(c_j, c_n, "cost")
+    assert_matches_numpy(g_j, g_n, "gradient")
 
 
 def _penalty_part(prob: Problem, x) -> float:
@@ -174,9 +157,9 @@ def test_whole_body_problem_matches_the_numpy_path(n, durations):
     rng = np.random.default_rng(10 + n)
     prob = _whole_body_problem(rng, n=n, optimize_durations=durations)
     x = prob.initial_guess() + rng.normal(0.0, 0.05, prob.initial_guess().shape)
-    (c_j, g_j), (c_n, g_n) = _both(lambda: prob.cost_and_grad(x))
-    _close(c_j, c_n, "cost")
-    _close(g_j, g_n, "gradient")
+    (c_j, g_j), (c_n, g_n) = both_paths(lambda: prob.cost_and_grad(x))
+    assert_matches_numpy(c_j, c_n, "cost")
+    assert_matches_numpy(g_j, g_n, "gradient")
     with jitswitch.enabled(True):
         ev = prob.fused_evaluator()
     assert [type(p).__name__ for p in ev._py] == ["CollisionPenalty"]  # the rest compiled
@@ -193,9 +176,9 @@ def test_fixed_waypoints_energy_weights_and_no_penalties():
     for pens in ((), (P.VelocityPenalty(0.4, "a", 3.0), P.AccelerationPenalty(0.5, "b"))):
         prob = Problem(specs, rng.uniform(0.5, 1.5, 5), pens, time_weight=0.5, n_intervals=4)
         x = prob.initial_guess() + rng.normal(0.0, 0.1, prob.initial_guess().size)
-        (c_j, g_j), (c_n, g_n) = _both(lambda prob=prob, x=x: prob.cost_and_grad(x))
-        _close(c_j, c_n, "cost")
-        _close(g_j, g_n, "gradient")
+        (c_j, g_j), (c_n, g_n) = both_paths(lambda prob=prob, x=x: prob.cost_and_grad(x))
+        assert_matches_numpy(c_j, c_n, "cost")
+        assert_matches_numpy(g_j, g_n, "gradient")
         with jitswitch.enabled(True):
             fd = central_diff(lambda y, prob=prob: prob.cost_and_grad(y)[0], x)
         assert_grad_close(g_j, fd, 1e-6, "dC/dx")

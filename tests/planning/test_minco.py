@@ -10,7 +10,13 @@ import pytest
 from pipeline.planning import minco as mc
 from pipeline.planning.penalties import AccelerationPenalty, VelocityPenalty
 from pipeline.planning.poly import PolyTrajectory, deriv_basis
-from tests.planning.helpers import assert_grad_close, central_diff, random_minco, solve
+from tests.planning.helpers import (
+    assert_grad_close,
+    central_diff,
+    random_minco,
+    solve,
+    valid_solve_args,
+)
 
 CASES = [(s, n, d) for s in (2, 3, 4) for n in (1, 2, 5) for d in (1, 3)]
 
@@ -185,13 +191,7 @@ def test_single_piece_has_no_waypoints():
     ],
 )
 def test_bad_inputs_name_the_problem(kwargs, match):
-    args = {
-        "s": 3,
-        "head": np.zeros((3, 3)),
-        "tail": np.ones((3, 3)),
-        "waypoints": np.zeros((2, 3)),
-    }
-    args["durations"] = [1.0, 1.0, 1.0]
+    args = valid_solve_args()
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         mc.Minco.solve(**args)

@@ -24,7 +24,13 @@ from pipeline.planning.optimize import Problem, TrajectorySpec
 from pipeline.planning.penalties import AccelerationPenalty, VelocityPenalty
 from pipeline.planning.poly import PolyTrajectory
 from pipeline.planning.sampling import power_tables, sample_hat
-from tests.planning.helpers import assert_grad_close, central_diff
+from tests.planning.helpers import (
+    assert_grad_close,
+    assert_matches_numpy,
+    both_paths,
+    central_diff,
+    valid_solve_args,
+)
 from tests.planning.test_optimize import _whole_body_problem
 
 pytestmark = pytest.mark.skipif(not jitswitch.available(), reason="numba unavailable")
@@ -34,30 +40,12 @@ pytestmark = pytest.mark.skipif(not jitswitch.available(), reason="numba unavail
 # other summation orders) grow to a few 1e-10; both paths are then equally far from the
 # exact solution (test_pivoting_keeps_extreme_durations_as_accurate_as_lapack).
 DURATIONS = {"unit": ((0.6, 1.6), 1e-10), "ill": ((0.05, 20.0), 2e-9)}
-TOL = 1e-10
-
-
-def _close(a, b, what: str, tol: float = TOL) -> None:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    assert a.shape == b.shape, f"{what}: shapes {a.shape} vs {b.shape}"
-    scale = max(float(np.max(np.abs(b), initial=0.0)), 1e-300)
-    err = float(np.max(np.abs(a - b), initial=0.0)) / scale
-    assert err < tol, f"{what}: kernels differ from numpy by {err:.2e} (relative)"
 
 
 def _problem(rng, s: int, n: int, dim: int, lo: float, hi: float):
     head, tail = rng.normal(size=(s, dim)), rng.normal(size=(s, dim))
     q = rng.normal(size=(n - 1, dim))
     return head, tail, q, np.exp(rng.uniform(np.log(lo), np.log(hi), n))
-
-
-def _both(fn):
-    """fn() with the kernels on, then on the numpy path."""
-    with jitswitch.enabled(True):
-        fast = fn()
-    with jitswitch.enabled(False):
-        ref = fn()
-    return fast, ref
 
 
 def _evaluate(s, head, tail, q, T):
@@ -94,9 +82,9 @@ def test_kernels_match_the_numpy_path(s, dim, n, scale):
     rng = np.random.default_rng(1000 * s + 100 * dim + n)
     (lo, hi), tol = DURATIONS[scale]
     args = _problem(rng, s, n, dim, lo, hi)
-    fast, ref = _both(lambda: _evaluate(s, *args))
+    fast, ref = both_paths(lambda: _evaluate(s, *args))
     for key in ref:
-        _close(fast[key], ref[key], key, tol)
+        assert_matches_numpy(fast[key], ref[key], key, tol)
 
 
 @pytest.mark.parametrize("s", (2, 3, 4))
@@ -107,14 +95,14 @@ def test_factors_and_pivots_are_lapacks(s):
     lay = mc.layout(s, T.size)
     tp, _ = power_tables(T, 2 * s)
     fixed = np.concatenate([head, q, tail])
-    (lu_j, piv_j), (lu_n, piv_n) = _both(lambda: mc._factor(lay, tp))
+    (lu_j, piv_j), (lu_n, piv_n) = both_paths(lambda: mc._factor(lay, tp))
     assert np.any(piv_n != np.arange(piv_n.size))  # LAPACK does pivot on this system
     np.testing.assert_array_equal(piv_j, piv_n)
     assert lu_j.shape == lu_n.shape
-    _close(lu_j, lu_n, "LU factors", 1e-12)
+    assert_matches_numpy(lu_j, lu_n, "LU factors", 1e-12)
     for lu, piv in ((lu_j, piv_j), (lu_n, piv_n)):
-        a, b = _both(lambda lu=lu, piv=piv: mc._solve(lay, lu, piv, fixed))
-        _close(a, b, "solve with swapped factors", 1e-9)
+        a, b = both_paths(lambda lu=lu, piv=piv: mc._solve(lay, lu, piv, fixed))
+        assert_matches_numpy(a, b, "solve with swapped factors", 1e-9)
 
 
 @pytest.mark.parametrize("s", (2, 3, 4))
@@ -174,7 +162,7 @@ def test_pivoting_keeps_extreme_durations_as_accurate_as_lapack(s):
     ref = _dense_reference(s, head, tail, q, T)
     tp, _ = power_tables(T, 2 * s)
     scale = lambda c: c * tp[:, :, None]  # noqa: E731  normalised coefficients c_k T^k
-    fast, numpy_ = _both(lambda: mc.Minco.solve(s, head, tail, q, T).coeffs)
+    fast, numpy_ = both_paths(lambda: mc.Minco.solve(s, head, tail, q, T).coeffs)
     err_ref = np.max(np.abs(scale(numpy_) - scale(ref))) / np.max(np.abs(scale(ref)))
     err_jit = np.max(np.abs(scale(fast) - scale(ref))) / np.max(np.abs(scale(ref)))
     assert err_ref < 1e-5 and err_jit < 1e-5
@@ -186,9 +174,9 @@ def test_whole_body_problem_matches_the_numpy_path():
     rng = np.random.default_rng(5)
     prob = _whole_body_problem(rng, n=6)
     x = prob.initial_guess() + rng.normal(0.0, 0.05, prob.initial_guess().shape)
-    (c_j, g_j), (c_n, g_n) = _both(lambda: prob.cost_and_grad(x))
-    _close(c_j, c_n, "cost")
-    _close(g_j, g_n, "gradient")
+    (c_j, g_j), (c_n, g_n) = both_paths(lambda: prob.cost_and_grad(x))
+    assert_matches_numpy(c_j, c_n, "cost")
+    assert_matches_numpy(g_j, g_n, "gradient")
 
 
 @pytest.mark.parametrize("s", (2, 3, 4))
@@ -235,13 +223,7 @@ BAD_INPUTS = [
 @pytest.mark.parametrize("on", (True, False))
 @pytest.mark.parametrize("kwargs,match", BAD_INPUTS)
 def test_bad_inputs_raise_the_same_errors_on_both_paths(on, kwargs, match):
-    args = {
-        "s": 3,
-        "head": np.zeros((3, 3)),
-        "tail": np.ones((3, 3)),
-        "waypoints": np.zeros((2, 3)),
-    }
-    args["durations"] = [1.0, 1.0, 1.0]
+    args = valid_solve_args()
     with jitswitch.enabled(on), pytest.raises(ValueError, match=match):
         mc.Minco.solve(**{**args, **kwargs})
 
@@ -286,11 +268,11 @@ def test_integrate_without_gradients_and_with_a_broadcast_gradient():
     x, values = rng.normal(size=(3, 4, 6, 2)), rng.normal(size=(4, 6))
     for grads in ({}, {"base": {1: rng.normal(size=(4, 6, 1))}}):  # (..., 1): numpy broadcasts
         n_coef = {"base": 6} if grads else {}
-        a, b = _both(
+        a, b = both_paths(
             lambda g=grads, nc=n_coef: integrate(values, g, {"base": x}, T, tp, tinv, 5, nc)
         )
-        _close(a[0], b[0], "cost")
-        _close(a[2], b[2], "dC/dT")
+        assert_matches_numpy(a[0], b[0], "cost")
+        assert_matches_numpy(a[2], b[2], "dC/dT")
         assert a[1].keys() == b[1].keys() == grads.keys()
         for name in grads:
-            _close(a[1][name], b[1][name], "dC/dc")
+            assert_matches_numpy(a[1][name], b[1][name], "dC/dc")

@@ -23,17 +23,13 @@ from pipeline.policy.pi05 import (
 )
 from pipeline.policy.pi05 import lora as L
 from pipeline.policy.pi05.modeling_pi05 import rtc_prefix_weights
+from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 
 PROJ_PER_LAYER = 7  # q, k, v, o, gate, up, down
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    """Tiny matrices: intra-op threads only add contention (5x slower on a loaded 2-core box)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+# Tiny matrices: intra-op threads only add contention (5x slower on a loaded 2-core box).
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 @pytest.fixture(scope="module")

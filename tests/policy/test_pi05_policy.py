@@ -17,17 +17,13 @@ pytest.importorskip("lerobot.policies.pi05")
 from pipeline import constants as C
 from pipeline.policy.base import CONFIG_FILE, WEIGHTS_FILE
 from pipeline.policy.pi05 import Pi05ChunkConfig, PI05ChunkPolicy
+from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 
 B = 2
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    """Tiny matrices: intra-op threads only add contention (5x slower on a loaded 2-core box)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+# Tiny matrices: intra-op threads only add contention (5x slower on a loaded 2-core box).
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def _gen(seed: int) -> torch.Generator:

@@ -116,18 +116,14 @@ def test_store_goal_releases_above_the_box_inside_the_predicate_region():
     np.testing.assert_allclose(pred.box_xy, [1.0, -0.3])
 
 
-def test_discard_goal_releases_above_the_bin():
-    bottle = asset("b0", "bottle", "green", (0.3, 0.0), support="gripper", z=0.8)
-    bin_ = asset(
-        "t0",
-        "trash_bin",
-        "grey",
-        (1.5, 1.0),
-        support="floor",
-        top=0.0,
-        dims={"radius": 0.15, "height": 0.3},
-    )
-    lay = layout(
+def _bin(dims, **kw):
+    """The trash bin t0 on the floor at (1.5, 1.0)."""
+    return asset("t0", "trash_bin", "grey", (1.5, 1.0), support="floor", top=0.0, dims=dims, **kw)
+
+
+def _discard_layout(bottle, bin_):
+    """discard_bottle with ``bottle`` (b0, held) and ``bin_`` (t0) beside the table."""
+    return layout(
         "discard_bottle",
         [bottle, bin_],
         target="b0",
@@ -135,6 +131,12 @@ def test_discard_goal_releases_above_the_bin():
         held="b0",
         static=(table(), FLOOR),
     )
+
+
+def test_discard_goal_releases_above_the_bin():
+    bottle = asset("b0", "bottle", "green", (0.3, 0.0), support="gripper", z=0.8)
+    bin_ = _bin({"radius": 0.15, "height": 0.3})
+    lay = _discard_layout(bottle, bin_)
     g = interaction_goal(lay)
     np.testing.assert_allclose(g.tcp_pos[:2], [1.5, 1.0])
     assert G.grasp_z(bottle) - G.bottom_z(bottle) > 0.05 and g.approach == "side"
@@ -196,24 +198,8 @@ def test_scene_dims_use_the_scene_asset_geometry():
     assert g.tcp_pos[2] == pytest.approx(max(G.grasp_z(bottle), TABLE_TOP + 0.04))
     bin_dims = assets.nominal_dims("trash_bin")
     held = asset("b0", "bottle", "red", (0.3, 0.0), support="gripper", z=1.0, dims=bottle_dims)
-    bin_ = asset(
-        "t0",
-        "trash_bin",
-        "grey",
-        (1.5, 1.0),
-        support="floor",
-        top=0.0,
-        dims=bin_dims,
-        z=-assets.build_asset("trash_bin", bin_dims).bottom_z,
-    )
-    lay = layout(
-        "discard_bottle",
-        [held, bin_],
-        target="b0",
-        receptacle="t0",
-        held="b0",
-        static=(table(), FLOOR),
-    )
+    bin_ = _bin(bin_dims, z=-assets.build_asset("trash_bin", bin_dims).bottom_z)
+    lay = _discard_layout(held, bin_)
     pred = build_predicate(lay)
     assert pred.inner_radius == pytest.approx(bin_dims["radius"])
     assert pred.rim_z == pytest.approx(bin_dims["height"])

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from tests.data.test_frames import make_shard
+from tests.train.dataset_support import (  # noqa: F401 (hub_offline: an autouse fixture)
+    export_tiny_dataset,
+    hub_offline,
+)
 
 REPO = "local/uam-train-test"
 TASKS = ("grasp_bottle", "water_plant", "store_block")
@@ -12,26 +15,10 @@ N_WINDOWS = 8
 SIZE = 32
 
 
-@pytest.fixture(autouse=True)
-def _offline(monkeypatch):
-    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-
-
 @pytest.fixture(scope="session")
 def dataset_root(tmp_path_factory):
     """3 episodes x 8 windows at 32x32, written by the export stage's library."""
-    import os
-
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    from pipeline.data.lerobot_export import export_dataset
-
-    parent = tmp_path_factory.mktemp("train-shards")
-    shards = [
-        make_shard(parent, task=t, seed=s, n=N_WINDOWS, size=SIZE)[0] for s, t in enumerate(TASKS)
-    ]
-    root = tmp_path_factory.mktemp("train-data") / "dataset"
-    export_dataset(shards, root, repo_id=REPO, progress=False)
-    return root
+    return export_tiny_dataset(tmp_path_factory, "train-data", REPO, TASKS, N_WINDOWS, SIZE)
 
 
 @pytest.fixture(scope="session")

@@ -13,13 +13,12 @@ copied, so a checkpoint is loaded whole or not at all:
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import torch
 from safetensors import safe_open
 
-from pipeline.policy.base import CONFIG_FILE
+from pipeline.policy.base import read_config_file
 from pipeline.policy.compact.backbones import backbone_identity
 from pipeline.policy.compact.configuration_compact import CompactConfig
 
@@ -30,13 +29,7 @@ def _short(names: list[str], n: int = 8) -> str:
 
 def read_config(directory: Path, policy_type: str) -> CompactConfig:
     """The checked :class:`CompactConfig` of a checkpoint folder (module doc)."""
-    path = directory / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: not a policy checkpoint folder")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    path, data = read_config_file(directory)
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a JSON object, got {type(data).__name__}")
     found = data.pop("policy_type", None)

@@ -181,6 +181,20 @@ def free_point(graph: SceneGraph, pos, inset: float, reach: float) -> np.ndarray
     return near[k] if d[k] <= reach else None
 
 
+def route_info(r, cands, purpose: str, step: int) -> dict:
+    """The JSON record of route ``r`` to the candidates ``cands`` (a MissionResult's route)."""
+    return {
+        "kind": r.kind,
+        "cells": list(r.cells),
+        "points": r.points.round(4).tolist(),
+        "handoff": r.handoff.pos.round(4).tolist(),
+        "blocked": bool(r.blocked),
+        "region": [c.pos.round(4).tolist() for c in cands.candidates],
+        "purpose": purpose,
+        "step": step,
+    }
+
+
 @dataclass
 class _Run:
     """The mutable state of one mission run."""
@@ -217,10 +231,12 @@ class MissionExecutor:
             params, v_max=settings.transfer_v_max, a_max=settings.transfer_a_max
         )
 
+    runner_type: type[EpisodeRunner] = EpisodeRunner  # a subclass may record more
+
     # -- set-up -----------------------------------------------------------------------
     def _runner(self) -> EpisodeRunner:
         lay, model = self.layout, self.scene.model
-        return EpisodeRunner(
+        return self.runner_type(
             model,
             self.params,
             keyframe=self.scene.init_key,
@@ -339,17 +355,7 @@ class MissionExecutor:
             return False
         head = np.zeros((4, 3))
         head[0], head[1] = r.points[0], here.vel
-        info = {
-            "kind": r.kind,
-            "cells": list(r.cells),
-            "points": r.points.round(4).tolist(),
-            "handoff": r.handoff.pos.round(4).tolist(),
-            "blocked": bool(r.blocked),
-            "region": [c.pos.round(4).tolist() for c in cands.candidates],
-            "purpose": step.purpose,
-            "step": i,
-        }
-        run.result.routes.append(info)
+        run.result.routes.append(route_info(r, cands, step.purpose, i))
         try:
             tr = plan_transfer(self.graph, head, r, self.bounds, margin=st.route.margin)
         except ValueError as exc:

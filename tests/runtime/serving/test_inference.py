@@ -1,7 +1,8 @@
 """``PolicyInference``: the tiny untrained ``compact`` policy behind the observation interface.
 
 The helpers :func:`tiny_inference` and :func:`observation` are shared with the server
-tests (one policy per process, as in ``tests/policy/compact_support.py``).
+tests (one policy per process, as in ``tests/policy/compact_support.py``), and
+:func:`assert_reply` with the stock-policy tests.
 """
 
 from __future__ import annotations
@@ -55,13 +56,17 @@ def _equal(a: dict, b: dict) -> bool:
     return all(np.array_equal(a[k], b[k]) for k in (I.ACTIONS, I.ACTIONS_TRAINED))
 
 
-def test_result_shapes_dtypes_and_metadata():
-    inf = tiny_inference()
-    out = inf.infer(observation())
+def assert_reply(out: dict) -> None:
+    """A reply's keys, its two (10, 8) chunks' dtypes, finite actions and a positive time."""
     assert set(out) == {I.ACTIONS, I.ACTIONS_TRAINED, I.POLICY_TIMING}
     assert out[I.ACTIONS].shape == (10, 8) and out[I.ACTIONS].dtype == np.float64
     assert out[I.ACTIONS_TRAINED].shape == (10, 8) and out[I.ACTIONS_TRAINED].dtype == np.float32
     assert np.all(np.isfinite(out[I.ACTIONS])) and out[I.POLICY_TIMING]["infer_ms"] > 0
+
+
+def test_result_shapes_dtypes_and_metadata():
+    inf = tiny_inference()
+    assert_reply(inf.infer(observation()))
     meta = inf.metadata
     assert meta["policy_type"] == "compact" and meta["image_size"] == [64, 64]
     assert (meta["chunk_len"], meta["action_dim"], meta["chunk_dt"]) == (10, 8, 0.25)

@@ -27,6 +27,7 @@ from pipeline.runtime.serving.lerobot_stock import (
 )
 from tests.policy.compact_support import single_thread  # noqa: F401 (a fixture)
 from tests.runtime.lerobot_support import SIZE, observation, save_tiny_act
+from tests.runtime.serving.test_inference import assert_reply
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -61,11 +62,7 @@ def _stock_sequence(ckpt, obs) -> np.ndarray:
 
 
 def test_reply_shapes_dtypes_and_metadata(inference):
-    out = inference.infer(observation())
-    assert set(out) == {I.ACTIONS, I.ACTIONS_TRAINED, I.POLICY_TIMING}
-    assert out[I.ACTIONS].shape == (10, 8) and out[I.ACTIONS].dtype == np.float64
-    assert out[I.ACTIONS_TRAINED].shape == (10, 8) and out[I.ACTIONS_TRAINED].dtype == np.float32
-    assert np.all(np.isfinite(out[I.ACTIONS])) and out[I.POLICY_TIMING]["infer_ms"] > 0
+    assert_reply(inference.infer(observation()))
     meta = inference.metadata
     assert meta["policy_type"] == "lerobot.act" and meta["image_size"] == [SIZE, SIZE]
     assert (meta["chunk_len"], meta["action_dim"], meta["chunk_dt"]) == (10, 8, 0.25)
