@@ -115,7 +115,6 @@ def _add_source_episode_stats(root: Path) -> None:
     ones LeRobot writes for the other per-frame features (min, max, mean, std, count and
     the quantiles), for a constant 0.
     """
-
     for path in sorted((root / "meta" / "episodes").glob("*/*.parquet")):
         table = pq.read_table(path)
         lengths = table.column("length").to_pylist()

@@ -145,7 +145,6 @@ def replan_error(layout, goal, state, relabel: Relabel, params=None) -> dict[str
     Returns the mean base-target distance [m], the mean joint-target difference [rad]
     and the gripper agreement of the two chunks.
     """
-
     pos, theta = (tuple(float(v) for v in a) for a in (state.pos, state.theta))
     start = UAMInitialState(pos, float(state.yaw), theta, layout.uam.grip_closed)
     plan = plan_skill(

@@ -135,7 +135,6 @@ def crashed_rollout(job: ShardJob, reason: str) -> dict:
 
 def _policy_sha(policy_dir: Path) -> str:
     """sha256 of a checkpoint's files (names and bytes): the rollouts' cache key."""
-
     h = hashlib.sha256()
     for f in sorted(p for p in Path(policy_dir).rglob("*") if p.is_file()):
         h.update(f.relative_to(policy_dir).as_posix().encode() + b"\0" + f.read_bytes())

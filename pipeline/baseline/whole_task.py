@@ -195,7 +195,6 @@ def record_mission(
     empty unless the mission succeeded.  ``planning_s`` is the wall time of the
     scene, graph and composition; ``execution_s`` that of the run (local plans included).
     """
-
     t0 = time.perf_counter()
     ms = prepare(mission, seed, workdir, offscreen=(64, 64))
     text = mission_instruction(ms.layout, np.random.default_rng([int(seed), MISSION_TEXT_STREAM]))
@@ -243,7 +242,6 @@ def record_mission(
 
 def record_episode(folder: Path, inputs: Mapping) -> dict:
     """Build a whole-task shard in ``folder`` (a :class:`~pipeline.infra.shards.ShardJob` build)."""
-
     folder = Path(folder)
     rec, res = record_mission(
         inputs["task"],

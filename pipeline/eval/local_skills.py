@@ -389,7 +389,6 @@ def crashed_trial(job: ShardJob, reason: str) -> dict:
 def bundle_runtime(runtime, bundle_dir: Path | None) -> tuple[dict, str | None]:
     """(runtime parameters, manifest sha256): the bundle's when there is one, else those of
     the ``runtime`` group ``runtime``."""
-
     if bundle_dir is None:
         return to_dict(runtime), None
     sha = hashlib.sha256((Path(bundle_dir) / MANIFEST_FILE).read_bytes()).hexdigest()
@@ -420,7 +419,6 @@ def local_jobs(run: EvalRun) -> list[ShardJob]:
 def local_results(ev, index: Sequence[Mapping], preset: str | None = None) -> tuple[dict, dict]:
     """(metrics, tables) of the local-skill trials of the ``eval`` group ``ev``: Tables II and
     III, failures, collisions; ``preset`` is named in the report."""
-
     success = success_table(index, ev.methods, ev.tasks, ev.conditions)
     mech_conds = tuple(c for c in ("C2", "C3") if c in ev.conditions) or tuple(ev.conditions)
     both = all(m in ev.methods for m in ("nominal_time", "mpar"))
@@ -461,7 +459,6 @@ def local_results(ev, index: Sequence[Mapping], preset: str | None = None) -> tu
 def summarise_local(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
     """The local-skill figures (:func:`local_results`, the realization's timings of the
     trials built in this run) and the tables report.md lays out."""
-
     local = trials[NAME]
     metrics, tables = local_results(run.ev, local, run.preset)
     timed = [{**e, **timings[e["key"]]} for e in local if e["key"] in timings]
@@ -474,5 +471,4 @@ LOCAL_SKILLS = TrialKind(NAME, PREFIX, local_jobs, run_trial, crashed_trial, sum
 
 def json_runtime(bundle_dir: Path) -> dict:
     """The runtime parameters the bundle deploys (``runtime.json``)."""
-
     return json.loads((Path(bundle_dir) / "runtime.json").read_text(encoding="utf-8"))

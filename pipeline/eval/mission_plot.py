@@ -48,7 +48,6 @@ def _short(text, n: int = 70) -> str:
 
 def _hull(points: np.ndarray) -> np.ndarray | None:
     """The 2-D convex hull's vertices in order, None when the points are degenerate."""
-
     pts = np.unique(np.round(np.asarray(points, float), 9), axis=0)
     if len(pts) < 3:
         return None

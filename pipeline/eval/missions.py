@@ -105,7 +105,6 @@ def run_mission_trial(folder: Path, inputs: Mapping) -> dict:
 
 def _graph(inputs: Mapping):
     """The Scene Graph the bundle carries for this scene (the missions stage's without one)."""
-
     name = Path(inputs["graph"]).name
     if inputs["bundle"]:
         from pipeline.runtime.bundle.core import load_bundle  # lazy: loads mujoco
@@ -239,7 +238,6 @@ ABLATION_FIGURES = (
 def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
     """Tables I (beside the monolithic baseline's trials) and IV, their figures and the
     report's mission section (its plots drawn into the report's folder)."""
-
     missions, mcfg = trials[NAME], run.ev.missions
     if not missions:
         return Summary()

@@ -289,7 +289,6 @@ def _jobs(run: EvalRun) -> list[ShardJob]:
 def summarise_whole_task(run: EvalRun, trials: Trials, timings: Mapping[str, dict]) -> Summary:
     """The baseline's mission success (Table I's first column, which the mission trials'
     summary lays out beside theirs)."""
-
     whole = trials[NAME]
     if not whole:
         return Summary()

@@ -114,7 +114,6 @@ def render_video(
 
 def keyframe_strip(stage, t, qpos, path: str | Path, n: int = 6, size=(240, 180)) -> Path:
     """``n`` evenly spaced frames of the trace side by side as one PNG."""
-
     t = np.asarray(t, float)
     fps = (n - 1) / max(t[-1] - t[0], 1e-6)
     imgs = list(_frames(stage, t, qpos, size[0], size[1], fps, 3.2, -62.0, smoothing=1e-3))[:n]

@@ -42,7 +42,6 @@ def signature_path(bundle: str | Path) -> Path:
 
 def generate_keys(private_path: str | Path, public_path: str | Path) -> None:
     """A new Ed25519 key pair as PEM files (the private one 0600; neither overwritten)."""
-
     private_path, public_path = Path(private_path), Path(public_path)
     for path in (private_path, public_path):
         if path.exists():
@@ -107,7 +106,6 @@ def sign_bundle(bundle, private_key: str | Path, out: str | Path | None = None) 
 
 def verify_manifest(manifest: bytes, signature: str | Path, public_key: str | Path) -> None:
     """BundleError unless ``signature`` (a sidecar file) is ``public_key``'s of ``manifest``."""
-
     signature = Path(signature)
     if not signature.is_file():
         raise BundleError(f"{signature}: no signature (sign the bundle with uam-bundle sign)")

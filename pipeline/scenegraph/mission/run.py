@@ -47,7 +47,6 @@ if set(PHRASINGS) != set(C.MISSIONS):  # pragma: no cover - a data contract
 
 def mission_instruction(layout, rng: np.random.Generator) -> str:
     """One of the family's phrasings, naming the object as ``the <colour> <noun>``."""
-
     target = layout.asset(layout.target_id)
     options = PHRASINGS[layout.task]
     text = options[int(rng.integers(len(options)))]
@@ -90,7 +89,6 @@ def prepare(
 def compose(ms: MissionScene, instruction: str, composer: str = "rules"):
     """The mission plan of ``instruction``: composed by the rules, or the family's fixed plan
     (YAML) narrowed by the instruction's references so that it grounds on this scene."""
-
     if composer == "fixed":
         return FixedPlanComposer().compose(instruction, ms.graph)
     return RuleComposer().compose(instruction, ms.graph)
@@ -121,7 +119,6 @@ class PolicySkills:
 def mission_runtime(bundle, runtime=None):
     """The runtime settings of ``bundle``'s ``runtime.json`` or, without a bundle, of
     ``runtime`` (the caller's ``runtime`` config group: the library loads no config)."""
-
     if bundle is not None:
         return runtime_settings(bundle.runtime)
     if runtime is None:
@@ -132,7 +129,6 @@ def mission_runtime(bundle, runtime=None):
 def write_mission_outputs(out: Path, ms: MissionScene, plan, res) -> None:
     """``scene_graph.json``, ``plan.json`` and ``result.json`` in ``out`` (the plot of the run,
     :func:`pipeline.eval.mission_plot.plot_mission`, is the caller's: evaluation draws it)."""
-
     save_graph(ms.graph, out / "scene_graph.json")
     write_json(out / "plan.json", plan.to_json())
     write_json(out / "result.json", res.to_json())
