@@ -40,6 +40,7 @@ from pipeline.infra.shards import (
     ShardJob,
     code_fingerprint,
     collect_shards,
+    crash_entry,
     forced_rebuild,
     shard_hash,
 )
@@ -116,21 +117,19 @@ def rollout_jobs(recipe: RoundRecipe, r: int, root: Path, policy_dir: Path) -> l
 
 def crashed_rollout(job: ShardJob, reason: str) -> dict:
     """The index entry of a rollout that crashed or timed out: counted, nothing kept."""
-    i = job.inputs
-    return {
-        "skill": i["skill"],
-        "seed": i["seed"],
-        "condition": i["condition"],
-        "instruction": "",
-        "success": False,
-        "reason": f"crashed: {reason}",
-        "collision": False,
-        "unrecoverable": None,
-        "duration": 0.0,
-        "n_recorded": 0,
-        "n_windows": 0,
-        "crashed": True,
-    }
+    return crash_entry(
+        job,
+        ("skill", "seed", "condition"),
+        instruction="",
+        success=False,
+        reason=f"crashed: {reason}",
+        collision=False,
+        unrecoverable=None,
+        duration=0.0,
+        n_recorded=0,
+        n_windows=0,
+        crashed=True,
+    )
 
 
 def _policy_sha(policy_dir: Path) -> str:

@@ -275,9 +275,16 @@ def record_episode(folder: Path, inputs: Mapping) -> dict:
 
 
 def whole_task_jobs(
-    families: Sequence[str], seeds_per_family: int, seed_base: int, root: Path, *,
-    runtime: RuntimeConfig, record_every: int = 25, method: str = "mpar", condition: str = "C0",
-) -> list[ShardJob]:  # fmt: skip
+    families: Sequence[str],
+    seeds_per_family: int,
+    seed_base: int,
+    root: Path,
+    *,
+    runtime: RuntimeConfig,
+    record_every: int = 25,
+    method: str = "mpar",
+    condition: str = "C0",
+) -> list[ShardJob]:
     """One shard job per (family, seed), families in order, seeds from :func:`mission_seeds`."""
     fingerprint, rt = code_fingerprint(WHOLE_TASK_CODE), to_dict(runtime)  # as the marker holds
     jobs = []
@@ -299,9 +306,15 @@ def whole_task_jobs(
 
 
 def build_whole_task_rollouts(
-    families: Sequence[str], seeds_per_family: int, seed_base: int, root: str | Path, executor,
-    *, runtime: RuntimeConfig, record_every: int = 25,
-) -> RolloutSetReport:  # fmt: skip
+    families: Sequence[str],
+    seeds_per_family: int,
+    seed_base: int,
+    root: str | Path,
+    executor,
+    *,
+    runtime: RuntimeConfig,
+    record_every: int = 25,
+) -> RolloutSetReport:
     """Record (or reuse) every whole-task mission into ``root`` (module doc).
 
     ``runtime``: the ``runtime`` config group (the caller's: the stage passes its own).  The

@@ -5,9 +5,11 @@ from __future__ import annotations
 from pipeline.config.errors import ConfigError, suggest
 
 
-def positive(owner: str, **values: float) -> None:
-    """ConfigError naming ``<owner>.<name>`` for the first value that is not > 0."""
-    for name, value in values.items():
+def positive(owner: str, record, *names: str) -> None:
+    """ConfigError naming ``<owner>.<name>`` for the first field ``name`` of ``record`` that is
+    not > 0."""
+    for name in names:
+        value = getattr(record, name)
         if value <= 0:
             raise ConfigError(f"{owner}.{name} must be > 0, got {value!r}")
 

@@ -35,7 +35,7 @@ class ProjectionConfig:
     step: float = 0.005  # s, projection grid
 
     def __post_init__(self) -> None:
-        positive("runtime.projection", step=self.step)
+        positive("runtime.projection", self, "step")
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class BridgeConfig:
     def __post_init__(self) -> None:
         if not self.durations or not self.rates or min(self.durations + self.rates) <= 0:
             raise ConfigError("runtime.bridge: durations and rates must be non-empty and > 0")
-        positive("runtime.bridge", check_dt=self.check_dt)
+        positive("runtime.bridge", self, "check_dt")
 
 
 @dataclass(frozen=True)
@@ -78,12 +78,7 @@ class RealizeConfig:
     rel_tol: float = 1e-4
 
     def __post_init__(self) -> None:
-        positive(
-            "runtime.realize",
-            intervals=self.intervals,
-            max_iter=self.max_iter,
-            n_intervals=self.n_intervals,
-        )
+        positive("runtime.realize", self, "intervals", "max_iter", "n_intervals")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.type == "float" and not (math.isfinite(v) and v >= 0):
@@ -112,15 +107,8 @@ class LimitsConfig:
             raise ConfigError(
                 f"runtime.limits.whole_body_check must be in [0, 1], got {self.whole_body_check}"
             )
-        positive(
-            "runtime.limits",
-            v_max=self.v_max,
-            a_max=self.a_max,
-            tilt_max=self.tilt_max,
-            body_rate_max=self.body_rate_max,
-            yaw_rate_max=self.yaw_rate_max,
-            joint_rate_fraction=self.joint_rate_fraction,
-        )
+        positive("runtime.limits", self, "v_max", "a_max", "tilt_max")
+        positive("runtime.limits", self, "body_rate_max", "yaw_rate_max", "joint_rate_fraction")
         if not 0 <= self.opt_tighten < 0.5:
             raise ConfigError(
                 f"runtime.limits.opt_tighten must be in [0, 0.5), got {self.opt_tighten}"
@@ -204,13 +192,6 @@ class RuntimeConfig:
                 f"runtime.chunk_len/chunk_dt must be the data contract's {C.CHUNK_LEN} and "
                 f"{C.CHUNK_DT}, got {self.chunk_len} and {self.chunk_dt}"
             )
-        positive(
-            "runtime",
-            t_target=self.t_target,
-            t_lead=self.t_lead,
-            obs_period=self.obs_period,
-            check_dt=self.check_dt,
-            cull_distance=self.cull_distance,
-        )
+        positive("runtime", self, "t_target", "t_lead", "obs_period", "check_dt", "cull_distance")
         if not 1 <= self.rtc_exec_horizon <= C.CHUNK_LEN:
             raise ConfigError(f"runtime.rtc_exec_horizon must be in [1, {C.CHUNK_LEN}]")

@@ -86,7 +86,7 @@ class SceneConfig:
     max_retries: int
 
     def __post_init__(self) -> None:
-        positive("scene", n_per_skill=self.n_per_skill, max_retries=self.max_retries)
+        positive("scene", self, "n_per_skill", "max_retries")
         if self.seed_stride < self.n_per_skill:
             raise ConfigError(
                 f"scene.seed_stride ({self.seed_stride}) must be >= scene.n_per_skill "
@@ -109,7 +109,7 @@ class PlannerConfig:
     perturb: float  # m, peak base offset tracked during the approach (DART-style; 0: off)
 
     def __post_init__(self) -> None:
-        positive("planner", record_every=self.record_every)
+        positive("planner", self, "record_every")
         if self.settle < 0:
             raise ConfigError(f"planner.settle must be >= 0, got {self.settle!r}")
         if not 0 <= self.perturb <= 0.2:
@@ -131,7 +131,7 @@ class RenderConfig:
     height: int
 
     def __post_init__(self) -> None:
-        positive("render", width=self.width, height=self.height)
+        positive("render", self, "width", "height")
         for name in ("width", "height"):
             if getattr(self, name) > MAX_IMAGE_SIDE:
                 raise ConfigError(
@@ -152,7 +152,7 @@ class DatasetConfig:
         if self.repo_id.count("/") != 1 or not all(self.repo_id.split("/")):
             raise ConfigError(f"dataset.repo_id must look like 'owner/name', got {self.repo_id!r}")
         if self.target_windows is not None:
-            positive("dataset", target_windows=self.target_windows)
+            positive("dataset", self, "target_windows")
         if abs(self.fps * C.CHUNK_DT - 1.0) > 1e-9:
             raise ConfigError(
                 f"dataset.fps must be {round(1 / C.CHUNK_DT)} (one frame per {C.CHUNK_DT} s "
@@ -197,15 +197,8 @@ class PolicyConfig:
                 f"policy.lora_rank_language must be >= {1 if self.name == 'pi05' else 0} for "
                 f"{self.name} (compact: 0 freezes MiniLM), got {self.lora_rank_language}"
             )
-        positive(
-            "policy",
-            lora_rank_action_expert=self.lora_rank_action_expert,
-            flow_steps=self.flow_steps,
-            d_model=self.d_model,
-            expert_layers=self.expert_layers,
-            expert_heads=self.expert_heads,
-            vision_grid=self.vision_grid,
-        )
+        positive("policy", self, "lora_rank_action_expert", "flow_steps", "d_model")
+        positive("policy", self, "expert_layers", "expert_heads", "vision_grid")
         if self.context_layers < 0:
             raise ConfigError(f"policy.context_layers must be >= 0, got {self.context_layers}")
         if self.keypoints < 0:
@@ -251,8 +244,8 @@ class TrainConfig:
     eps: float = 1e-8
 
     def __post_init__(self) -> None:
-        positive("train", steps=self.steps, batch_size=self.batch_size, lr_peak=self.lr_peak)
-        positive("train", log_every=self.log_every, event_repeat=self.event_repeat, eps=self.eps)
+        positive("train", self, "steps", "batch_size", "lr_peak")
+        positive("train", self, "log_every", "event_repeat", "eps")
         if self.warmup_steps >= self.steps:
             raise ConfigError(
                 f"train.warmup_steps ({self.warmup_steps}) must be < train.steps ({self.steps})"
@@ -268,7 +261,7 @@ class TrainConfig:
                 f"train.grad_clip_norm must be > 0 or null, got {self.grad_clip_norm}"
             )
         if self.ckpt_every is not None:
-            positive("train", ckpt_every=self.ckpt_every)
+            positive("train", self, "ckpt_every")
         if self.final_step is not None and not 0 <= self.final_step < self.steps:
             raise ConfigError(
                 f"train.final_step ({self.final_step}) must be in [0, train.steps - 1]"
@@ -310,12 +303,7 @@ class MissionEvalConfig:
     skill_timeout: float
 
     def __post_init__(self) -> None:
-        positive(
-            "eval.missions",
-            skill_timeout=self.skill_timeout,
-            baseline_timeout=self.baseline_timeout,
-            ablation_per_family=self.ablation_per_family,
-        )
+        positive("eval.missions", self, "skill_timeout", "baseline_timeout", "ablation_per_family")
         known("eval.missions", "variants", self.variants, VARIANTS)
         known("eval.missions", "ablation_families", self.ablation_families, C.MISSIONS)
         if "full" not in self.variants:
@@ -345,7 +333,7 @@ class EvalConfig:
     missions: MissionEvalConfig
 
     def __post_init__(self) -> None:
-        positive("eval", trials_per_cell=self.trials_per_cell, timeout=self.timeout)
+        positive("eval", self, "trials_per_cell", "timeout")
         known("eval", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
         known("eval", "tasks", self.tasks, C.SKILLS)
         known("eval", "methods", self.methods, ("rtc_direct", "nominal_time", "mpar"))
@@ -371,7 +359,7 @@ class MissionConfig:
     seed_base: int
 
     def __post_init__(self) -> None:
-        positive("mission", seeds_per_family=self.seeds_per_family)
+        positive("mission", self, "seeds_per_family")
         known("mission", "families", self.families, C.MISSIONS)
         if not self.families or len(set(self.families)) != len(self.families):
             raise ConfigError("mission.families must be a non-empty list without repeats")
@@ -399,9 +387,9 @@ class WholeTaskConfig:
     train_steps: int | None  # None: train.steps
 
     def __post_init__(self) -> None:
-        positive("whole_task", seeds_per_family=self.seeds_per_family)
+        positive("whole_task", self, "seeds_per_family")
         if self.train_steps is not None:
-            positive("whole_task", train_steps=self.train_steps)
+            positive("whole_task", self, "train_steps")
         known("whole_task", "families", self.families, C.MISSIONS)
         if not self.families or self.seed_base < 0 or not self.repo_id:
             raise ConfigError("whole_task: families, seed_base >= 0 and repo_id are required")
@@ -430,7 +418,7 @@ class AggregateConfig:
     replan_check_every: int
 
     def __post_init__(self) -> None:
-        positive("aggregate", episodes_per_skill=self.episodes_per_skill, timeout=self.timeout)
+        positive("aggregate", self, "episodes_per_skill", "timeout")
         known("aggregate", "conditions", self.conditions, ("C0", "C1", "C2", "C3"))
         if self.rounds < 0 or self.seed_base < 0 or self.replan_check_every < 0:
             raise ConfigError("aggregate: rounds, seed_base and replan_check_every must be >= 0")
@@ -463,7 +451,7 @@ class ExecutorConfig:
     ray_address: str | None
 
     def __post_init__(self) -> None:
-        positive("executor", workers=self.workers, task_timeout_s=self.task_timeout_s)
+        positive("executor", self, "workers", "task_timeout_s")
 
 
 @dataclass(frozen=True)
@@ -476,7 +464,7 @@ class DemoConfig:
 
     def __post_init__(self) -> None:
         known("demo", "task", (self.task,), C.SKILLS)
-        positive("demo", cruise_speed=self.cruise_speed)
+        positive("demo", self, "cruise_speed")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,14 @@ from pipeline.eval.threads import single_threaded
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.expert.wholebody import plan_skill
 from pipeline.infra.atomic import write_json
-from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, collect_shards, shard_hash
+from pipeline.infra.shards import (
+    TIMING,
+    ShardJob,
+    code_fingerprint,
+    collect_shards,
+    crash_entry,
+    shard_hash,
+)
 from pipeline.runtime import RUNTIME_CODE
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 from pipeline.runtime.episode.metrics import without_wall_clock
@@ -69,11 +76,20 @@ def trial_key(task: str, seed: int, condition: str, method: str) -> str:
 
 
 def trial_jobs(
-    tasks: Sequence[str], seeds: Sequence[int], conditions: Sequence[str],
-    methods: Sequence[str], root: Path, *, source: str, runtime: Mapping,
-    bundle: str | None, bundle_sha: str | None, timeout: float,
-    lerobot: str | None = None, lerobot_sha: str | None = None,
-) -> list[ShardJob]:  # fmt: skip
+    tasks: Sequence[str],
+    seeds: Sequence[int],
+    conditions: Sequence[str],
+    methods: Sequence[str],
+    root: Path,
+    *,
+    source: str,
+    runtime: Mapping,
+    bundle: str | None,
+    bundle_sha: str | None,
+    timeout: float,
+    lerobot: str | None = None,
+    lerobot_sha: str | None = None,
+) -> list[ShardJob]:
     """One shard job per paired trial (module doc), in table order.
 
     ``lerobot``/``lerobot_sha``: the stock checkpoint and its digest (source ``lerobot``).
@@ -372,18 +388,15 @@ def collect(
 
 def crashed_trial(job: ShardJob, reason: str) -> dict:
     """The index entry of a trial that crashed or timed out: a failure with its reason."""
-    i = job.inputs
-    return {
-        "task": i["task"],
-        "seed": i["seed"],
-        "condition": i["condition"],
-        "method": i["method"],
-        "success": False,
-        "reason": f"crashed: {reason}",
-        "failure": "crash",
-        "collision": False,
-        "metrics": {},
-    }
+    return crash_entry(
+        job,
+        ("task", "seed", "condition", "method"),
+        success=False,
+        reason=f"crashed: {reason}",
+        failure="crash",
+        collision=False,
+        metrics={},
+    )
 
 
 def bundle_runtime(runtime, bundle_dir: Path | None) -> tuple[dict, str | None]:

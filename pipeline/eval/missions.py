@@ -31,7 +31,7 @@ from pipeline.eval.threads import single_threaded
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
 from pipeline.eval.video import render_video
 from pipeline.infra.atomic import write_json
-from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, shard_hash
+from pipeline.infra.shards import TIMING, ShardJob, code_fingerprint, crash_entry, shard_hash
 from pipeline.runtime import RUNTIME_CODE
 from pipeline.runtime.serving.client import InProcessClient
 from pipeline.runtime.settings import runtime_settings
@@ -60,9 +60,15 @@ def mission_key(mission: str, seed: int, variant: str) -> str:
 
 
 def mission_jobs(
-    entries: Sequence[Mapping], missions_root: Path, root: Path, cfg, *, runtime: Mapping,
-    bundle: str | None, bundle_sha: str | None,
-) -> list[ShardJob]:  # fmt: skip
+    entries: Sequence[Mapping],
+    missions_root: Path,
+    root: Path,
+    cfg,
+    *,
+    runtime: Mapping,
+    bundle: str | None,
+    bundle_sha: str | None,
+) -> list[ShardJob]:
     """One shard per (scene, variant) of the ``eval.missions`` config ``cfg`` (module doc)."""
     if cfg.source == "policy" and not bundle:
         raise ValueError("eval.missions.source 'policy' needs the runtime bundle")
@@ -189,23 +195,20 @@ def mission_summary(record: Mapping) -> dict:
 
 def crashed_mission(job: ShardJob, reason: str) -> dict:
     """The index entry of a trial that crashed or timed out: a failure with its reason."""
-    i = job.inputs
-    return {
-        "mission": i["mission"],
-        "seed": i["seed"],
-        "variant": i["variant"],
-        "source": i["source"],
-        "success": False,
-        "interface_success": False,
-        "failure": ["crash", reason],
-        "collision": False,
-        "nav_collision": False,
-        "payload_loss": False,
-        "terminated": f"crashed: {reason}",
-        "counts": {},
-        "milestones": [],
-        "expected_milestones": None,
-    }
+    return crash_entry(
+        job,
+        ("mission", "seed", "variant", "source"),
+        success=False,
+        interface_success=False,
+        failure=["crash", reason],
+        collision=False,
+        nav_collision=False,
+        payload_loss=False,
+        terminated=f"crashed: {reason}",
+        counts={},
+        milestones=[],
+        expected_milestones=None,
+    )
 
 
 def _jobs(run: EvalRun) -> list[ShardJob]:

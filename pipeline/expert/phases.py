@@ -74,14 +74,7 @@ class MotionProfile:
 
     def limits(self, params: UAMParams, joint_margin: float = 0.02) -> MotionLimits:
         """The :class:`MotionLimits` of this profile for ``params`` (thrust from the rotors)."""
-        base = BaseBounds.from_params(
-            params,
-            v_max=self.v_max,
-            a_max=self.a_max,
-            tilt_max=self.tilt_max,
-            body_rate_max=self.body_rate_max,
-            yaw_rate_max=self.yaw_rate_max,
-        )
+        base = BaseBounds.from_profile(params, self)
         arm = ArmBounds.from_limits(params.joint_limits, joint_margin, self.joint_rate_fraction)
         return MotionLimits(base, arm)
 

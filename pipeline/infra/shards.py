@@ -281,6 +281,11 @@ def collect_shards(
     return index, built, cached, timings
 
 
+def crash_entry(job: ShardJob, keys: Sequence[str], **fields) -> dict:
+    """The index entry of a shard that crashed: its inputs ``keys``, then ``fields``."""
+    return {k: job.inputs[k] for k in keys} | fields
+
+
 def read_index(root: Path, field: str, stage: str, name: str = "index.json") -> list[dict]:
     """``<root>/index.json[field]`` of a stage, with a clear error when ``stage`` has not run."""
     path = Path(root) / name

@@ -16,12 +16,19 @@ from pipeline.constants import GRAVITY
 from pipeline.robot.params import JointLimits, UAMParams
 
 
-def _positive(owner: str, **values: float | None) -> None:
-    for name, v in values.items():
+def _positive(owner: str, record, *names: str) -> None:
+    """ValueError naming ``<owner>.<name>`` for a field ``name`` of ``record`` that is set and not
+    a positive finite number."""
+    for name in names:
+        v = getattr(record, name)
         if v is None:
             continue
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
             raise ValueError(f"{owner}.{name} must be a positive finite number, got {v!r}")
+
+
+# the base's limits a motion profile sets; the thrust range comes from the rotors
+PROFILE_LIMITS = ("v_max", "a_max", "tilt_max", "body_rate_max", "yaw_rate_max")
 
 
 @dataclass(frozen=True)
@@ -41,16 +48,8 @@ class BaseBounds:
     yaw_rate_max: float | None = 1.5  # rad/s
 
     def __post_init__(self) -> None:
-        _positive(
-            "BaseBounds",
-            v_max=self.v_max,
-            a_max=self.a_max,
-            thrust_min=self.thrust_min,
-            thrust_max=self.thrust_max,
-            tilt_max=self.tilt_max,
-            body_rate_max=self.body_rate_max,
-            yaw_rate_max=self.yaw_rate_max,
-        )
+        _positive("BaseBounds", self, "v_max", "a_max", "thrust_min", "thrust_max")
+        _positive("BaseBounds", self, "tilt_max", "body_rate_max", "yaw_rate_max")
         lo, hi = self.thrust_min, self.thrust_max
         if lo is not None and hi is not None and not lo < GRAVITY < hi:
             raise ValueError(
@@ -85,6 +84,12 @@ class BaseBounds:
         if not 0 < thrust_fraction <= 1:
             raise ValueError(f"thrust_fraction must be in (0, 1], got {thrust_fraction}")
         return cls(thrust_max=thrust_fraction * params.max_thrust / params.total_mass, **kw)
+
+    @classmethod
+    def from_profile(cls, params: UAMParams, profile) -> BaseBounds:
+        """:meth:`from_params` with the :data:`PROFILE_LIMITS` read off ``profile``: any record
+        that names them (the expert's ``MotionProfile``, the ``runtime.limits`` config)."""
+        return cls.from_params(params, **{k: getattr(profile, k) for k in PROFILE_LIMITS})
 
 
 def _triple(owner: str, name: str, v) -> tuple[float, float, float]:

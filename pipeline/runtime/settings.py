@@ -57,14 +57,7 @@ class Runtime:
         p_body = replace(params, collision_spheres=body)
         scene = static_scene(layout) if layout is not None else None
         envelope = self.envelope(layout, params)
-        base = BaseBounds.from_params(
-            params,
-            v_max=c.v_max,
-            a_max=c.a_max,
-            tilt_max=c.tilt_max,
-            body_rate_max=c.body_rate_max,
-            yaw_rate_max=c.yaw_rate_max,
-        )
+        base = BaseBounds.from_profile(params, c)
         frac = c.joint_rate_fraction
         clearance = ClearanceBounds(c.clearance)
         check = Limits(

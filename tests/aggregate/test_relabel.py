@@ -15,19 +15,14 @@ from pipeline.aggregate.relabel import (
     window_arrays,
 )
 from pipeline.data.encoding import decode_chunk
-from pipeline.expert.wholebody import plan_skill
 from pipeline.runtime.realization.path import DEFAULT_SCALES
-from pipeline.scene.randomiser import layout_for_seed
-from pipeline.tasks.goals import interaction_goal
 from pipeline.tasks.stepinfo import ObjectState, StepInfo
-from tests.runtime.episode.test_sources import _state_at
+from tests.expert.plans import planned, state_at
 
 
 @pytest.fixture(scope="module")
 def grasp():
-    layout = layout_for_seed("grasp_rect_block", 20000)
-    goal = interaction_goal(layout)
-    return layout, goal, plan_skill(layout, goal)
+    return planned("grasp_rect_block", 20000)
 
 
 def _info(layout, obj_pos, tcp, closed: bool) -> StepInfo:
@@ -50,12 +45,12 @@ def test_on_the_plans_own_states_the_relabel_is_the_plan_ahead(grasp):
     rel = Relabeler(plan, DEFAULT_SCALES)
     close = plan.events[0].time
     for t in (0.0, 0.5, 1.0, 0.5 * close):
-        label = rel(t, _state_at(plan, t))
+        label = rel(t, state_at(plan, t))
         assert label.tau == pytest.approx(t, abs=0.011)
         tab = plan.sample_times(label.tau + (np.arange(C.CHUNK_LEN) + 1) * C.CHUNK_DT)
         np.testing.assert_allclose(label.world[:, 4:7], tab["pos"], atol=1e-12)
         assert not label.is_pad.any()
-    row = window_arrays(_state_at(plan, 1.0), label)
+    row = window_arrays(state_at(plan, 1.0), label)
     assert row["chunk"].dtype == np.float32 and row["chunk"].shape == (C.CHUNK_LEN, 8)
     back = decode_chunk(row["chunk"], row["base_pose"], row["state"][0:3])
     np.testing.assert_allclose(back, label.world, atol=1e-5)  # the float32 round trip
@@ -68,7 +63,7 @@ def test_progress_waits_at_a_close_the_world_has_not_seen(grasp):
     assert close.close
     rel = Relabeler(plan, DEFAULT_SCALES)
     t = close.time + 0.6  # the plan's dwell after the close: the same pose, not yet grasped
-    label = rel(t, _state_at(plan, t))
+    label = rel(t, state_at(plan, t))
     assert label.tau == pytest.approx(close.time - 1e-3)
     assert (label.world[:, 3] > C.GRIPPER_CLOSE_THRESHOLD).any()  # the relabel closes
     obj = np.asarray(layout.asset(layout.target_id).pose.pos, float)
@@ -76,7 +71,7 @@ def test_progress_waits_at_a_close_the_world_has_not_seen(grasp):
     assert rel.done == 0  # commanded closed far from the object: no grasp
     rel.observe(_info(layout, obj, obj + np.array([0.01, 0, 0]), closed=True), layout.target_id)
     assert rel.done == 1
-    assert rel(t + 0.25, _state_at(plan, t + 0.25)).tau > close.time
+    assert rel(t + 0.25, state_at(plan, t + 0.25)).tau > close.time
 
 
 def test_knocked_and_dropped_objects_end_the_relabelling(grasp):
@@ -99,22 +94,21 @@ def test_knocked_and_dropped_objects_end_the_relabelling(grasp):
 
 def test_the_relabel_from_the_start_agrees_with_a_replan_from_there(grasp):
     layout, goal, plan = grasp
-    label = Relabeler(plan, DEFAULT_SCALES)(0.0, _state_at(plan, 0.0))
-    err = replan_error(layout, goal, _state_at(plan, 0.0), label)
+    label = Relabeler(plan, DEFAULT_SCALES)(0.0, state_at(plan, 0.0))
+    err = replan_error(layout, goal, state_at(plan, 0.0), label)
     assert err["pos_m"] < 1e-3 and err["joint_rad"] < 1e-3 and err["grip_agree"] == 1.0
 
 
 def test_an_early_release_moves_the_progress_past_the_plans_open():
-    layout = layout_for_seed("store_block", 20001)
-    plan = plan_skill(layout, interaction_goal(layout))
+    layout, _, plan = planned("store_block", 20001)
     (release,) = [e for e in plan.events if not e.close]
     rel = Relabeler(plan, DEFAULT_SCALES)
     t = 0.5 * release.time  # the policy opens halfway, where the plan still holds
     obj = np.asarray(layout.asset(layout.held_id).pose.pos, float)
     rel.observe(_info(layout, obj, obj, closed=True), layout.held_id)
-    assert rel.done == 0 and rel(t, _state_at(plan, t)).tau < release.time
+    assert rel.done == 0 and rel(t, state_at(plan, t)).tau < release.time
     rel.observe(_info(layout, obj, obj, closed=False), layout.held_id)
-    label = rel(t + 0.25, _state_at(plan, t + 0.25))
+    label = rel(t + 0.25, state_at(plan, t + 0.25))
     assert rel.done == 1 and label.tau > release.time
     assert not (label.world[:, 3] > C.GRIPPER_CLOSE_THRESHOLD).any()  # the relabel stays open
     far = obj + np.array([0.0, 0.0, -0.5])  # the block fell: not a drop once released

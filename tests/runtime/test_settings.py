@@ -82,23 +82,11 @@ def test_the_schema_record_is_taken_as_it_is_and_the_mapping_round_trips(runtime
     assert runtime_settings(OmegaConf.create(runtime)).config == cfg
 
 
-def test_the_check_fraction_is_validated():
-    from pipeline.config.runtime_schema import LimitsConfig
-
-    good = dict(
-        v_max=1.0,
-        a_max=1.0,
-        tilt_max=0.4,
-        body_rate_max=1.0,
-        yaw_rate_max=1.0,
-        joint_rate_fraction=1.0,
-        opt_tighten=0.1,
-        clearance=0.03,
-        whole_body=True,
-    )
-    LimitsConfig(**good, whole_body_check=0.5)
+def test_the_check_fraction_is_validated(runtime):
+    limits = runtime_settings(runtime).config.limits
+    assert dataclasses.replace(limits, whole_body_check=0.5).whole_body_check == 0.5
     with pytest.raises(ConfigError, match="whole_body_check"):
-        LimitsConfig(**good, whole_body_check=1.5)
+        dataclasses.replace(limits, whole_body_check=1.5)
 
 
 def test_runtime_parameters_missing_a_group_are_refused_naming_it(runtime):

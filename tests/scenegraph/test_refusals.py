@@ -172,10 +172,16 @@ def test_distances_without_digits_are_refused_too():
 
 
 def test_a_misspelt_landmark_is_named_with_a_suggestion():
-    _refused("discard the red bottle into the bin by the shelfe", "unknown_word",
-             r"'shelfe' \(did you mean 'shelf'\?\)")  # fmt: skip
-    _refused("water the plant with the bottle next to the tabel", "unknown_word",
-             r"'tabel' \(did you mean 'table'\?\)")  # fmt: skip
+    _refused(
+        "discard the red bottle into the bin by the shelfe",
+        "unknown_word",
+        r"'shelfe' \(did you mean 'shelf'\?\)",
+    )
+    _refused(
+        "water the plant with the bottle next to the tabel",
+        "unknown_word",
+        r"'tabel' \(did you mean 'table'\?\)",
+    )
 
 
 def test_colours_are_read_in_any_case():

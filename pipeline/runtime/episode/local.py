@@ -24,10 +24,18 @@ _NOISE_STREAM = 0x0AC1E
 
 
 def run_episode(
-    scene, source, method: str, condition: str, settings: Runtime, seed: int, *,
-    instruction: str = "", episode: EpisodeSettings | None = None,
-    params: UAMParams = DEFAULT_PARAMS, renderer=None,
-) -> AsyncEpisodeResult:  # fmt: skip
+    scene,
+    source,
+    method: str,
+    condition: str,
+    settings: Runtime,
+    seed: int,
+    *,
+    instruction: str = "",
+    episode: EpisodeSettings | None = None,
+    params: UAMParams = DEFAULT_PARAMS,
+    renderer=None,
+) -> AsyncEpisodeResult:
     """One episode on a compiled ``scene`` (paired across methods: same seed, same draws)."""
     takeover = settings.method(method, condition, scene.layout, params)
     rng = np.random.default_rng([seed, LATENCY_STREAM])

@@ -243,19 +243,17 @@ class Takeover:
             return done(
                 accepted=False, reason="no admissible bridge", s_tilde=s_tilde, alignment=alignment
             )
+
+        def bridged(**kw) -> TakeoverResult:  # every outcome from here on has its bridge
+            return done(s_tilde=s_tilde, alignment=alignment, bridge=bridge, **kw)
+
         problem = ProgressProblem(
             path, cmd_h, s_tilde, bridge.s_join, bridge.t_b, self.opt_limits, st.realize
         )
         try:
             real = problem.solve()
         except ValueError as exc:  # ill-conditioned durations and the like: no takeover
-            return done(
-                accepted=False,
-                reason=f"realization failed: {exc}",
-                s_tilde=s_tilde,
-                alignment=alignment,
-                bridge=bridge,
-            )
+            return bridged(accepted=False, reason=f"realization failed: {exc}")
         lim = self.check_limits
         report = check_feasibility(
             real.base, lim.base, yaw=real.yaw, arm=real.arm, arm_bounds=lim.arm, dt=st.check_dt
@@ -273,12 +271,9 @@ class Takeover:
             report, lim.envelope, real.base, real.yaw, real.arm, st.cull_distance
         )
         if st.check_before_commit and not report.ok:
-            return done(
+            return bridged(
                 accepted=False,
                 reason=f"dense check: {report.summary()}",
-                s_tilde=s_tilde,
-                alignment=alignment,
-                bridge=bridge,
                 feasibility=report,
                 iterations=real.iterations,
             )
@@ -294,12 +289,9 @@ class Takeover:
             grip_before=cmd_h.grip,
             first_waypoint=RealizedTrajectory.waypoints_passed(path, float(real.phases[0])),
         )
-        return done(
+        return bridged(
             accepted=True,
             reason="committed",
-            s_tilde=s_tilde,
-            alignment=alignment,
-            bridge=bridge,
             trajectory=traj,
             feasibility=report,
             unsafe=not report.ok,
@@ -308,9 +300,13 @@ class Takeover:
 
 
 def post_hoc_phase(
-    path: WholeBodyPath, measured: HandoffState, scales: DisagreementScales,
-    prefer: float | None = None, tie: float = 0.02, step: float = 0.005,
-) -> float:  # fmt: skip
+    path: WholeBodyPath,
+    measured: HandoffState,
+    scales: DisagreementScales,
+    prefer: float | None = None,
+    tie: float = 0.02,
+    step: float = 0.005,
+) -> float:
     """s*_h of eq. 4: the measured state at t_h projected onto the whole path.
 
     Where the path stands still (hover, gripper closing) D is flat in s and its

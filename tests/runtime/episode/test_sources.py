@@ -8,8 +8,6 @@ import pytest
 from pipeline import constants as C
 from pipeline.config.runtime_schema import OracleConfig
 from pipeline.data.encoding import encode_chunk64
-from pipeline.expert.wholebody import plan_skill
-from pipeline.robot.state import WholeBodyState, rot_to_quat, rot_z
 from pipeline.runtime.episode.sources import (
     ChunkReply,
     ChunkRequest,
@@ -18,29 +16,18 @@ from pipeline.runtime.episode.sources import (
     inpaint,
     world_targets,
 )
-from pipeline.scene.randomiser import layout_for_seed
-from pipeline.tasks.goals import interaction_goal
+from tests.expert.plans import planned, state_at
 
 
 @pytest.fixture(scope="module")
 def plan():
-    layout = layout_for_seed("grasp_rect_block", 0)
-    return plan_skill(layout, interaction_goal(layout))
-
-
-def _state_at(plan, t: float) -> WholeBodyState:
-    ref = plan.sample_times([t])
-    quat = rot_to_quat(rot_z(float(ref["yaw"][0])))
-    omega = np.array([0.0, 0.0, float(ref["yaw_rate"][0])])
-    return WholeBodyState(
-        ref["pos"][0], quat, ref["vel"][0], omega, ref["theta"][0], ref["theta_dot"][0]
-    )
+    return planned("grasp_rect_block", 0)[2]
 
 
 def test_the_oracle_chunk_is_the_plan_ahead_of_the_matched_progress(plan):
     src = OracleSource(plan)
     t = 2.0
-    reply = src.infer(ChunkRequest(t, _state_at(plan, t)))
+    reply = src.infer(ChunkRequest(t, state_at(plan, t)))
     assert src.tau == pytest.approx(t, abs=0.011)
     tab = plan.sample_times(src.tau + (np.arange(C.CHUNK_LEN) + 1) * C.CHUNK_DT)
     np.testing.assert_allclose(reply.chunk.pos, tab["pos"], atol=1e-9)
@@ -51,8 +38,8 @@ def test_the_oracle_chunk_is_the_plan_ahead_of_the_matched_progress(plan):
 
 def test_progress_follows_the_robot_not_the_clock(plan):
     src = OracleSource(plan)
-    src.infer(ChunkRequest(0.0, _state_at(plan, 0.0)))
-    src.infer(ChunkRequest(1.5, _state_at(plan, 0.6)))  # the robot lags the clock
+    src.infer(ChunkRequest(0.0, state_at(plan, 0.0)))
+    src.infer(ChunkRequest(1.5, state_at(plan, 0.6)))  # the robot lags the clock
     assert src.tau == pytest.approx(0.6, abs=0.011)
 
 
@@ -65,14 +52,14 @@ def test_noise_is_seeded_and_needs_a_generator(plan):
     out = []
     for _ in range(2):
         src = OracleSource(plan, noise=NOISE, rng=np.random.default_rng(1))
-        out.append(src.infer(ChunkRequest(1.0, _state_at(plan, 1.0))).chunk.pos)
+        out.append(src.infer(ChunkRequest(1.0, state_at(plan, 1.0))).chunk.pos)
     np.testing.assert_array_equal(out[0], out[1])
-    clean = OracleSource(plan).infer(ChunkRequest(1.0, _state_at(plan, 1.0))).chunk.pos
+    clean = OracleSource(plan).infer(ChunkRequest(1.0, state_at(plan, 1.0))).chunk.pos
     assert 0.002 < np.abs(out[0] - clean).max() < 0.05
 
 
 def test_rtc_inpainting_freezes_the_prefix_and_ramps_after(plan):
-    state = _state_at(plan, 1.0)
+    state = state_at(plan, 1.0)
     src = OracleSource(plan)
     prefix = world_targets(src.infer(ChunkRequest(1.0, state)).chunk) + np.array(
         [0, 0, 0, 0, 0.1, 0, 0, 0]
@@ -98,10 +85,10 @@ def test_a_shadowed_source_answers_with_its_source_and_records_the_experts_chunk
             self.requests.append(request)
             return ChunkReply(self.chunk, 0.01)
 
-    fixed = OracleSource(plan).infer(ChunkRequest(0.0, _state_at(plan, 0.0))).chunk
+    fixed = OracleSource(plan).infer(ChunkRequest(0.0, state_at(plan, 0.0))).chunk
     policy = Fixed(fixed)
     src = ShadowedSource(policy, OracleSource(plan))
-    state = _state_at(plan, 2.0)
+    state = state_at(plan, 2.0)
     prefix = world_targets(fixed)
     reply = src.infer(ChunkRequest(2.0, state, "grasp", prefix=prefix, prefix_len=3))
     assert reply.chunk is fixed and policy.requests[0].prefix_len == 3  # untouched

@@ -12,8 +12,11 @@ from pipeline.scenegraph.language.resolver import GroundingError, Query, resolve
 def test_a_misspelt_landmark_is_an_unknown_category_with_a_suggestion(scenes):
     _, graph = scenes[("grasp_bottle", 1)]
     q = Query("bottle", relations=[("near", "shelve")])
-    with pytest.raises(GroundingError, match=r"relation \('near', 'shelve'\): unknown category "
-                       r"'shelve' \(did you mean 'shelf'\?\)") as info:  # fmt: skip
+    with pytest.raises(
+        GroundingError,
+        match=r"relation \('near', 'shelve'\): unknown category "
+        r"'shelve' \(did you mean 'shelf'\?\)",
+    ) as info:
         resolve_unique(graph, q)
     assert info.value.reason == "unknown_category"
     nested = Query("bottle", relations=[("near", Query("cup", relations=[("on", "tabel")]))])
