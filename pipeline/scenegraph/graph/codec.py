@@ -8,7 +8,9 @@ wrong type or inconsistent reference raises :class:`SceneGraphFormatError`
 naming the field (``cells[3].b``, ``nodes[bottle_0].support``).  Floats are
 written with Python's shortest round-trip repr, so ``from_json(to_json(g))
 == g`` exactly.  ``save`` writes atomically (temporary file, then rename).
-No pickle anywhere.
+No pickle anywhere.  An updated graph (:mod:`.update`) adds ``revision`` and
+``changes`` (each with its time) and ``unseen`` on the nodes it marked; a graph as
+built writes none of them, so its bytes are those of the format before updates.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pipeline.scenegraph.graph.model import (
     Area,
     Box,
     Cell,
+    GraphChange,
     Node,
     Portal,
     Relation,
@@ -83,7 +86,24 @@ def graph_to_json(g: SceneGraph) -> dict:
         ],
         "nodes": [_node_json(n) for n in g.nodes],
         "relations": [[r.name, r.subject, r.target] for r in g.relations],
-    }
+    } | _updates_json(g)
+
+
+def _updates_json(g: SceneGraph) -> dict:
+    """The online updates' revision and changes; none for a graph as built (its bytes stay)."""
+    if not g.revision:
+        return {}
+    changes = [
+        {
+            "revision": c.revision,
+            "t": c.t,
+            "node": c.node,
+            "change": c.change,
+            "centre": list(c.centre),
+        }
+        for c in g.changes
+    ]
+    return {"revision": g.revision, "changes": changes}
 
 
 def _node_json(n: Node) -> dict:
@@ -99,7 +119,7 @@ def _node_json(n: Node) -> dict:
         "obb": {"centre": list(n.box.centre), "quat": list(n.box.quat), "half": list(n.box.half)},
         "aabb": {"lower": list(n.lower), "upper": list(n.upper)},
         "dims": dict(n.dims),
-    }
+    } | ({"unseen": True} if n.unseen else {})  # written once set: a built graph keeps its bytes
 
 
 class _Reader:
@@ -221,7 +241,17 @@ def graph_from_json(data) -> SceneGraph:
         "settings": settings,
         "version": version,
     }
+    if "revision" in r.data:
+        fields["revision"] = r.int("revision")
+        fields["changes"] = tuple(
+            _change(_Reader(c, f"changes[{i}]")) for i, c in enumerate(r.list("changes"))
+        )
     return _build("scene graph", lambda: SceneGraph(**fields))
+
+
+def _change(r: _Reader) -> GraphChange:
+    values = (r.int("revision"), r.num("t"), r.str("node"), r.str("change"), r.vec("centre", 3))
+    return _build(r.where, lambda: GraphChange(*values))
 
 
 def _area(r: _Reader) -> Area:
@@ -278,6 +308,7 @@ def _node(data, i: int) -> Node:
         upper=aabb.vec("upper", 3),
         held=r.bool("held"),
         dims=tuple(sorted((k, float(v)) for k, v in dims.data.items())),
+        unseen=r.bool("unseen") if "unseen" in r.data else False,
     )
     return _build(r.where, lambda: Node(**values))
 

@@ -20,6 +20,7 @@ from a layout and :mod:`pipeline.scenegraph.graph.codec` reads and writes them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -46,9 +47,11 @@ FORMAT = "uam-scene-graph"
 AREA_KINDS = ("room", "site", "corridor")
 PORTAL_KINDS = ("overlap", "face")
 RELATIONS = ("on", "in", "near", "left_of", "right_of", "above", "below", "same_area")
+CHANGES = ("moved", "inserted", "unseen", "seen")  # what an online update does to a node
 
 __all__ = [
     "AREA_KINDS",
+    "CHANGES",
     "FORMAT",
     "GRIPPER",
     "NODE_KINDS",
@@ -59,6 +62,7 @@ __all__ = [
     "Area",
     "Box",
     "Cell",
+    "GraphChange",
     "Node",
     "Portal",
     "Quat",
@@ -167,6 +171,27 @@ class Relation:
             raise ValueError(f"relation {self.name}: {self.subject!r} relates to itself")
 
 
+@dataclass(frozen=True)
+class GraphChange:
+    """One node's change by the online update of revision ``revision`` at time ``t`` (s):
+    ``moved`` to, ``inserted`` at, ``unseen`` at or ``seen`` again at ``centre``."""
+
+    revision: int
+    t: float
+    node: str
+    change: str
+    centre: Vec3
+
+    def __post_init__(self) -> None:
+        if self.change not in CHANGES:
+            raise ValueError(f"change of {self.node!r}: {self.change!r} not in {CHANGES}")
+        if not (isinstance(self.revision, int) and self.revision >= 1):
+            raise ValueError(f"change of {self.node!r}: revision must be >= 1, got {self.revision}")
+        if not (math.isfinite(self.t) and self.t >= 0):
+            raise ValueError(f"change of {self.node!r}: time must be finite and >= 0, got {self.t}")
+        object.__setattr__(self, "centre", finite_vec(self.centre, 3, f"change of {self.node!r}"))
+
+
 def _unique(ids: Iterable, what: str) -> None:
     seen = set()
     for i in ids:
@@ -193,6 +218,8 @@ class SceneGraph:
     relations: tuple[Relation, ...]
     settings: RelationSettings = field(default_factory=RelationSettings)
     version: int = SCHEMA_VERSION
+    revision: int = 0  # online updates applied (:mod:`.update`); 0 as built
+    changes: tuple[GraphChange, ...] = ()  # every update's node changes, oldest first
 
     def __post_init__(self) -> None:
         if self.version != SCHEMA_VERSION:
@@ -217,6 +244,12 @@ class SceneGraph:
             for end in (r.subject, r.target):
                 if end not in ids:
                     raise ValueError(f"relation {r.name} {r.subject}->{r.target}: no node {end!r}")
+        for c in self.changes:
+            if c.node not in ids or c.revision > self.revision:
+                raise ValueError(
+                    f"scene graph: change {c.change} of {c.node!r} at revision {c.revision} "
+                    f"names no node or comes after the graph's revision {self.revision}"
+                )
 
     # --- lookups -------------------------------------------------------------------
     def node(self, node_id: str) -> Node:

@@ -104,6 +104,8 @@ class Node:
     ``support`` is the id of the node an object rests on or sits in (from the
     geometry), ``"gripper"`` when held, None for furniture or when nothing
     supports it.  ``area`` is None for prims spanning several areas (walls).
+    ``unseen`` marks an object that an online update (:mod:`.update`) expected to
+    see and did not.
     """
 
     id: str
@@ -119,6 +121,7 @@ class Node:
     upper: Vec3
     held: bool = False
     dims: tuple[tuple[str, float], ...] = ()
+    unseen: bool = False  # expected in view at the last observation and not seen there
 
     def __post_init__(self) -> None:
         if not self.id or not isinstance(self.id, str):
