@@ -1,11 +1,12 @@
 """Object estimates from the robot's own views against the simulator's true poses.
 
 The truth of an instance is the world box of its visual meshes' vertices in the state
-observed (what the cameras render).  Tolerances come from measurements at 160 x 120 with
-the default noise (seeds 100-103 and 200-203 of every skill, the UAM at its initial
-state): from views that show an instance whole, a median error of 0.7 cm and at most
-3.0 cm; from partial views, up to 0.62 of the radius of the instance's circumscribed
-sphere (a trash bin behind the held bottle: 9 cm).
+observed (:func:`pipeline.perception.truth.true_box`: what the cameras render).
+Tolerances come from measurements at 160 x 120 with the default noise (seeds 100-103
+and 200-203 of every skill, the UAM at its initial state): from views that show an
+instance whole, a median error of 0.7 cm and at most 3.0 cm; from partial views, up to
+0.62 of the radius of the instance's circumscribed sphere (a trash bin behind the held
+bottle: 9 cm).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pipeline.perception.observe import (
     known_size,
     observe,
 )
+from pipeline.perception.truth import true_box
 from pipeline.scene.layout import AssetPlacement, Pose
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.synthesis import build_scene
@@ -37,19 +39,6 @@ TOL_COMPLETE = 0.04  # m, any instance some camera sees whole (measured <= 3.0 c
 TOL_PARTIAL = 1.0  # of the instance's circumscribed radius, seen only in part (measured 0.62)
 TOL_MOVED = 0.015  # m, an estimate's displacement against the object's
 NOISE = DepthNoise()
-
-
-def _true_box(model, data, body: int) -> tuple[np.ndarray, np.ndarray]:
-    """(centre, half extents) of the world box of a body's visual mesh vertices."""
-    pts = []
-    for g in np.flatnonzero((model.geom_bodyid == body) & (model.geom_group == 2)):
-        mesh = model.geom_dataid[g]
-        adr, n = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
-        local = model.mesh_vert[adr : adr + n]
-        pts.append(data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T)
-    pts = np.concatenate(pts)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
 class Scene:
@@ -70,7 +59,7 @@ class Scene:
 
     def error(self, est: ObjectEstimate) -> tuple[float, float]:
         """(centre error in m, radius of the true box's circumscribed sphere)."""
-        centre, half = _true_box(self.model, self.data, self.compiled.body_ids[est.instance])
+        centre, half = true_box(self.model, self.data, self.compiled.body_ids[est.instance])
         return float(np.linalg.norm(np.asarray(est.centre) - centre)), float(np.linalg.norm(half))
 
     def move(self, instance: str, pos, quat=(1.0, 0.0, 0.0, 0.0)) -> None:
@@ -181,7 +170,7 @@ def test_an_object_behind_the_partition_is_not_estimated(roomy):
     z = known_size(asset)[2] / 2 + 0.001
     behind = (x_wall + 1.0, y, z)
     roomy.move(iid, behind, asset.pose.quat)
-    assert _in_frustum(roomy, _true_box(roomy.model, roomy.data, roomy.compiled.body_ids[iid])[0])
+    assert _in_frustum(roomy, true_box(roomy.model, roomy.data, roomy.compiled.body_ids[iid])[0])
     assert iid not in roomy.observe(3)
     roomy.move(iid, (x_wall - 0.7, y, z), asset.pose.quat)  # the control: in front of it
     seen = roomy.observe(3)
