@@ -58,6 +58,14 @@ FORBIDDEN = {
         "pipeline.infra.tracking",
     ),
     "pipeline.baseline": ("pipeline.eval", "pipeline.aggregate", "pipeline.train", "pipeline.cli"),
+    "pipeline.perception": (
+        "pipeline.scenegraph",
+        "pipeline.eval",
+        "pipeline.train",
+        "pipeline.policy",
+        "pipeline.cli",
+        "pipeline.aggregate",
+    ),
 }
 
 
