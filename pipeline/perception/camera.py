@@ -6,7 +6,7 @@ Numpy only (the model and data are read, never imported).  MuJoCo's conventions:
   ``fx = fy = (height / 2) / tan(fovy / 2)``, and the principal point is the image centre
   ``(width / 2, height / 2)``;
 * a camera looks along ``-z`` of its frame, ``+x`` to the right of the image and ``+y``
-  up; ``data.cam_xmat`` holds that frame's axes as columns (after kinematics);
+  up; ``data.cam_xmat`` holds that frame's axes as columns (after ``mj_camlight``);
 * the depth image of ``mujoco.Renderer`` with depth rendering on is the metric distance
   along the camera's ``-z`` axis (the linearised z-buffer), not along each pixel's ray;
 * row 0 of an image is its top (the renderer flips OpenGL's bottom-up rows) and a
@@ -81,8 +81,9 @@ def intrinsics_of(model, name: str, width: int, height: int) -> Intrinsics:
 def camera_pose(model, data, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(position (3,), rotation (3, 3)) of camera ``name`` in the world, from ``data``.
 
-    The columns of the rotation are the camera's x (right), y (up) and z (backward) axes;
-    ``data`` must have had its kinematics computed (``mj_kinematics`` or ``mj_forward``).
+    The columns of the rotation are the camera's x (right), y (up) and z (backward) axes.
+    MuJoCo places cameras in ``mj_camlight``, after ``mj_kinematics`` (both run in
+    ``mj_forward``): ``mj_kinematics`` alone leaves ``data.cam_xpos`` stale.
     """
     cam = _camera_id(model, name)
     return data.cam_xpos[cam].copy(), data.cam_xmat[cam].reshape(3, 3).copy()

@@ -10,6 +10,7 @@ import pytest
 from pipeline import constants as C
 from pipeline.mj import mujoco
 from pipeline.perception.camera import (
+    PERSPECTIVE,
     Intrinsics,
     backproject,
     camera_pose,
@@ -79,6 +80,7 @@ def test_intrinsics_follow_mujocos_vertical_fov_and_centred_principal_point():
 
 def test_intrinsics_of_reads_the_models_camera(probe):
     model, _, _ = probe
+    assert PERSPECTIVE == int(mujoco.mjtProjection.mjPROJ_PERSPECTIVE)
     assert intrinsics_of(model, "probe", W, H) == Intrinsics(W, H, 90.0)
     with pytest.raises(ValueError, match=r"camera 'belly' not in model \(cameras: \['probe'"):
         intrinsics_of(model, "belly", W, H)

@@ -5,8 +5,9 @@ observed (:func:`pipeline.perception.truth.true_box`: what the cameras render).
 Tolerances come from measurements at 160 x 120 with the default noise (seeds 100-103
 and 200-203 of every skill, the UAM at its initial state): from views that show an
 instance whole, a median error of 0.7 cm and at most 3.0 cm; from partial views, up to
-0.62 of the radius of the instance's circumscribed sphere (a trash bin behind the held
-bottle: 9 cm).
+0.66 of the radius of the instance's circumscribed sphere (a trash bin behind the held
+bottle: 9 cm).  On this module's seeds (300, 301): 21 instances seen whole, median
+0.67 cm, at most 2.7 cm; 35 estimated in all, at most 0.31 of their radius.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from pipeline.sim.synthesis import build_scene
 W, H = 160, 120
 SEEDS = (300, 301)  # fresh seeds of every skill
 TOL_COMPLETE = 0.04  # m, any instance some camera sees whole (measured <= 3.0 cm)
-TOL_PARTIAL = 1.0  # of the instance's circumscribed radius, seen only in part (measured 0.62)
+TOL_PARTIAL = 1.0  # of the instance's circumscribed radius, seen only in part (measured 0.66)
 TOL_MOVED = 0.015  # m, an estimate's displacement against the object's
 NOISE = DepthNoise()
 
@@ -111,7 +112,7 @@ def test_estimates_from_whole_views_are_within_tolerance_of_the_true_boxes(scene
 
 
 def test_estimates_from_partial_views_stay_on_the_object(scenes):
-    ratios, n_extra = {}, 0
+    ratios, errors, n_extra = {}, [], 0
     for (skill, seed), scene in scenes.items():
         whole, every = scene.observe(seed, partial=False), scene.observe(seed)
         assert set(whole) <= set(every)
@@ -119,10 +120,11 @@ def test_estimates_from_partial_views_stay_on_the_object(scenes):
         for iid, est in every.items():
             err, radius = scene.error(est)
             ratios[f"{skill}/{seed}/{iid}"] = err / radius
-    assert n_extra > 0  # some instances are seen only in part (occluded, or cut by the frame)
+            errors.append(err)
+    summary = f"median {np.median(errors) * 100:.2f} cm over {len(errors)} instances"
+    assert n_extra > 0, summary  # some are seen only in part (occluded, or cut by the frame)
     worst = {k: round(v, 2) for k, v in ratios.items() if v > TOL_PARTIAL}
-    median = np.median(list(ratios.values()))
-    assert not worst, f"error / circumscribed radius above {TOL_PARTIAL}: {worst} (median {median})"
+    assert not worst, f"error / circumscribed radius above {TOL_PARTIAL}: {worst}; {summary}"
 
 
 def test_the_estimates_carry_the_layouts_category_cameras_and_time(scenes):
