@@ -11,7 +11,7 @@ max; the estimate's extent is the layout's known size along the world axes, so t
 that size against the rendered meshes, such as a cup's handle or a pot's foliage, and a
 held object's tilt) and the wall milliseconds per observation (both cameras rendered,
 noise, estimates).
-Run with ``python -m benchmarks.perception_errors [--seeds 5] [--first 1000]``.
+Run with ``python -m benchmarks.bench_perception [--seeds 5] [--first 1000]``.
 """
 
 from __future__ import annotations
