@@ -213,17 +213,19 @@ def observe(
     *,
     partial: bool = True,
     trim: float = TRIM,
+    views: dict[str, CameraView] | None = None,
 ) -> list[ObjectEstimate]:
     """Estimates (layout order) of the layout's assets that the cameras see in ``data``.
 
     An asset's estimate pools the points of the views that show it whole; when none does
     (with enough points), those of its partial views if ``partial``, else it gets none.
     All randomness comes from ``rng``, drawn camera by camera in the renderer's order: the
-    same seed gives the same estimates.
+    same seed gives the same estimates.  ``views``: those :meth:`DepthSegRenderer.views`
+    gave for ``data`` already (not rendered again).
     """
     owner = instance_of_geom(renderer.model, layout)
     seen: dict[int, list[Sighting]] = {}
-    for view in renderer.views(data).values():
+    for view in (views or renderer.views(data)).values():
         for k, s in sightings(view, noise.apply(view.depth, rng), owner).items():
             seen.setdefault(k, []).append(s)
     out = []
