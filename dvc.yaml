@@ -297,6 +297,8 @@ stages:
       - runtime.oracle.noise_pos
       - runtime.oracle.noise_yaw
       - runtime.oracle.noise_joint
+      - runtime.recovery.max_attempts
+      - runtime.recovery.online_update
       - whole_task.families
       - whole_task.seeds_per_family
       - whole_task.seed_base
@@ -461,6 +463,8 @@ stages:
       - runtime.oracle.noise_pos
       - runtime.oracle.noise_yaw
       - runtime.oracle.noise_joint
+      - runtime.recovery.max_attempts
+      - runtime.recovery.online_update
     outs:
       - data/aggregate:
           persist: true
@@ -523,6 +527,8 @@ stages:
       - runtime.oracle.noise_pos
       - runtime.oracle.noise_yaw
       - runtime.oracle.noise_joint
+      - runtime.recovery.max_attempts
+      - runtime.recovery.online_update
     outs:
       - models/bundle
       - models/bundle.tar

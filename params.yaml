@@ -136,6 +136,9 @@ runtime:
     noise_pos: 0.0
     noise_yaw: 0.0
     noise_joint: 0.0
+  recovery:
+    max_attempts: 2
+    online_update: true
 mission:
   families:
   - water_plant

@@ -44,3 +44,6 @@ oracle:  # noise of the oracle chunk source (trained-form standard deviations)
   noise_pos: 0.0
   noise_yaw: 0.0
   noise_joint: 0.0
+recovery:  # the mission executor's retry after a detected failure (eval variant full+recovery)
+  max_attempts: 2  # tries of one local skill, the first included
+  online_update: true  # re-observe with the cameras and update the Scene Graph first

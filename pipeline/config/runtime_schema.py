@@ -162,6 +162,26 @@ class OracleConfig:
 
 
 @dataclass(frozen=True)
+class RecoveryConfig:
+    """Re-observe, re-ground and retry after a detected local failure (beyond the paper).
+
+    The mission executor runs it in the evaluation's ``full+recovery`` variant (and in
+    ``uam-run-mission --recovery``); ``full`` is the paper's executor, which goes on after a
+    failed skill.  ``max_attempts`` counts the first try.
+    """
+
+    max_attempts: int  # tries of one local skill, the first included
+    online_update: bool  # re-observe with the cameras and update the Scene Graph first
+    move_threshold: float = 0.04  # m: an estimate farther than this from its node moves it
+    image_width: int = 160  # the depth + segmentation views of the re-observation
+    image_height: int = 120
+
+    def __post_init__(self) -> None:
+        positive("runtime.recovery", self, "max_attempts", "move_threshold")
+        positive("runtime.recovery", self, "image_width", "image_height")
+
+
+@dataclass(frozen=True)
 class RuntimeConfig:
     """Closed-loop realization of asynchronous action chunks (paper, Sec. V).
 
@@ -182,6 +202,7 @@ class RuntimeConfig:
     limits: LimitsConfig
     latency: LatencyConfig
     oracle: OracleConfig
+    recovery: RecoveryConfig
     check_dt: float = 0.01  # s, the dense feasibility check before commitment
     cull_distance: float = 0.5  # m: obstacles farther than this at 0.1 s samples go unchecked
     check_before_commit: bool = True  # False: commit even when the dense check fails
