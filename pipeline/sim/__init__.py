@@ -7,7 +7,9 @@ scene; ``scripted`` gives min-jerk keyframe references; ``expert`` executes a wh
 plan and classifies the rollout kept or rejected, ``synthesis`` runs seed -> layout ->
 plan -> rollout and saves the kept rollouts; ``render`` is the synchronized base and wrist
 camera renderer.  ``rollouts`` (the plan stage) and ``replay`` (the render stage) build
-their stages' shards.
+their stages' shards.  ``onboard`` reads the robot's own signals (finger encoders, pad touch
+readings, measured state) that failure detection may use; ``faults`` injects failures (an
+object removed on the clock) to test it.
 
 From this project it imports robot, scene, tasks, planning, :mod:`pipeline.mj`,
 :mod:`pipeline.infra` and, in ``replay``, the ``windows`` and ``frames`` modules of
