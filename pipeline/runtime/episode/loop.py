@@ -19,6 +19,11 @@ on its :class:`~pipeline.sim.clock.SimClock`:
 
 The controller's payload feed-forward follows the gripper command (the
 target's mass from ``payload_delay`` after a close, zero on opening).
+
+With a ``monitor`` (:class:`~.detect.FailureMonitor`) every physics step's onboard signals
+(:class:`~pipeline.sim.onboard.OnboardSignals`, under the reference's grip command) are fed
+to it after the step; its detections end up in the result, and nothing else changes: the
+signals are read from the state, never written.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from pipeline.runtime.realization.mpar import MeasuredState, post_hoc_phase
 from pipeline.runtime.realization.path import DEFAULT_SCALES, DisagreementScales
 from pipeline.runtime.realization.trajectory import HoldTrajectory
 from pipeline.sim.episode import scene_runner
+from pipeline.sim.onboard import OnboardExtractor
 from pipeline.sim.runner import EpisodeResult, MuJoCoWarning
 
 
@@ -95,6 +101,7 @@ class AsyncEpisodeResult:
     # every record_every steps: t, base "pos", "tcp" (world) and commanded "grip" (plots,
     # the failure analysis' closest approach)
     trajectory: dict = field(default_factory=dict)
+    detections: list = field(default_factory=list)  # the monitor's, in time order (detect.py)
 
     @property
     def success(self) -> bool:
@@ -125,10 +132,12 @@ class AsyncEpisode:
         renderer=None,
         runner=None,
         layout=None,
+        monitor=None,
     ) -> None:
         """``runner``: go on with an existing episode runner (a mission's, from its current
         time and state, its predicate and collision monitor as set); ``layout``: the view
-        the episode's target and held object come from (default ``scene.layout``)."""
+        the episode's target and held object come from (default ``scene.layout``);
+        ``monitor``: a failure monitor fed every step's onboard signals (module doc)."""
         self.scene, self.source, self.takeover, self.latency = scene, source, takeover, latency
         if getattr(source, "needs_images", False) and renderer is None:
             raise ValueError(f"{type(source).__name__} needs camera images: pass a renderer")
@@ -138,6 +147,8 @@ class AsyncEpisode:
             runner = scene_runner(scene, params, skill=skill, record_every=settings.record_every)
         self.runner = runner
         self.t0 = runner.t
+        self.monitor = monitor
+        self._signals = OnboardExtractor(runner.model) if monitor is not None else None
         layout = scene.layout if layout is None else layout
         grasped = layout.held_id or layout.target_id  # what the gripper holds when closed
         self.target_mass = layout.asset(grasped).mass if grasped else 0.0
@@ -248,6 +259,8 @@ class AsyncEpisode:
                 ref = self._reference(r.t)
                 self._payload(ref)
                 r.step(ref)
+                if self.monitor is not None:
+                    self.monitor.update(self._signals(r.data, r.t, ref.grip_close))
                 if i % st.record_every == 0:
                     base_t.append(r.t)
                     base_p.append(r.state().pos.copy())
@@ -283,6 +296,7 @@ class AsyncEpisode:
                 "tcp": np.asarray(tcp_p),
                 "grip": np.asarray(grip),
             },
+            list(self.monitor.detections) if self.monitor is not None else [],
         )
 
 

@@ -99,6 +99,7 @@ def result_dict(out) -> dict:
         "metrics": out.metrics.to_dict(),
         "chunks": [dataclasses.asdict(c) for c in out.chunks],
         "handoffs": [dict(dataclasses.asdict(h), error=h.error) for h in out.handoffs],
+        "detections": [d.to_json() for d in out.detections],  # recorded only (detect.py)
     }
 
 
