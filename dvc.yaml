@@ -249,6 +249,7 @@ stages:
       - pipeline/sim/episode.py
       - pipeline/sim/expert.py
       - pipeline/sim/synthesis.py
+      - pipeline/sim/onboard.py
       - pipeline/sim/render.py
       - pipeline/sim/rollouts.py
       - pipeline/sim/replay.py

@@ -93,6 +93,7 @@ WHOLE_TASK_CODE = (
     "pipeline/data/encoding.py",
     "pipeline/train/checkpoint.py",
     *(f"pipeline/sim/{m}.py" for m in ("clock", "runner", "episode", "expert", "synthesis")),
+    "pipeline/sim/onboard.py",
     "pipeline/sim/render.py",
     "pipeline/sim/rollouts.py",
 )

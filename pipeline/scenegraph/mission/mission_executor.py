@@ -28,6 +28,10 @@ last, a collision monitor over all of it):
    the method configured) on the same runner.  The milestone is what the
    predicate saw in the simulator.  After a failed skill the plan goes on
    while the run is safe (``continue_after_failure``), as the paper does.
+   A failure monitor (:func:`~pipeline.runtime.episode.detectors.failure_monitor`,
+   ``detection`` thresholds) watches the skill's onboard signals against what the Scene
+   Graph says of it (the planned layout's object width and goal, the skill's timeout as its
+   budget); its detections go into the ``local`` record and decide nothing.
 4. *Recover*: from below the handoff's height (a local skill that ended
    low, e.g. a failed grasp hovering over its table) it first climbs
    straight up to that height with the arm as it is, so the gripper does not
@@ -56,6 +60,12 @@ from pipeline.planning.bounds import BaseBounds
 from pipeline.planning.ik import RestPose
 from pipeline.robot.model import HOVER_ARM
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
+from pipeline.runtime.episode.detect import (
+    DEFAULT_THRESHOLDS,
+    DetectionThresholds,
+    expectation_of,
+)
+from pipeline.runtime.episode.detectors import failure_monitor
 from pipeline.runtime.episode.latency import LatencyModel
 from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
 from pipeline.runtime.episode.sources import OracleSource
@@ -115,6 +125,7 @@ class ExecutorSettings:
     record_every: int = 25  # physics steps between recorded states
     retreat_inset: float = 0.15  # m inside a free-space cell where a retreat ends
     retreat_reach: float = 1.0  # m, the farthest a retreat goes from the handoff for one
+    detection: DetectionThresholds | None = DEFAULT_THRESHOLDS  # None: no failure monitor
 
     def __post_init__(self) -> None:
         check_ablation(self.ablation)
@@ -206,8 +217,11 @@ class _Run:
     handoff: RestPose | None = None
     held: str | None = None  # instance commanded held (closed gripper)
 
-    def record(self, stage: str, step: int, ok: bool, reason: str, t0: float, **details):
-        rec = StageRecord(stage, step, bool(ok), reason, float(t0), float(self.runner.t), details)
+    def record(
+        self, stage: str, step: int, ok: bool, reason: str, t0: float, detections=(), **details
+    ):
+        t = float(self.runner.t)
+        rec = StageRecord(stage, step, bool(ok), reason, float(t0), t, details, list(detections))
         self.result.records.append(rec)
         return rec
 
@@ -441,6 +455,10 @@ class MissionExecutor:
             run.record("local", i, False, str(exc), t0, skill=step.skill, kind="planning")
             run.result.milestones.append(False)
             return st.continue_after_failure
+        monitor = None
+        if st.detection is not None:
+            expect = expectation_of(planned, t0, timeout)
+            monitor = failure_monitor(expect, st.detection, self.params)
         takeover = self.runtime.method(st.method, st.condition, view, self.params)
         lat_rng = np.random.default_rng([int(seed), _LATENCY_STREAM, i])
         latency = LatencyModel(st.condition, self.runtime.config.latency, lat_rng, t0=t0)
@@ -460,6 +478,7 @@ class MissionExecutor:
             renderer=getattr(self.skills, "renderer", None),
             runner=runner,
             layout=view,
+            monitor=monitor,
         )
         out = ep.run()
         for t, p in zip(out.trajectory["t"], out.trajectory["pos"], strict=True):
@@ -473,6 +492,7 @@ class MissionExecutor:
             ok,
             "success" if ok else out.warning or out.result.reason,
             t0,
+            out.detections,
             skill=step.skill,
             chunks=len(out.chunks),
             rejection=m.rejection_rate,

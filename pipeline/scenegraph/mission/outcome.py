@@ -15,13 +15,22 @@ Stages, as the paper's Table IV counts them:
 The mission succeeds only when every milestone's predicate held in order,
 with no collision, no payload loss, no warning and no terminated step;
 :attr:`MissionResult.failure` is the first failed stage and its reason.
+
+A ``local`` record also lists the failures its skill's onboard monitor detected
+(:class:`~pipeline.runtime.episode.detect.Detection`, recorded only: they decide nothing
+above).  :meth:`MissionResult.to_json` writes them as each record's last key,
+``detections``; :meth:`MissionResult.from_json` reads a record back, one written before
+the key existed with no detections.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+
+from pipeline.runtime.episode.detect import Detection, detections_from_json
 
 STAGES = ("grounding", "transfer", "handoff", "local", "recover")
 ABLATIONS = (None, "-G", "-R", "-H")
@@ -44,10 +53,25 @@ class StageRecord:
     t_start: float = 0.0
     t_end: float = 0.0
     details: dict = field(default_factory=dict)
+    detections: list[Detection] = field(default_factory=list)  # a local skill's (module doc)
 
     def __post_init__(self) -> None:
         if self.stage not in STAGES:
             raise ValueError(f"StageRecord.stage must be one of {STAGES}, got {self.stage!r}")
+
+    @classmethod
+    def from_json(cls, data, where: str = "record") -> StageRecord:
+        """A record of :meth:`MissionResult.to_json` (``detections`` may be absent)."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{where} must be a stage record dict, got {type(data).__name__}")
+        names = [f.name for f in fields(cls)]
+        missing = [n for n in names[:4] if n not in data]
+        unknown = sorted(set(data) - set(names))
+        if missing or unknown:
+            raise ValueError(f"{where}: missing keys {missing}, unknown keys {unknown}")
+        kw = {n: data[n] for n in names if n in data}
+        kw["detections"] = detections_from_json(data.get("detections"), f"{where}.detections")
+        return cls(**kw)
 
 
 @dataclass
@@ -72,6 +96,10 @@ class MissionResult:
     routes: list[dict] = field(default_factory=list)  # per Navigate: points, cells, handoff, region
     wall_s: float = 0.0
     trace: dict = field(default_factory=dict, repr=False)  # t, qpos at 20 Hz (not in to_json)
+
+    def detections(self) -> list[tuple[int, Detection]]:
+        """(plan step, detection) of every stage's detections, in record order."""
+        return [(r.step, d) for r in self.records for d in r.detections]
 
     def stage(self, name: str) -> list[StageRecord]:
         return [r for r in self.records if r.stage == name]
@@ -120,3 +148,18 @@ class MissionResult:
         d["counts"] = {k: list(v) for k, v in self.counts().items()}
         d["failure"] = list(self.failure) if self.failure else None
         return d
+
+    @classmethod
+    def from_json(cls, data) -> MissionResult:
+        """The result of :meth:`to_json` (its derived keys and any a caller added, such as the
+        evaluation's ``variant``, are left out; ``trace`` is empty)."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a mission result must be a dict, got {type(data).__name__}")
+        names = [f.name for f in fields(cls) if f.name != "trace"]
+        missing = [n for n in names[:5] if n not in data]
+        if missing:
+            raise ValueError(f"mission result has no {missing} (keys: {sorted(data)})")
+        kw = {n: data[n] for n in names if n in data}
+        records = data.get("records") or []
+        kw["records"] = [StageRecord.from_json(r, f"records[{i}]") for i, r in enumerate(records)]
+        return cls(**kw)

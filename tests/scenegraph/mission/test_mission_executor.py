@@ -11,14 +11,18 @@ import numpy as np
 import pytest
 
 from pipeline.config.compose import load_config
+from pipeline.runtime.episode.detect import LOCAL_TIMEOUT, MISSED_GRASP
 from pipeline.runtime.settings import runtime_settings
 from pipeline.scene.compiler import compile_stage
 from pipeline.scene.stage import write_stage
 from pipeline.scenegraph.graph.builder import build_scene_graph
 from pipeline.scenegraph.language.composer import RuleComposer, plan_for
+from pipeline.scenegraph.language.plan import MissionPlan
 from pipeline.scenegraph.language.resolver import Query
 from pipeline.scenegraph.mission import mission_executor as X
 from pipeline.scenegraph.mission.mission_scene import mission_layout, receptacle_ids
+from pipeline.scenegraph.mission.outcome import MissionResult
+from pipeline.sim.faults import removal
 from pipeline.tasks.referring import NOUNS
 
 MISSION, SEED = "water_plant", 0
@@ -64,6 +68,7 @@ def test_the_full_system_reaches_every_stage_and_the_mission_succeeds(world):
     ]
     assert res.success and res.interface_success and res.milestones == [True, True]
     assert res.failure is None and not (res.collision or res.nav_collision or res.payload_loss)
+    assert res.detections() == []  # the onboard monitor raises nothing on a clean mission
     assert res.counts() == {
         s: (n, n)
         for s, n in [
@@ -84,6 +89,31 @@ def test_the_full_system_reaches_every_stage_and_the_mission_succeeds(world):
     assert all(b >= a for a, b in itertools.pairwise(times)) and times[-1] == res.duration
     back = json.loads(json.dumps(res.to_json()))
     assert back["success"] and back["counts"]["local"] == [2, 2] and back["failure"] is None
+
+
+def test_a_grasp_closing_where_its_target_was_is_recorded_as_a_missed_grasp(world, monkeypatch):
+    """The bottle is taken away 0.3 s before the oracle's close: the local record has the
+    monitor's missed grasp (and the timeout), and the predicate's verdict is unchanged."""
+    bottle = world.expected["bottle"]
+
+    class Removing(X.AsyncEpisode):
+        def run(self):
+            close = next(e.time for e in self.source.plan.events if e.close)
+            r = self.runner
+            r.clock.schedule(self.t0 + close - 0.3, removal(r.model, r.data, bottle))
+            return super().run()
+
+    monkeypatch.setattr(X, "AsyncEpisode", Removing)
+    grasp_only = MissionPlan(world.plan.steps[:2])  # Navigate, ExecuteVLA(grasp_bottle)
+    res = _executor(world).run(grasp_only, SEED, world.expected)
+    (local,) = res.stage("local")
+    assert not local.ok and "pad normal forces" in local.reason and res.milestones == [False]
+    assert [d.kind for d in local.detections] == [MISSED_GRASP, LOCAL_TIMEOUT]
+    missed = local.detections[0]
+    assert local.t_start + 0.5 < missed.t < local.t_end and missed.signal["opening"] < 0.01
+    assert local.detections[1].t == pytest.approx(local.t_end)
+    back = MissionResult.from_json(json.loads(json.dumps(res.to_json())))
+    assert back.stage("local")[0].detections == local.detections
 
 
 def test_without_routing_the_straight_transfer_hits_the_partition(world):
