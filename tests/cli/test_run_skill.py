@@ -44,6 +44,7 @@ def test_policy_episode_renders_infers_and_writes_its_record(bundle, tmp_path):
 def test_oracle_episode_from_the_bundle_succeeds(bundle, tmp_path):
     code, rec = _run(bundle, tmp_path / "oracle", "--source", "oracle", "--condition", "C2")
     assert code == 0 and rec["success"] and rec["metrics"]["handoffs"] > 3
+    assert rec["detections"] == []  # the failure monitor ran and raised nothing
 
 
 def test_bad_bundle_is_a_clear_error(tmp_path, capsys):
