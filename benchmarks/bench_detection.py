@@ -1,6 +1,6 @@
 """Onboard failure detection against the success predicates: a confusion table; run on demand.
 
-    .venv/bin/python -m benchmarks.detection_confusion [--tasks ...] [--seeds 1]
+    .venv/bin/python -m benchmarks.bench_detection [--tasks ...] [--seeds 1]
         [--seed-base 900] [--method mpar] [--condition C0] [--preset default]
         [--out outputs/detection_confusion.json]
 
