@@ -23,7 +23,8 @@ target's mass from ``payload_delay`` after a close, zero on opening).
 With a ``monitor`` (:class:`~.detect.FailureMonitor`) every physics step's onboard signals
 (:class:`~pipeline.sim.onboard.OnboardSignals`, under the reference's grip command) are fed
 to it after the step; its detections end up in the result, and nothing else changes: the
-signals are read from the state, never written.
+signals are read from the state, never written.  Only a detection of a kind in
+``stop_on`` (the mission executor's recovery) ends the episode there.
 """
 
 from __future__ import annotations
@@ -133,11 +134,13 @@ class AsyncEpisode:
         runner=None,
         layout=None,
         monitor=None,
+        stop_on: tuple[str, ...] = (),
     ) -> None:
         """``runner``: go on with an existing episode runner (a mission's, from its current
         time and state, its predicate and collision monitor as set); ``layout``: the view
         the episode's target and held object come from (default ``scene.layout``);
-        ``monitor``: a failure monitor fed every step's onboard signals (module doc)."""
+        ``monitor``: a failure monitor fed every step's onboard signals (module doc);
+        ``stop_on``: detection kinds that end the episode (a retry follows; none by default)."""
         self.scene, self.source, self.takeover, self.latency = scene, source, takeover, latency
         if getattr(source, "needs_images", False) and renderer is None:
             raise ValueError(f"{type(source).__name__} needs camera images: pass a renderer")
@@ -147,7 +150,7 @@ class AsyncEpisode:
             runner = scene_runner(scene, params, skill=skill, record_every=settings.record_every)
         self.runner = runner
         self.t0 = runner.t
-        self.monitor = monitor
+        self.monitor, self.stop_on = monitor, frozenset(stop_on)
         self._signals = OnboardExtractor(runner.model) if monitor is not None else None
         layout = scene.layout if layout is None else layout
         grasped = layout.held_id or layout.target_id  # what the gripper holds when closed
@@ -260,7 +263,9 @@ class AsyncEpisode:
                 self._payload(ref)
                 r.step(ref)
                 if self.monitor is not None:
-                    self.monitor.update(self._signals(r.data, r.t, ref.grip_close))
+                    for d in self.monitor.update(self._signals(r.data, r.t, ref.grip_close)):
+                        if d.kind in self.stop_on and self.stop_reason is None:
+                            self.stop_reason = f"detected {d.kind}: {d.message}"
                 if i % st.record_every == 0:
                     base_t.append(r.t)
                     base_p.append(r.state().pos.copy())

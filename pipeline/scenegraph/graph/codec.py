@@ -93,17 +93,18 @@ def _updates_json(g: SceneGraph) -> dict:
     """The online updates' revision and changes; none for a graph as built (its bytes stay)."""
     if not g.revision:
         return {}
-    changes = [
-        {
-            "revision": c.revision,
-            "t": c.t,
-            "node": c.node,
-            "change": c.change,
-            "centre": list(c.centre),
-        }
-        for c in g.changes
-    ]
-    return {"revision": g.revision, "changes": changes}
+    return {"revision": g.revision, "changes": [change_json(c) for c in g.changes]}
+
+
+def change_json(c: GraphChange) -> dict:
+    """One online update's change as JSON (a mission record lists them too)."""
+    return {
+        "revision": c.revision,
+        "t": c.t,
+        "node": c.node,
+        "change": c.change,
+        "centre": list(c.centre),
+    }
 
 
 def _node_json(n: Node) -> dict:

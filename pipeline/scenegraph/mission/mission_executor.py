@@ -55,6 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.config.runtime_schema import RecoveryConfig
 from pipeline.expert.wholebody import plan_skill
 from pipeline.planning.bounds import BaseBounds
 from pipeline.planning.ik import RestPose
@@ -62,6 +63,9 @@ from pipeline.robot.model import HOVER_ARM
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.runtime.episode.detect import (
     DEFAULT_THRESHOLDS,
+    DROPPED_PAYLOAD,
+    MISSED_GRASP,
+    STALLED,
     DetectionThresholds,
     expectation_of,
 )
@@ -71,11 +75,13 @@ from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
 from pipeline.runtime.episode.sources import OracleSource
 from pipeline.runtime.settings import Runtime
 from pipeline.scene.layout import SceneLayout, UAMInitialState
+from pipeline.scenegraph.graph.codec import change_json
 from pipeline.scenegraph.graph.model import SceneGraph
 from pipeline.scenegraph.language.plan import ExecuteVLA, MissionPlan, Navigate, Recover
 from pipeline.scenegraph.language.resolver import GroundingError, category_matches, resolve_unique
 from pipeline.scenegraph.mission.mission_scene import step_layout
 from pipeline.scenegraph.mission.outcome import MissionResult, StageRecord, check_ablation
+from pipeline.scenegraph.mission.recovery import lost_target, reobserve, retry_blocked
 from pipeline.scenegraph.navigation.approach import cell_boxes
 from pipeline.scenegraph.navigation.regions import graph_layout, interaction_candidates
 from pipeline.scenegraph.navigation.routing import (
@@ -103,6 +109,8 @@ from pipeline.tasks.skills import skill_spec
 
 CARRY_ARM = (0.5, math.pi / 2 - 0.5, 0.0)  # the arm while holding (as regions.graph_layout)
 _G_STREAM, _LATENCY_STREAM, _NOISE_STREAM = 0x6A, 0x7A7E, 0x0AC1E
+_LOOK_STREAM = 0x100C  # the re-observation's depth noise
+STOP_ON = (MISSED_GRASP, DROPPED_PAYLOAD, STALLED)  # with recovery, end the attempt there
 
 
 class SkillUnavailable(RuntimeError):
@@ -126,6 +134,7 @@ class ExecutorSettings:
     retreat_inset: float = 0.15  # m inside a free-space cell where a retreat ends
     retreat_reach: float = 1.0  # m, the farthest a retreat goes from the handoff for one
     detection: DetectionThresholds | None = DEFAULT_THRESHOLDS  # None: no failure monitor
+    recovery: RecoveryConfig | None = None  # None: the paper's executor (no retry)
 
     def __post_init__(self) -> None:
         check_ablation(self.ablation)
@@ -133,6 +142,8 @@ class ExecutorSettings:
             raise ValueError("ExecutorSettings: transfer_v_max and transfer_a_max must be > 0")
         if self.payload_radius <= 0:
             raise ValueError("ExecutorSettings.payload_radius must be > 0")
+        if self.recovery is not None and self.detection is None:
+            raise ValueError("ExecutorSettings: recovery needs the failure monitor (detection)")
 
 
 class OracleSkills:
@@ -160,6 +171,15 @@ class OracleSkills:
             t0=t0,
         )
         return src, plan.duration + self.slack
+
+
+def _stream(seed: int, stream: int, step: int, attempt: int) -> list[int]:
+    """A skill's random stream; a retry's own (the first try's is the paper executor's)."""
+    return [int(seed), stream, step] + ([attempt] if attempt > 1 else [])
+
+
+def _nth(attempt: int) -> dict:
+    return {"attempt": attempt} if attempt > 1 else {}
 
 
 def _pose(state) -> RestPose:
@@ -212,6 +232,7 @@ class _Run:
 
     runner: EpisodeRunner
     result: MissionResult
+    graph: SceneGraph  # the executor's, then each online update's
     log: FlightLog = field(default_factory=FlightLog)
     binding: dict = field(default_factory=dict)  # Query -> node id
     handoff: RestPose | None = None
@@ -272,7 +293,7 @@ class MissionExecutor:
             plan.to_json(),
             expected_milestones=n_exec,
         )
-        run = _Run(self._runner(), res)
+        run = _Run(self._runner(), res, self.graph)
         run.log.add(0.0, run.runner.state().pos)
         if self._audit(plan, run, seed, expected):
             for i, step in enumerate(plan.steps):
@@ -285,6 +306,7 @@ class MissionExecutor:
         res.path = {"t": run.log.t, "pos": run.log.pos}
         tr = run.runner.trace
         res.trace = {"t": np.asarray(tr.t, float), "qpos": np.asarray(tr.qpos, float)}
+        res.graph_changes = [change_json(c) for c in run.graph.changes]
         res.wall_s = time.perf_counter() - wall
         return res
 
@@ -294,7 +316,7 @@ class MissionExecutor:
         ok_all = True
         for q in dict.fromkeys(q for _, _, q in plan.queries()):
             try:
-                node = self._ground(q, rng)
+                node = self._ground(q, rng, run.graph)
             except GroundingError as exc:
                 run.record(
                     "grounding",
@@ -317,10 +339,10 @@ class MissionExecutor:
             run.result.terminated = "grounding rejected before motion"
         return ok_all
 
-    def _ground(self, q, rng):
+    def _ground(self, q, rng, graph: SceneGraph):
         if self.settings.ablation != "-G":
-            return resolve_unique(self.graph, q)
-        pool = [n for n in self.graph.objects if category_matches(q.category, n.category)]
+            return resolve_unique(graph, q)
+        pool = [n for n in graph.objects if category_matches(q.category, n.category)]
         if not pool:
             raise GroundingError(f"no {q.category} in the scene", "none")
         return pool[int(rng.integers(len(pool)))]
@@ -330,7 +352,7 @@ class MissionExecutor:
         if isinstance(step, Navigate):
             return self._navigate(plan, i, step, run)
         if isinstance(step, ExecuteVLA):
-            return self._execute(i, step, run, seed)
+            return self._execute(plan, i, step, run, seed)
         assert isinstance(step, Recover)
         return self._recover(i, step, run)
 
@@ -349,19 +371,20 @@ class MissionExecutor:
     def _grip(self, run: _Run) -> float:
         return 1.0 if run.held is not None else 0.0
 
-    def _navigate(self, plan: MissionPlan, i: int, step: Navigate, run: _Run) -> bool:
+    def _navigate(self, plan: MissionPlan, i: int, step: Navigate, run: _Run, nodes=None) -> bool:
+        """``nodes``: the (target, receptacle) to go to (default: of the ExecuteVLA ahead)."""
         st, t0 = self.settings, run.runner.t
-        target, receptacle = self._nodes(plan, i, step, run)
+        target, receptacle = nodes or self._nodes(plan, i, step, run)
         try:
             cands = interaction_candidates(
-                self.graph, step.purpose, target, receptacle, uam=self._uam(run), params=self.params
+                run.graph, step.purpose, target, receptacle, uam=self._uam(run), params=self.params
             )
             if st.ablation == "-H":
                 cands = cands.nominal_only()
             here = run.runner.state()
-            start = cands.attach(self.graph, _pose(here))
+            start = cands.attach(run.graph, _pose(here))
             finder = straight_route if st.ablation == "-R" else route
-            r = finder(self.graph, start, cands, st.route)
+            r = finder(run.graph, start, cands, st.route)
         except (RoutingError, ValueError) as exc:
             why = getattr(exc, "reason", "no_region")
             run.record("transfer", i, False, f"planning: {exc}", t0, kind=why)
@@ -371,7 +394,7 @@ class MissionExecutor:
         head[0], head[1] = r.points[0], here.vel
         run.result.routes.append(route_info(r, cands, step.purpose, i))
         try:
-            tr = plan_transfer(self.graph, head, r, self.bounds, margin=st.route.margin)
+            tr = plan_transfer(run.graph, head, r, self.bounds, margin=st.route.margin)
         except ValueError as exc:
             run.record("transfer", i, False, f"planning: {exc}", t0, kind="corridor")
             run.result.terminated = f"step {i} ({step.purpose}): corridor rejected"
@@ -440,27 +463,45 @@ class MissionExecutor:
         run.result.warning = run.log.warning
         return f"simulation warning: {run.log.warning}"
 
-    def _execute(self, i: int, step: ExecuteVLA, run: _Run, seed: int) -> bool:
+    def _execute(self, plan: MissionPlan, i: int, step: ExecuteVLA, run: _Run, seed: int) -> bool:
+        """Run the skill; with recovery, again after a detected failure (module doc, 3)."""
+        rc = self.settings.recovery
+        tries = 1 if rc is None else rc.max_attempts
+        for attempt in range(1, tries + 1):
+            ok, safe, detections = self._attempt(i, step, run, seed, attempt)
+            if ok or not safe or attempt == tries:
+                break
+            go_on = self._retry(plan, i, step, run, seed, attempt, detections)
+            if go_on is None:  # the retry's own flight ended the mission
+                run.result.milestones.append(False)
+                return False
+            if not go_on:
+                break
+        run.result.milestones.append(ok)
+        return safe and (ok or self.settings.continue_after_failure)
+
+    def _attempt(self, i: int, step: ExecuteVLA, run: _Run, seed: int, attempt: int):
+        """One try of the skill: (its predicate held, the run is still safe, the detections)."""
         st, runner, t0 = self.settings, run.runner, run.runner.t
         target = run.binding[step.target]
         receptacle = run.binding[step.receptacle] if step.receptacle is not None else None
         uam = self._uam(run)
         view = step_layout(self.layout, step.skill, target, receptacle, uam)
         runner.predicate = build_predicate(view, step.skill)
-        rng = np.random.default_rng([int(seed), _NOISE_STREAM, i])
+        rng = np.random.default_rng(_stream(seed, _NOISE_STREAM, i, attempt))
         try:
-            planned = graph_layout(self.graph, step.skill, target, receptacle, uam)
+            planned = graph_layout(run.graph, step.skill, target, receptacle, uam)
             source, timeout = self.skills(planned, step.instruction, t0, rng)
         except SkillUnavailable as exc:
-            run.record("local", i, False, str(exc), t0, skill=step.skill, kind="planning")
-            run.result.milestones.append(False)
-            return st.continue_after_failure
+            details = {"skill": step.skill, "kind": "planning", **_nth(attempt)}
+            run.record("local", i, False, str(exc), t0, **details)
+            return False, True, []
         monitor = None
         if st.detection is not None:
             expect = expectation_of(planned, t0, timeout)
             monitor = failure_monitor(expect, st.detection, self.params)
         takeover = self.runtime.method(st.method, st.condition, view, self.params)
-        lat_rng = np.random.default_rng([int(seed), _LATENCY_STREAM, i])
+        lat_rng = np.random.default_rng(_stream(seed, _LATENCY_STREAM, i, attempt))
         latency = LatencyModel(st.condition, self.runtime.config.latency, lat_rng, t0=t0)
         episode = EpisodeSettings(
             timeout=timeout, obs_period=self.runtime.config.obs_period, record_every=st.record_every
@@ -479,18 +520,18 @@ class MissionExecutor:
             runner=runner,
             layout=view,
             monitor=monitor,
+            stop_on=STOP_ON if st.recovery is not None else (),
         )
         out = ep.run()
         for t, p in zip(out.trajectory["t"], out.trajectory["pos"], strict=True):
             run.log.add(t, p)
         ok = bool(out.success)
-        run.result.milestones.append(ok)
         m = out.metrics
         run.record(
             "local",
             i,
             ok,
-            "success" if ok else out.warning or out.result.reason,
+            "success" if ok else out.warning or ep.stop_reason or out.result.reason,
             t0,
             out.detections,
             skill=step.skill,
@@ -498,6 +539,7 @@ class MissionExecutor:
             rejection=m.rejection_rate,
             phase_p50=m.phase_p50,
             phase_p95=m.phase_p95,
+            **_nth(attempt),
         )
         runner.predicate = None
         spec = skill_spec(step.skill)
@@ -511,10 +553,50 @@ class MissionExecutor:
             run.result.warning = out.warning
         if collided(runner) or out.warning:
             run.result.terminated = f"step {i} ({step.skill}): unsafe"
-            return False
-        return ok or st.continue_after_failure
+            return ok, False, out.detections
+        return ok, True, out.detections
 
-    def _recover(self, i: int, step: Recover, run: _Run) -> bool:
+    def _retry(self, plan, i: int, step: ExecuteVLA, run: _Run, seed: int, attempt: int, found):
+        """Recover, re-observe, re-ground and fly to a new handoff before try ``attempt + 1``
+        (:mod:`.recovery`): True to try again, False not to (recorded why), None when a
+        flight ended the mission."""
+        rc, t0 = self.settings.recovery, run.runner.t
+        trigger = min(found, key=lambda d: d.t).kind if found else None
+        info = {"skill": step.skill, "attempt": attempt + 1, "trigger": trigger}
+        why = retry_blocked(found, skill_spec(step.skill).target_held)
+        if why is not None:
+            run.record("retry", i, False, why, t0, **info)
+            return False
+        if not self._recover(i, Recover("retreat"), run, keep_arm=True):
+            return None
+        if rc.online_update:
+            look = np.random.default_rng(_stream(seed, _LOOK_STREAM, i, attempt))
+            before = run.graph.revision
+            model, data = run.runner.model, run.runner.data
+            run.graph = reobserve(
+                run.graph, model, data, self.layout, run.runner.t, rc, look, held=run.held
+            )
+            info["graph_changes"] = sum(c.revision > before for c in run.graph.changes)
+        try:
+            node = resolve_unique(run.graph, step.target)
+        except GroundingError as exc:
+            run.record("retry", i, False, f"re-grounding: {exc}", t0, **info)
+            return False
+        lost = lost_target(run.graph, node.id, held=run.held)
+        if lost is not None:
+            run.record("retry", i, False, lost, t0, **info)
+            run.result.terminated = f"step {i} ({step.skill}): {lost}"
+            return None
+        run.binding[step.target] = node.id
+        rec = run.binding[step.receptacle] if step.receptacle is not None else None
+        run.record("retry", i, True, f"after {trigger}", t0, node=node.id, **info)
+        if not self._navigate(plan, i, Navigate(step.target, step.skill), run, (node.id, rec)):
+            return None
+        return True
+
+    def _recover(self, i: int, step: Recover, run: _Run, keep_arm: bool = False) -> bool:
+        """``keep_arm``: the arm stays as it is (a retry's retreat from a skill stopped
+        mid-reach, whose arm would sweep its support on the way to the hover pose)."""
         t0 = run.runner.t
         if run.handoff is None:
             run.record("recover", i, False, "no handoff to return to", t0, kind=step.kind)
@@ -526,11 +608,11 @@ class MissionExecutor:
             if step.kind == "rehover"
             else (CARRY_ARM if run.held is not None else HOVER_ARM)
         )
-        goal = RestPose(run.handoff.pos, run.handoff.yaw, arm)
+        goal = RestPose(run.handoff.pos, run.handoff.yaw, here.theta if keep_arm else arm)
         inside = None
         if step.kind == "retreat":  # on into free space, so the next route starts in a cell
             st = self.settings
-            inside = free_point(self.graph, goal.pos, st.retreat_inset, st.retreat_reach)
+            inside = free_point(run.graph, goal.pos, st.retreat_inset, st.retreat_reach)
         legs = recover_legs(here, goal, inside)
         flown = True
         for leg in legs:

@@ -11,6 +11,10 @@ Stages, as the paper's Table IV counts them:
 * ``local``: one per ExecuteVLA entered: the skill's success predicate,
   evaluated on the simulator state?
 * ``recover``: one per Recover entered (not in Table IV).
+* ``retry``: one per retry of a local skill after a detected failure (the
+  ``full+recovery`` variant, :mod:`.recovery`): re-observed and re-grounded, or
+  why not (not in Table IV); the retry's transfer, handoff and ``local`` records
+  follow it, the latter with its ``attempt``.
 
 The mission succeeds only when every milestone's predicate held in order,
 with no collision, no payload loss, no warning and no terminated step;
@@ -32,7 +36,7 @@ import numpy as np
 
 from pipeline.runtime.episode.detect import Detection, detections_from_json
 
-STAGES = ("grounding", "transfer", "handoff", "local", "recover")
+STAGES = ("grounding", "transfer", "handoff", "local", "recover", "retry")
 ABLATIONS = (None, "-G", "-R", "-H")
 
 
@@ -94,6 +98,7 @@ class MissionResult:
     duration: float = 0.0  # s of simulated time
     path: dict = field(default_factory=lambda: {"t": [], "pos": []})
     routes: list[dict] = field(default_factory=list)  # per Navigate: points, cells, handoff, region
+    graph_changes: list[dict] = field(default_factory=list)  # the online updates' (recovery)
     wall_s: float = 0.0
     trace: dict = field(default_factory=dict, repr=False)  # t, qpos at 20 Hz (not in to_json)
 
@@ -126,11 +131,14 @@ class MissionResult:
 
     @property
     def failure(self) -> tuple[str, str] | None:
-        """(stage, reason) of the first failure, None for a success."""
+        """(stage, reason) of the first failure, None for a success; a failed try that a
+        later try of the same step replaced, and the retries' own records, are not it."""
         if self.success:
             return None
-        for r in self.records:
-            if not r.ok:
+        last_try = {r.step: k for k, r in enumerate(self.records) if r.stage == "local"}
+        for k, r in enumerate(self.records):
+            replaced = r.stage == "local" and last_try[r.step] != k
+            if not r.ok and r.stage != "retry" and not replaced:
                 return r.stage, r.reason
         if self.payload_loss:
             return "transfer", "payload loss"

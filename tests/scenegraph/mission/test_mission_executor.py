@@ -5,54 +5,23 @@ from __future__ import annotations
 import itertools
 import json
 from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from pipeline.config.compose import load_config
 from pipeline.runtime.episode.detect import LOCAL_TIMEOUT, MISSED_GRASP
-from pipeline.runtime.settings import runtime_settings
-from pipeline.scene.compiler import compile_stage
-from pipeline.scene.stage import write_stage
-from pipeline.scenegraph.graph.builder import build_scene_graph
-from pipeline.scenegraph.language.composer import RuleComposer, plan_for
+from pipeline.scenegraph.language.composer import plan_for
 from pipeline.scenegraph.language.plan import MissionPlan
 from pipeline.scenegraph.language.resolver import Query
 from pipeline.scenegraph.mission import mission_executor as X
-from pipeline.scenegraph.mission.mission_scene import mission_layout, receptacle_ids
 from pipeline.scenegraph.mission.outcome import MissionResult
 from pipeline.sim.faults import removal
-from pipeline.tasks.referring import NOUNS
-
-MISSION, SEED = "water_plant", 0
-
-
-@pytest.fixture(scope="module")
-def world(tmp_path_factory):
-    layout = mission_layout(MISSION, SEED)
-    scene = compile_stage(write_stage(layout, tmp_path_factory.mktemp("mission")))
-    graph = build_scene_graph(layout)
-    target = layout.asset(layout.target_id)
-    text = f"water the plant with the {target.color} {NOUNS[target.category]}"
-    plan = RuleComposer().compose(text, graph)
-    expected = {target.category: target.instance_id, **receptacle_ids(layout)}
-    runtime = runtime_settings(load_config([]).runtime)
-    return SimpleNamespace(
-        layout=layout, scene=scene, graph=graph, plan=plan, expected=expected, runtime=runtime
-    )
-
-
-def _executor(world, **settings):
-    w = world
-    return X.MissionExecutor(
-        w.scene, w.graph, w.runtime, X.OracleSkills(w.runtime), X.ExecutorSettings(**settings)
-    )
+from tests.scenegraph.mission.support import MISSION, SEED, executor
 
 
 def test_the_full_system_reaches_every_stage_and_the_mission_succeeds(world):
     layout, plan, expected = world.layout, world.plan, world.expected
-    res = _executor(world).run(plan, SEED, expected)
+    res = executor(world).run(plan, SEED, expected)
     stages = [(r.stage, r.step) for r in res.records]
     assert stages == [
         ("grounding", -1),
@@ -105,7 +74,7 @@ def test_a_grasp_closing_where_its_target_was_is_recorded_as_a_missed_grasp(worl
 
     monkeypatch.setattr(X, "AsyncEpisode", Removing)
     grasp_only = MissionPlan(world.plan.steps[:2])  # Navigate, ExecuteVLA(grasp_bottle)
-    res = _executor(world).run(grasp_only, SEED, world.expected)
+    res = executor(world).run(grasp_only, SEED, world.expected)
     (local,) = res.stage("local")
     assert not local.ok and "pad normal forces" in local.reason and res.milestones == [False]
     assert [d.kind for d in local.detections] == [MISSED_GRASP, LOCAL_TIMEOUT]
@@ -118,7 +87,7 @@ def test_a_grasp_closing_where_its_target_was_is_recorded_as_a_missed_grasp(worl
 
 def test_without_routing_the_straight_transfer_hits_the_partition(world):
     plan, expected = world.plan, world.expected
-    res = _executor(world, ablation="-R").run(plan, SEED, expected)
+    res = executor(world, ablation="-R").run(plan, SEED, expected)
     assert [r["kind"] for r in res.routes] == ["straight", "straight"]
     assert res.routes[1]["blocked"]  # the straight segment leaves the free space
     stage, reason = res.failure
@@ -129,7 +98,7 @@ def test_without_routing_the_straight_transfer_hits_the_partition(world):
 
 def test_without_relational_grounding_a_wrong_choice_stops_before_motion(world):
     plan, expected = world.plan, world.expected
-    ex = _executor(world, ablation="-G")
+    ex = executor(world, ablation="-G")
     outcomes = {}
     for seed in range(8):  # the seeded category-only choice: both outcomes occur
         rng = np.random.default_rng([seed, X._G_STREAM])
@@ -141,7 +110,7 @@ def test_without_relational_grounding_a_wrong_choice_stops_before_motion(world):
     bad = [r for r in res.records if not r.ok]
     assert len(bad) == 1 and "the mission means " + expected["bottle"] in bad[0].reason
     assert res.terminated == "grounding rejected before motion"
-    full = _executor(world)._ground(plan.steps[1].target, np.random.default_rng(0))
+    full = executor(world)._ground(plan.steps[1].target, np.random.default_rng(0))
     assert full.id == expected["bottle"]
 
 
@@ -156,7 +125,7 @@ def test_without_the_region_the_handoff_set_is_the_nominal_point(world, monkeypa
         return cs
 
     monkeypatch.setattr(X, "interaction_candidates", spy)
-    ex = _executor(world, ablation="-H", continue_after_failure=False)
+    ex = executor(world, ablation="-H", continue_after_failure=False)
     res = ex.run(plan, SEED, expected)
     assert len(seen[0].candidates) > 1 and len(res.routes[0]["region"]) == 1
     assert res.routes[0]["handoff"] == np.round(seen[0].nominal.pos, 4).tolist()
@@ -167,7 +136,7 @@ def test_bad_references_and_empty_regions_are_rejected_with_the_reason(world, mo
     ghost = plan_for(
         MISSION, Query("bottle", {"colour": "purple"}), {"plant_pot": Query("plant_pot")}
     )
-    res = _executor(world).run(ghost, SEED, expected)
+    res = executor(world).run(ghost, SEED, expected)
     assert res.duration == 0.0 and not res.success
     assert res.failure[0] == "grounding" and "none has colour='purple'" in res.failure[1]
 
@@ -176,7 +145,7 @@ def test_bad_references_and_empty_regions_are_rejected_with_the_reason(world, mo
 
     real = X.interaction_candidates
     monkeypatch.setattr(X, "interaction_candidates", empty)
-    res = _executor(world).run(plan, SEED, expected)
+    res = executor(world).run(plan, SEED, expected)
     stage, reason = res.failure
     assert stage == "transfer" and "no candidate handoff" in reason and res.duration == 0.0
     assert res.terminated.startswith("step 0 (grasp_bottle)")
@@ -191,7 +160,7 @@ def test_a_skill_the_source_cannot_run_is_a_local_failure(world, monkeypatch):
         raise X.SkillUnavailable(f"cannot run {layout.task}")
 
     monkeypatch.setattr(X.OracleSkills, "__call__", refuse)
-    res = _executor(world, continue_after_failure=False).run(plan, SEED, expected)
+    res = executor(world, continue_after_failure=False).run(plan, SEED, expected)
     assert [(r.stage, r.ok) for r in res.records][-1] == ("local", False)
     assert res.failure == ("local", "cannot run grasp_bottle") and res.milestones == [False]
 
