@@ -187,6 +187,7 @@ eval:
     - -G
     - -R
     - -H
+    - full+recovery
     ablation_families:
     - store_rect_block
     - water_plant

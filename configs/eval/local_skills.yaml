@@ -14,7 +14,9 @@ missions:
   enabled: true
   baseline: true  # the monolithic whole-task policy on the same scenes (Table I)
   baseline_timeout: 90.0  # simulated s per monolithic mission (the expert needs 30-50 s)
-  variants: [full, -G, -R, -H]  # -G: no relational grounding, -R: no routing, -H: nominal handoff
+  # -G: no relational grounding, -R: no routing, -H: nominal handoff; full+recovery: beyond the
+  # paper, the full system with re-observe, re-ground and retry (runtime.recovery)
+  variants: [full, -G, -R, -H, full+recovery]
   ablation_families: [store_rect_block, water_plant, water_then_discard]  # Table IV's three
   ablation_per_family: 5  # the paper: 5 paired episodes per task and variant
   source: policy  # the bundle's policy for the local skills; or oracle

@@ -29,8 +29,8 @@ eval:  # one short trial per method on one task, C2, with the (untrained) policy
   conditions: [C2]
   tasks: [grasp_rect_block]
   timeout: 2.0
-  missions:  # the full system only, each skill cut short, and a short baseline
-    variants: [full]
+  missions:  # the full system with and without recovery, each skill cut short, a short baseline
+    variants: [full, full+recovery]
     skill_timeout: 2.0
     baseline_timeout: 3.0
 aggregate:  # one round of one short rollout per skill, each checked against a replan

@@ -1,6 +1,6 @@
 """``uam-run-mission``: run one cross-site mission in MuJoCo through the Scene Graph executor.
 
-    uam-run-mission --mission water_then_discard --seed 0 [--ablation -G|-R|-H] \\
+    uam-run-mission --mission water_then_discard --seed 0 [--ablation -G|-R|-H] [--recovery] \\
         [--source oracle|policy --bundle models/bundle.tar] [--method mpar] \\
         [--condition C0] [--composer rules|fixed] [--out outputs/run_mission]
 
@@ -36,6 +36,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", required=True, choices=C.MISSIONS)
     p.add_argument("--seed", type=int, default=0, help="mission scene seed (default 0)")
     p.add_argument("--ablation", default=None, choices=("-G", "-R", "-H"))
+    p.add_argument(
+        "--recovery",
+        action="store_true",
+        help="re-observe, re-ground and retry a skill after a detected failure (runtime.recovery)",
+    )
     p.add_argument("--source", default="oracle", choices=("oracle", "policy"))
     p.add_argument("--bundle", default=None, help="runtime bundle (needed for --source policy)")
     p.add_argument("--method", default=None, choices=("mpar", "nominal_time", "rtc_direct"))
@@ -73,6 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             instruction=args.instruction,
             timeout=args.timeout,
             ablation=args.ablation,
+            recovery=args.recovery,
         )
     except CompositionError as exc:
         return fail(PROG, exc)
@@ -84,7 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     counts = ", ".join(f"{k} {a}/{n}" for k, (a, n) in res.counts().items() if n)
     verdict = "success" if res.success else f"failure at {res.failure[0]}: {res.failure[1]}"
     print(
-        f"{args.mission}/{args.seed} {args.ablation or 'full'} ({run.instruction!r}): {verdict}; "
+        f"{args.mission}/{args.seed} {args.ablation or 'full'}{' + recovery' * args.recovery} "
+        f"({run.instruction!r}): {verdict}; "
         f"{counts}; {res.duration:.1f} s simulated, {res.wall_s:.1f} s wall -> {out}"
     )
     return 0 if res.success else 1

@@ -277,7 +277,9 @@ class TrainConfig:
         return self.steps - 1 if self.final_step is None else self.final_step
 
 
-VARIANTS = ("full", "-G", "-R", "-H")  # the scene-graph executor's variants (Table IV)
+# the scene-graph executor's variants (Table IV) and, beyond the paper, the full system
+# with re-observe and retry (runtime.recovery)
+VARIANTS = ("full", "-G", "-R", "-H", "full+recovery")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from pipeline.eval.mission_tables import (
     FAMILY_NAMES,
     PAPER_ABLATION,
     PAPER_CROSS_SITE,
-    PAPER_VARIANTS,
+    SHOWN_VARIANTS,
     STAGES,
     VARIANT_NAMES,
 )
@@ -31,21 +31,53 @@ def _frac(pair) -> str:
 
 
 def cross_site_markdown(table: Mapping) -> list[str]:
-    lines = ["| Task | Whole-task VLA | Ours | paper (whole-task, ours) |", "|---|---|---|---|"]
+    rec = table["overall"].get("recovery") is not None  # the full+recovery column
+    head = "| Task | Whole-task VLA | Ours |" + (" Ours + recovery |" if rec else "")
+    lines = [head + " paper (whole-task, ours) |", "|---" * (5 if rec else 4) + "|"]
     for f, row in table["family"].items():
         base = row["baseline"]
         b = f"{base.successes}/{base.trials}" if base else "not run"
-        o = row["ours"]
+        o, r = row["ours"], row.get("recovery")
+        extra = (f" {r.successes}/{r.trials} |" if r else " not run |") if rec else ""
         paper = ", ".join(PAPER_CROSS_SITE.get(f, ("-", "-")))
-        lines.append(f"| {FAMILY_NAMES.get(f, f)} | {b} | {o.successes}/{o.trials} | {paper} |")
+        lines.append(
+            f"| {FAMILY_NAMES.get(f, f)} | {b} | {o.successes}/{o.trials} |{extra} {paper} |"
+        )
     ov = table["overall"]
     base = str(ov["baseline"]) if ov["baseline"] else "not run"
-    lines.append(f"| **Overall** | {base} | {ov['ours']} | 0/50, 21/50 (42.0%, 95% CI 29.4-55.8) |")
+    extra = f" {ov['recovery']} |" if rec else ""
+    paper = "0/50, 21/50 (42.0%, 95% CI 29.4-55.8)"
+    lines.append(f"| **Overall** | {base} | {ov['ours']} |{extra} {paper} |")
     return lines
 
 
+def recovery_markdown(table: Mapping) -> list[str]:
+    """The full+recovery section: beyond the paper, so no paper column."""
+    k, n = table["missions_retrying"]
+    second = _frac(table["second_try"])
+    triggers = ", ".join(f"{t} {c}" for t, c in table["triggers"].items()) or "none"
+    refused = ", ".join(f"{t} ({c})" for t, c in table["not_retried"].items()) or "none"
+    return [
+        "## Full system with recovery (beyond the paper)",
+        "",
+        "On a local failure the onboard monitor detected, the executor retreats, "
+        "re-observes (depth + segmentation, the online Scene Graph update), re-grounds the "
+        "target, flies to a new verified handoff and tries again (`runtime.recovery`).",
+        "",
+        "| | Full | Full + recovery |",
+        "|---|---|---|",
+        f"| Mission success (same scenes) | {table['full']} | {table['success']} |",
+        f"| Missions with a retry | - | {k}/{n} |",
+        "| Local-skill tries per mission | {:.2f} | {:.2f} |".format(*table["attempts"]),
+        f"| Retries by trigger | - | {triggers} |",
+        f"| Retries refused (why) | - | {refused} |",
+        f"| Success of the try after a retry | - | {second} |",
+        "",
+    ]
+
+
 def ablation_markdown(table: Mapping, families: Sequence[str]) -> list[str]:
-    variants = [v for v in PAPER_VARIANTS if v in table]
+    variants = [v for v in SHOWN_VARIANTS if v in table]
     head = " | ".join(VARIANT_NAMES[v] for v in variants)
     blank = " |" * (len(variants) + 1)
     lines = [
@@ -76,7 +108,7 @@ def stage_plot(table: Mapping, out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # lazy: matplotlib, only on this path
 
-    variants = [v for v in PAPER_VARIANTS if v in table]
+    variants = [v for v in SHOWN_VARIANTS if v in table]
     keys = [*STAGES, "interface", "mission"]
     fig, ax = plt.subplots(figsize=(7, 3.5))
     width = 0.8 / max(len(variants), 1)

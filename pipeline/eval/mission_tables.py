@@ -24,7 +24,9 @@ from collections.abc import Mapping, Sequence
 from pipeline.eval.stats import wilson
 
 STAGES = ("grounding", "transfer", "handoff", "local")
-VARIANT_NAMES = {"full": "Full", "-G": "-G", "-R": "-R", "-H": "-H"}
+RECOVERY = "full+recovery"  # beyond the paper: the full system with re-observe and retry
+FULL_VARIANTS = ("full", RECOVERY)  # run on every mission scene (the ablations: on some)
+VARIANT_NAMES = {"full": "Full", "-G": "-G", "-R": "-R", "-H": "-H", RECOVERY: "Full + recovery"}
 FAMILY_NAMES = {
     "water_plant": "Water plant",
     "water_then_discard": "Water and discard",
@@ -51,6 +53,7 @@ PAPER_ABLATION = {  # -G, -R, -H, Full
     "mission": ("0/15", "4/15", "2/15", "9/15"), "nav_collision": ("N/A", "4/15", "1/15", "1/15"),
 }  # fmt: skip
 PAPER_VARIANTS = ("-G", "-R", "-H", "full")
+SHOWN_VARIANTS = (*PAPER_VARIANTS, RECOVERY)  # Table IV's columns, ours beside the paper's
 
 
 def _of(entries, **match) -> list[Mapping]:
@@ -65,18 +68,53 @@ def cross_site_table(
     for f in families:
         ours = _of(entries, mission=f, variant="full")
         base = _of(baseline, mission=f)
+        rec = _of(entries, mission=f, variant=RECOVERY)
         out["family"][f] = {
             "ours": wilson(sum(bool(e["success"]) for e in ours), len(ours)),
             "baseline": wilson(sum(bool(e["success"]) for e in base), len(base)) if base else None,
+            "recovery": _rate(rec),
         }
     full = _of(entries, variant="full")
     out["overall"] = {
+        "recovery": _rate(_of(entries, variant=RECOVERY)),
         "ours": wilson(sum(bool(e["success"]) for e in full), len(full)),
         "baseline": wilson(sum(bool(e["success"]) for e in baseline), len(baseline))
         if baseline
         else None,
     }
     return out
+
+
+def _rate(entries: Sequence[Mapping]):
+    """Wilson proportion of the successes in ``entries``, None when there are none."""
+    return wilson(sum(bool(e["success"]) for e in entries), len(entries)) if entries else None
+
+
+def _local_tries(entries: Sequence[Mapping]) -> float:
+    """Local-skill tries per mission (the ``local`` records entered)."""
+    tries = [(e.get("counts") or {}).get("local", [0, 0])[1] for e in entries]
+    return sum(tries) / len(tries) if tries else 0.0
+
+
+def recovery_table(entries: Sequence[Mapping]) -> dict:
+    """The ``full+recovery`` trials beside ``full`` on the same scenes: mission success of
+    both, retries (per mission, what triggered each, whether it got to try again) and the
+    success of the tries after a retry."""
+    rec = _of(entries, variant=RECOVERY)
+    scenes = {(e["mission"], e["seed"]) for e in rec}
+    full = [e for e in _of(entries, variant="full") if (e["mission"], e["seed"]) in scenes]
+    retries = [r for e in rec for r in e.get("retries") or []]
+    tried = [r["then"] for r in retries if r["then"] is not None]
+    return {
+        "success": wilson(sum(bool(e["success"]) for e in rec), len(rec)),
+        "full": wilson(sum(bool(e["success"]) for e in full), len(full)),
+        "missions_retrying": (sum(bool(e.get("retries")) for e in rec), len(rec)),
+        "retries": len(retries),
+        "attempts": (_local_tries(full), _local_tries(rec)),
+        "triggers": dict(Counter(str(r["trigger"]) for r in retries).most_common()),
+        "not_retried": dict(Counter(r["reason"] for r in retries if not r["ok"]).most_common()),
+        "second_try": (sum(bool(t) for t in tried), len(tried)),
+    }
 
 
 def interface_ok(entry: Mapping) -> bool:
@@ -130,6 +168,8 @@ def _reason_class(stage: str, reason: str) -> str:
         ("lies in no free-space", "start_outside"),
         ("infeasible", "infeasible"),
         ("not settled", "not_settled"),
+        ("missed grasp", "missed_grasp"),  # the onboard monitor's, where it ended the try
+        ("stalled", "stalled"),
         ("not grasped", "acquisition_miss"),
         ("not commanded", "gripper_not_closed"),
         ("drop", "drop"),

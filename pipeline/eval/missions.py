@@ -24,8 +24,15 @@ import numpy as np
 
 from pipeline.eval.local_skills import _policy
 from pipeline.eval.mission_plot import plot_mission
-from pipeline.eval.mission_report import mission_section
-from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
+from pipeline.eval.mission_report import mission_section, recovery_markdown
+from pipeline.eval.mission_tables import (
+    FULL_VARIANTS,
+    RECOVERY,
+    ablation_table,
+    cross_site_table,
+    mission_failures,
+    recovery_table,
+)
 from pipeline.eval.monolithic import NAME as BASELINE
 from pipeline.eval.threads import single_threaded
 from pipeline.eval.trial_kind import EvalRun, Summary, TrialKind, Trials
@@ -80,7 +87,7 @@ def mission_jobs(
         ablate = e["mission"] in cfg.ablation_families and n < cfg.ablation_per_family
         video = n == 0  # one rollout video per family, of the full system
         for variant in cfg.variants:
-            if variant != "full" and not ablate:
+            if variant not in FULL_VARIANTS and not ablate:
                 continue
             inputs = {
                 "mission": e["mission"],
@@ -150,9 +157,10 @@ def _run(folder: Path, inputs: Mapping) -> dict:
         text = mission_instruction(scene.layout, np.random.default_rng([seed, MISSION_TEXT_STREAM]))
         plan = RuleComposer().compose(text, graph)
         settings = ExecutorSettings(
-            ablation=None if variant == "full" else variant,
+            ablation=None if variant in FULL_VARIANTS else variant,
             method=inputs["method"],
             condition=inputs["condition"],
+            recovery=runtime.config.recovery if variant == RECOVERY else None,
         )
         res = MissionExecutor(scene, graph, runtime, skills, settings).run(
             plan, seed, inputs["expected"]
@@ -189,6 +197,7 @@ def mission_summary(record: Mapping) -> dict:
         "expected_milestones",
         "counts",
         "instruction",
+        "retries",
     )
     return {k: record.get(k) for k in keys}
 
@@ -250,15 +259,20 @@ def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]
     variants = list(mcfg.variants)
     ablation = ablation_table(missions, abl_fams, variants) if len(variants) > 1 else None
     failures = mission_failures(missions)
+    recovery = recovery_table(missions) if RECOVERY in variants else None
     lines = mission_section(
         run.report_dir, missions, run.root, cross, ablation, failures, families, abl_fams
     )
+    lines += recovery_markdown(recovery) if recovery else []
     ours = cross["overall"]["ours"]
     metrics = {
         "n_missions": len(missions),
         "mission_success_full": round(ours.rate, 4),
         "mission_successes_full": ours.successes,
     }
+    if recovery:
+        metrics["mission_success_recovery"] = round(recovery["success"].rate, 4)
+        metrics["mission_retries_recovery"] = recovery["retries"]
     for v, row in (ablation or {}).items():
         for key in ABLATION_FIGURES:
             k, n = row[key]

@@ -9,7 +9,14 @@ import pytest
 from pipeline.config import load_config
 from pipeline.eval import missions as M
 from pipeline.eval.evaluate import run_evaluation
-from pipeline.eval.mission_tables import ablation_table, cross_site_table, mission_failures
+from pipeline.eval.mission_report import cross_site_markdown, recovery_markdown
+from pipeline.eval.mission_tables import (
+    RECOVERY,
+    ablation_table,
+    cross_site_table,
+    mission_failures,
+    recovery_table,
+)
 from pipeline.infra.executor import SerialExecutor
 from pipeline.scenegraph.mission.mission_set import build_mission_set
 from tests.eval.eval_support import ORACLE_SMOKE
@@ -179,3 +186,59 @@ def test_every_scene_runs_the_full_system_and_the_first_ones_the_ablations():
         "missions/store_fan_block/1/full",
     ]
     assert [j.inputs["video"] for j in jobs] == [True, False, False, True]  # one per family
+
+
+def test_the_recovery_variant_runs_on_every_scene_beside_the_full_system():
+    cfg = load_config([*OVERRIDES, "eval.missions.variants=[full,-R,full+recovery]"]).eval.missions
+    entries = [
+        {"mission": m, "seed": s, "stage": f"{m}/{s}/scene.usda", "graph": "g.json", "expected": {}}
+        for m, s in (("water_plant", 1), ("store_fan_block", 1))
+    ]
+    jobs = M.mission_jobs(entries, ".", ".", cfg, runtime={}, bundle=None, bundle_sha=None)
+    assert [j.key for j in jobs] == [
+        "missions/water_plant/1/full",
+        "missions/water_plant/1/-R",
+        "missions/water_plant/1/full+recovery",
+        "missions/store_fan_block/1/full",
+        "missions/store_fan_block/1/full+recovery",
+    ]
+    assert [j.inputs["video"] for j in jobs] == [True, False, False, True, False]
+
+
+def _entry(seed, variant, success, retries=(), local=1):
+    return {
+        "mission": "water_plant",
+        "seed": seed,
+        "variant": variant,
+        "success": success,
+        "counts": {"local": [int(success), local]},
+        "retries": list(retries),
+    }
+
+
+def test_the_recovery_table_counts_retries_triggers_and_second_tries():
+    retried = {"trigger": "missed_grasp", "ok": True, "reason": "after missed_grasp", "then": True}
+    refused = {"trigger": "local_timeout", "ok": False, "reason": "no route", "then": None}
+    entries = [
+        _entry(1, "full", False),
+        _entry(2, "full", True),
+        _entry(3, "full", False),  # no recovery trial on this scene: not paired
+        _entry(1, RECOVERY, True, [retried], local=2),
+        _entry(2, RECOVERY, True),
+        _entry(2, "-R", False),
+    ]
+    t = recovery_table(entries)
+    assert (t["success"].successes, t["success"].trials) == (2, 2)
+    assert (t["full"].successes, t["full"].trials) == (1, 2)  # the same two scenes
+    assert t["missions_retrying"] == (1, 2) and t["retries"] == 1 and t["attempts"] == (1.0, 1.5)
+    assert t["triggers"] == {"missed_grasp": 1} and t["second_try"] == (1, 1)
+    t = recovery_table([*entries, _entry(4, RECOVERY, False, [refused])])
+    assert t["not_retried"] == {"no route": 1} and t["second_try"] == (1, 1)
+    lines = "\n".join(recovery_markdown(t))
+    assert "Full + recovery" in lines and "missed_grasp 1" in lines and "| 1/1 |" in lines
+    cross = cross_site_table(entries, ["water_plant"])
+    assert cross["overall"]["recovery"].successes == 2
+    assert "Ours + recovery" in "\n".join(cross_site_markdown(cross))
+    assert "Ours + recovery" not in "\n".join(
+        cross_site_markdown(cross_site_table(entries[:3], ["water_plant"]))
+    )

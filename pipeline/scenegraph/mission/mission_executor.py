@@ -339,7 +339,9 @@ class MissionExecutor:
             run.result.terminated = "grounding rejected before motion"
         return ok_all
 
-    def _ground(self, q, rng, graph: SceneGraph):
+    def _ground(self, q, rng, graph: SceneGraph | None = None):
+        """The node ``q`` means on ``graph`` (the executor's by default)."""
+        graph = self.graph if graph is None else graph
         if self.settings.ablation != "-G":
             return resolve_unique(graph, q)
         pool = [n for n in graph.objects if category_matches(q.category, n.category)]

@@ -106,6 +106,30 @@ class MissionResult:
         """(plan step, detection) of every stage's detections, in record order."""
         return [(r.step, d) for r in self.records for d in r.detections]
 
+    def retries(self) -> list[dict]:
+        """Every retry (step, skill, attempt, trigger, whether it got to try again and why,
+        and ``then``: whether that try's predicate held, None when there was none)."""
+        out = []
+        for r in self.stage("retry"):
+            attempt = r.details.get("attempt")
+            tried = [
+                x.ok
+                for x in self.stage("local")
+                if x.step == r.step and x.details.get("attempt") == attempt
+            ]
+            out.append(
+                {
+                    "step": r.step,
+                    "skill": r.details.get("skill"),
+                    "attempt": attempt,
+                    "trigger": r.details.get("trigger"),
+                    "ok": r.ok,
+                    "reason": r.reason,
+                    "then": tried[0] if tried else None,
+                }
+            )
+        return out
+
     def stage(self, name: str) -> list[StageRecord]:
         return [r for r in self.records if r.stage == name]
 
@@ -147,6 +171,7 @@ class MissionResult:
     def to_json(self) -> dict:
         d = asdict(self)
         d.pop("trace")
+        changes = d.pop("graph_changes")  # the new keys go last: the old ones keep their order
         d["path"] = {
             "t": [float(t) for t in self.path["t"]],
             "pos": np.round(np.asarray(self.path["pos"], float), 4).tolist(),
@@ -155,6 +180,8 @@ class MissionResult:
         d["interface_success"] = self.interface_success
         d["counts"] = {k: list(v) for k, v in self.counts().items()}
         d["failure"] = list(self.failure) if self.failure else None
+        d["graph_changes"] = changes
+        d["retries"] = self.retries()
         return d
 
     @classmethod

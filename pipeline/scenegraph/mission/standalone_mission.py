@@ -57,6 +57,7 @@ def run_standalone_mission(
     instruction: str | None = None,
     timeout: float = 40.0,
     ablation: str | None = None,
+    recovery: bool = False,
 ) -> StandaloneMission:
     """Prepare, compose, execute and write the mission ``(mission, seed)`` into ``out``.
 
@@ -64,7 +65,8 @@ def run_standalone_mission(
     skill), ``"oracle"`` from the expert; the runtime settings are ``bundle``'s or, without one,
     ``runtime``'s (the caller's ``runtime`` config group), the realization ``method`` (default:
     theirs) under latency ``condition``.
-    ``ablation`` is ``-G``, ``-R``, ``-H`` or None (the full system).  Raises
+    ``ablation`` is ``-G``, ``-R``, ``-H`` or None (the full system); ``recovery``: retry a
+    skill after a detected failure (the runtime's ``recovery`` settings).  Raises
     :class:`~pipeline.scenegraph.language.plan.CompositionError` naming the instruction when it
     cannot be composed (nothing written then but the scene), ValueError when ``"policy"`` has no
     bundle.
@@ -107,6 +109,7 @@ def run_standalone_mission(
             ablation=ablation,
             method=method or runtime.config.realization,
             condition=condition,
+            recovery=runtime.config.recovery if recovery else None,
         )
     finally:
         if renderer is not None:

@@ -47,7 +47,7 @@ def test_the_full_system_reaches_every_stage_and_the_mission_succeeds(world):
             ("local", 2),
             ("recover", 2),
         ]
-    }
+    } | {"retry": (0, 0)}  # the paper's executor does not retry
     cross = res.routes[1]
     assert cross["kind"] == "topology" and not cross["blocked"] and len(cross["cells"]) >= 3
     assert len(cross["region"]) > 1  # a region of handoffs, not one point

@@ -14,7 +14,7 @@ RESULT_KEYS = [
     "mission", "seed", "ablation", "instruction", "plan", "records", "milestones",
     "expected_milestones", "collision", "nav_collision", "payload_loss", "warning",
     "terminated", "duration", "path", "routes", "wall_s", "success", "interface_success",
-    "counts", "failure",
+    "counts", "failure", "graph_changes", "retries",
 ]  # fmt: skip
 
 
