@@ -38,18 +38,16 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from benchmarks._scene import planned
 from pipeline.config.compose import load_config
 from pipeline.constants import SKILLS
-from pipeline.expert.wholebody import plan_skill
 from pipeline.runtime.episode.detect import KINDS
 from pipeline.runtime.episode.latency import CONDITIONS
 from pipeline.runtime.episode.local import local_episode, oracle_source
 from pipeline.runtime.episode.loop import EpisodeSettings
 from pipeline.runtime.settings import METHODS, runtime_settings
-from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.faults import removal
 from pipeline.sim.synthesis import build_scene
-from pipeline.tasks.goals import interaction_goal
 
 SLACK = 4.0  # s past the plan, as oracle_episode's default
 ROWS = (*KINDS, "none")
@@ -124,12 +122,7 @@ def main(argv: list[str] | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="detection_confusion_") as tmp:
         for task in args.tasks:
             for seed in range(args.seed_base, args.seed_base + args.seeds):
-                layout = layout_for_seed(task, seed)
-                try:
-                    plan = plan_skill(layout, interaction_goal(layout))
-                    why = None if plan.feasible else "plan infeasible"
-                except ValueError as exc:
-                    why = f"planning failed: {exc}"
+                layout, plan, why = planned(task, seed)
                 if why is not None:
                     skipped.append({"task": task, "seed": seed, "reason": why})
                     print(f"skipped {task} seed {seed}: {why}")

@@ -69,9 +69,9 @@ from benchmarks._mpar_report import (
     print_timing,
     rejection_reasons,
 )
+from benchmarks._scene import planned
 from pipeline.config.compose import load_config
 from pipeline.eval.stats import reduction, wilson
-from pipeline.expert.wholebody import plan_skill
 from pipeline.planning.feasibility import check_feasibility
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.episode.latency import CONDITIONS
@@ -80,9 +80,7 @@ from pipeline.runtime.episode.loop import CommandStream
 from pipeline.runtime.realization import mpar
 from pipeline.runtime.realization.realize import ProgressProblem
 from pipeline.runtime.settings import METHODS, Runtime, runtime_settings
-from pipeline.scene.randomiser import layout_for_seed
 from pipeline.sim.synthesis import build_scene
-from pipeline.tasks.goals import interaction_goal
 
 TASKS = ("grasp_rect_block", "water_plant", "store_block")  # the paper's Table II tasks
 MECHANISM = ("C2", "C3")  # the paper's predesignated conditions of Table III
@@ -309,12 +307,7 @@ def run_grid(args, settings: _CapturingSettings, workdir: Path):
     kept = None
     for task in args.tasks:
         for seed in range(args.episodes):
-            layout = layout_for_seed(task, seed)
-            try:
-                plan = plan_skill(layout, interaction_goal(layout))
-                why = None if plan.feasible else "plan infeasible"
-            except ValueError as exc:
-                why = f"planning failed: {exc}"
+            layout, plan, why = planned(task, seed)
             if why is not None:
                 skipped.append({"task": task, "seed": seed, "reason": why})
                 tqdm.write(f"skipped {task} seed {seed}: {why}")

@@ -32,7 +32,7 @@ class Intrinsics:
 
     width: int
     height: int
-    fovy_deg: float
+    fovy_deg: float = 45.0  # MuJoCo's default camera
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:

@@ -106,13 +106,7 @@ class DepthSegRenderer(MultiViewRenderer):
 
     def views(self, data: mujoco.MjData) -> dict[str, CameraView]:
         """One :class:`CameraView` per camera, all from the state ``data.qpos``."""
-        scratch = self._scratch
-        scratch.qpos[:] = data.qpos
-        scratch.mocap_pos[:] = data.mocap_pos
-        scratch.mocap_quat[:] = data.mocap_quat
-        scratch.time = data.time
-        mujoco.mj_kinematics(self.model, scratch)
-        mujoco.mj_camlight(self.model, scratch)
+        scratch = self.synced(data)
         return {cam: self._view(scratch, cam) for cam in self.cameras}
 
     def _view(self, scratch: mujoco.MjData, cam: str) -> CameraView:

@@ -116,8 +116,9 @@ class MultiViewRenderer:
                 f"{off.offwidth}x{off.offheight}; compile with offscreen=({width}, {height})"
             )
 
-    def render(self, data: mujoco.MjData) -> dict[str, np.ndarray]:
-        """One (H, W, 3) uint8 image per camera, all from the state ``data.qpos``."""
+    def synced(self, data: mujoco.MjData) -> mujoco.MjData:
+        """The private scratch data at ``data``'s state: ``qpos`` (and mocap poses, time)
+        copied, kinematics and camera poses recomputed; ``data`` itself is not touched."""
         scratch = self._scratch
         scratch.qpos[:] = data.qpos
         scratch.mocap_pos[:] = data.mocap_pos
@@ -125,6 +126,11 @@ class MultiViewRenderer:
         scratch.time = data.time
         mujoco.mj_kinematics(self.model, scratch)
         mujoco.mj_camlight(self.model, scratch)
+        return scratch
+
+    def render(self, data: mujoco.MjData) -> dict[str, np.ndarray]:
+        """One (H, W, 3) uint8 image per camera, all from the state ``data.qpos``."""
+        scratch = self.synced(data)
         images = {}
         for cam in self.cameras:
             self._renderer.update_scene(scratch, camera=cam, scene_option=self._option)

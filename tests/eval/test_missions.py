@@ -166,19 +166,18 @@ def test_interface_success_is_the_interface_stages_and_navigation_only():
     assert not interface_ok({"counts": {}, "nav_collision": False})  # nothing grounded
 
 
+def _jobs(cfg, *scenes):
+    """The mission jobs of ``cfg`` on the (family, seed) ``scenes`` of a missions index."""
+    entries = [
+        {"mission": m, "seed": s, "stage": f"{m}/{s}/scene.usda", "graph": "g.json", "expected": {}}
+        for m, s in scenes
+    ]
+    return M.mission_jobs(entries, ".", ".", cfg, runtime={}, bundle=None, bundle_sha=None)
+
+
 def test_every_scene_runs_the_full_system_and_the_first_ones_the_ablations():
     cfg = load_config(OVERRIDES).eval.missions
-    entries = [
-        {
-            "mission": m,
-            "seed": s,
-            "stage": f"{m}/{s}/scene.usda",
-            "graph": f"g/{m}_{s}.json",
-            "expected": {},
-        }
-        for m, s in (("water_plant", 1), ("water_plant", 2), ("store_fan_block", 1))
-    ]
-    jobs = M.mission_jobs(entries, ".", ".", cfg, runtime={}, bundle=None, bundle_sha=None)
+    jobs = _jobs(cfg, ("water_plant", 1), ("water_plant", 2), ("store_fan_block", 1))
     assert [j.key for j in jobs] == [
         "missions/water_plant/1/full",
         "missions/water_plant/1/-R",
@@ -190,11 +189,7 @@ def test_every_scene_runs_the_full_system_and_the_first_ones_the_ablations():
 
 def test_the_recovery_variant_runs_on_every_scene_beside_the_full_system():
     cfg = load_config([*OVERRIDES, "eval.missions.variants=[full,-R,full+recovery]"]).eval.missions
-    entries = [
-        {"mission": m, "seed": s, "stage": f"{m}/{s}/scene.usda", "graph": "g.json", "expected": {}}
-        for m, s in (("water_plant", 1), ("store_fan_block", 1))
-    ]
-    jobs = M.mission_jobs(entries, ".", ".", cfg, runtime={}, bundle=None, bundle_sha=None)
+    jobs = _jobs(cfg, ("water_plant", 1), ("store_fan_block", 1))
     assert [j.key for j in jobs] == [
         "missions/water_plant/1/full",
         "missions/water_plant/1/-R",

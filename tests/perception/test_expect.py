@@ -12,20 +12,6 @@ from pipeline.scenegraph.graph.update import update_graph
 from tests.perception.scenes import Scene
 
 
-@pytest.fixture
-def fresh(tmp_path):
-    scene = Scene("grasp_rect_block", 302, tmp_path)
-    yield scene
-    scene.renderer.close()
-
-
-@pytest.fixture
-def roomy(tmp_path):
-    scene = Scene("store_block", 302, tmp_path)
-    yield scene
-    scene.renderer.close()
-
-
 def _belief(scene: Scene, iid: str) -> dict:
     centre, half = true_box(scene.model, scene.data, scene.compiled.body_ids[iid])
     return {iid: (centre, float(np.linalg.norm(half)))}

@@ -47,22 +47,6 @@ def scenes(tmp_path_factory):
         scene.renderer.close()
 
 
-@pytest.fixture
-def fresh(tmp_path):
-    """A scene of its own for a test that moves things."""
-    scene = Scene("grasp_rect_block", 302, tmp_path)
-    yield scene
-    scene.renderer.close()
-
-
-@pytest.fixture
-def roomy(tmp_path):
-    """A scene of its own with a large object (a storage box) to move about."""
-    scene = Scene("store_block", 302, tmp_path)
-    yield scene
-    scene.renderer.close()
-
-
 def test_estimates_from_whole_views_are_within_tolerance_of_the_true_boxes(scenes):
     errors = {}
     for (skill, seed), scene in scenes.items():

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -61,12 +61,7 @@ class Detection:
         object.__setattr__(self, "message", str(self.message))
 
     def to_json(self) -> dict:
-        return {
-            "kind": self.kind,
-            "t": self.t,
-            "signal": dict(self.signal),
-            "message": self.message,
-        }
+        return asdict(self)  # kind, t, signal (a plain dict of floats), message
 
     @classmethod
     def from_json(cls, data, where: str = "detection") -> Detection:

@@ -15,6 +15,7 @@ built writes none of them, so its bytes are those of the format before updates.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -98,13 +99,7 @@ def _updates_json(g: SceneGraph) -> dict:
 
 def change_json(c: GraphChange) -> dict:
     """One online update's change as JSON (a mission record lists them too)."""
-    return {
-        "revision": c.revision,
-        "t": c.t,
-        "node": c.node,
-        "change": c.change,
-        "centre": list(c.centre),
-    }
+    return dataclasses.asdict(c) | {"centre": list(c.centre)}  # keys in field order
 
 
 def _node_json(n: Node) -> dict:
