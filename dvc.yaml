@@ -241,6 +241,7 @@ stages:
       - pipeline/expert
       - pipeline/runtime
       - pipeline/scenegraph
+      - pipeline/perception
       - pipeline/baseline
       - pipeline/policy
       - pipeline/train/checkpoint.py
@@ -554,6 +555,7 @@ stages:
       - pipeline/data
       - pipeline/eval
       - pipeline/scenegraph
+      - pipeline/perception
       - pipeline/train
       - models/bundle
       - data/missions

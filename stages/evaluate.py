@@ -44,6 +44,7 @@ CODE = (
     "pipeline/mj.py",
     *EVAL_CODE,
     "pipeline/scenegraph",
+    "pipeline/perception",
     "pipeline/train",
 )
 

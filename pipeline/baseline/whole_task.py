@@ -88,6 +88,7 @@ WHOLE_TASK_CODE = (
     "pipeline/expert",
     "pipeline/runtime",
     "pipeline/scenegraph",
+    "pipeline/perception",  # the mission executor's re-observation (recovery)
     "pipeline/baseline",
     "pipeline/policy",
     "pipeline/data/encoding.py",

@@ -57,6 +57,7 @@ PLOT_FILE = "mission.png"
 VIDEO_FILE = "mission.mp4"  # the first full-system trial of each family
 MISSION_TRIAL_CODE = (
     "pipeline/scenegraph",
+    "pipeline/perception",  # the recovery's re-observation
     "pipeline/eval/missions.py",
     *RUNTIME_CODE,
 )
@@ -276,7 +277,8 @@ def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]
     for v, row in (ablation or {}).items():
         for key in ABLATION_FIGURES:
             k, n = row[key]
-            metrics[f"mission_{key}_{v.strip('-')}"] = round(k / n, 4) if n else None
+            name = v.strip("-").replace("+", "_")  # MLflow's metric names: no '+'
+            metrics[f"mission_{key}_{name}"] = round(k / n, 4) if n else None
     return Summary(metrics, lines=tuple(lines))
 
 
