@@ -32,14 +32,17 @@ def test_every_paired_trial_ran_and_none_crashed(smoke_run):
         # chunks may still have been in flight when the episode ended)
         assert sum(b["n"] for b in t["shadow"]) >= record["metrics"]["chunks"]
     missions = [t for t in index if t["key"].startswith("missions/")]
-    assert [(t["mission"], t["variant"]) for t in missions] == [("water_plant", "full")]
+    assert [(t["mission"], t["variant"]) for t in missions] == [
+        ("water_plant", "full"),
+        ("water_plant", "full+recovery"),  # beside it on the same scene
+    ]
     for t in missions:
         assert t["failure"] is None or t["failure"][0] != "crash", t["failure"]
         record = json.loads((root / t["key"] / MISSION_FILE).read_text())
         assert record["counts"]["grounding"] == [2, 2] and record["records"]
         assert record["success"] == t["success"] and (root / t["key"] / PLOT_FILE).is_file()
     whole = [t for t in index if t["key"].startswith("whole_task/")]
-    scenes = [(m["mission"], m["seed"]) for m in missions]
+    scenes = [(m["mission"], m["seed"]) for m in missions if m["variant"] == "full"]
     assert [(t["mission"], t["seed"]) for t in whole] == scenes
     for t in whole:
         assert t["failure"] != "crash", t["reason"]
@@ -56,7 +59,9 @@ def test_metrics_and_report(smoke_run):
     text = (report / "report.md").read_text()
     assert "Table II" in text and "Table III" in text and "Grasp Rect" in text
     assert "Table I)" in text and "| Water plant | 0/1 | " in text  # the 3 s baseline: nothing
-    assert metrics["n_missions"] == 1 and 0.0 <= metrics["mission_success_full"] <= 1.0
+    assert metrics["n_missions"] == 2 and 0.0 <= metrics["mission_success_full"] <= 1.0
+    assert 0.0 <= metrics["mission_success_recovery"] <= 1.0
+    assert "Full system with recovery" in text and "| Local-skill tries per mission |" in text
     assert (report / "mission_water_plant.png").stat().st_size > 1000
     assert (report / "success.png").stat().st_size > 1000
     assert "Closest approach of the TCP" in text and (report / "approach.png").is_file()

@@ -502,7 +502,10 @@ class MissionExecutor:
         if st.detection is not None:
             expect = expectation_of(planned, t0, timeout)
             monitor = failure_monitor(expect, st.detection, self.params)
-        takeover = self.runtime.method(st.method, st.condition, view, self.params)
+        # the takeover's whole-body envelope: the scene as the robot believes it once it has
+        # looked again (the first layout's target pose is stale after an update)
+        seen = view if run.graph.revision == 0 else planned
+        takeover = self.runtime.method(st.method, st.condition, seen, self.params)
         lat_rng = np.random.default_rng(_stream(seed, _LATENCY_STREAM, i, attempt))
         latency = LatencyModel(st.condition, self.runtime.config.latency, lat_rng, t0=t0)
         episode = EpisodeSettings(
