@@ -10,7 +10,8 @@ into the mission's first grasp:
 
 * ``clean``: nothing injected;
 * ``nudged``: the target slides ``--nudge`` m toward its support's centre 0.3 s before the
-  oracle closes the gripper (as a failed grasp's push would leave it), so the close misses;
+  oracle closes the gripper (as a failed grasp's push would leave it; its orientation kept),
+  so the close misses;
 * ``removed``: the target leaves the room at that moment.
 
 The executor has no event hook, so the injection subclasses its ``AsyncEpisode`` for the
@@ -66,7 +67,8 @@ def injected(target: str, to):
                 close = next((e.time for e in self.source.plan.events if e.close), None)
                 if close is not None:
                     r = self.runner
-                    r.clock.schedule(self.t0 + close - 0.3, removal(r.model, r.data, target, to))
+                    slide = removal(r.model, r.data, target, to, turn=False)
+                    r.clock.schedule(self.t0 + close - 0.3, slide)
             return original.run(self)
 
     X.AsyncEpisode = Injecting

@@ -35,3 +35,15 @@ def test_removing_what_has_no_free_joint_is_refused():
     model = welded_scene(static=True)
     with pytest.raises(ValueError, match="no free joint 'post_free'"):
         remove_object(model, open_data(model), "post")
+
+
+def test_a_slide_keeps_the_orientation():
+    model = welded_scene()
+    data = open_data(model)
+    qa = model.jnt_qposadr[model.joint("block_free").id]
+    yaw45 = [0.9238795, 0.0, 0.0, 0.3826834]
+    data.qpos[qa + 3 : qa + 7] = yaw45
+    remove_object(model, data, "block", (0.5, 0.5, 0.8), turn=False)
+    np.testing.assert_allclose(data.qpos[qa : qa + 7], [0.5, 0.5, 0.8, *yaw45])
+    remove_object(model, data, "block", (0.5, 0.5, 0.8))
+    np.testing.assert_array_equal(data.qpos[qa + 3 : qa + 7], [1, 0, 0, 0])
