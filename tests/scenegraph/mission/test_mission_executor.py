@@ -80,7 +80,8 @@ def test_a_grasp_closing_where_its_target_was_is_recorded_as_a_missed_grasp(worl
     assert [d.kind for d in local.detections] == [MISSED_GRASP, LOCAL_TIMEOUT]
     missed = local.detections[0]
     assert local.t_start + 0.5 < missed.t < local.t_end and missed.signal["opening"] < 0.01
-    assert local.detections[1].t == pytest.approx(local.t_end)
+    assert local.detections[1].t == pytest.approx(local.t_end)  # it ran to its timeout
+    assert not res.stage("retry") and res.graph_changes == []  # without recovery: no retry
     back = MissionResult.from_json(json.loads(json.dumps(res.to_json())))
     assert back.stage("local")[0].detections == local.detections
 

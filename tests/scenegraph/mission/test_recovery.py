@@ -1,5 +1,5 @@
 """Recovery in MuJoCo: a missed grasp is retried on the re-observed graph, or ends the
-mission with its reason; the paper's executor (no recovery) goes on as before."""
+mission with its reason (the paper's executor on the same fault: test_mission_executor)."""
 
 from __future__ import annotations
 
@@ -71,14 +71,6 @@ def test_a_target_that_left_the_room_ends_the_mission_with_its_reason(world, mon
     assert res.terminated and "not where the graph had it" in res.terminated
     assert not res.success and res.milestones == [False] and len(res.stage("local")) == 1
     assert res.failure[0] == "local"  # the failed try is the failure, not the retry's record
-
-
-def test_without_recovery_the_executor_goes_on_after_the_failure(world, monkeypatch):
-    bottle = world.expected["bottle"]
-    _moving(monkeypatch, bottle, FAR_AWAY)
-    res = executor(world).run(MissionPlan(world.plan.steps[:2]), SEED, world.expected)
-    assert len(res.stage("local")) == 1 and not res.stage("retry") and res.graph_changes == []
-    assert res.stage("local")[0].t_end > res.stage("local")[0].t_start + 12.0  # ran to timeout
 
 
 def test_recovery_needs_the_failure_monitor(world):
