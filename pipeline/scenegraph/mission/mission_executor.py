@@ -56,7 +56,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.config.runtime_schema import RecoveryConfig
-from pipeline.expert.wholebody import plan_skill
 from pipeline.planning.bounds import BaseBounds
 from pipeline.planning.ik import RestPose
 from pipeline.robot.model import HOVER_ARM
@@ -72,7 +71,6 @@ from pipeline.runtime.episode.detect import (
 from pipeline.runtime.episode.detectors import failure_monitor
 from pipeline.runtime.episode.latency import LatencyModel
 from pipeline.runtime.episode.loop import AsyncEpisode, EpisodeSettings
-from pipeline.runtime.episode.sources import OracleSource
 from pipeline.runtime.settings import Runtime
 from pipeline.scene.layout import SceneLayout, UAMInitialState
 from pipeline.scenegraph.graph.codec import change_json
@@ -80,10 +78,14 @@ from pipeline.scenegraph.graph.model import SceneGraph
 from pipeline.scenegraph.language.plan import ExecuteVLA, MissionPlan, Navigate, Recover
 from pipeline.scenegraph.language.resolver import GroundingError, category_matches, resolve_unique
 from pipeline.scenegraph.mission.mission_scene import step_layout
+
+# OracleSkills: re-exported, its callers import it from here
+from pipeline.scenegraph.mission.oracle_skills import OracleSkills as OracleSkills
+from pipeline.scenegraph.mission.oracle_skills import SkillUnavailable
 from pipeline.scenegraph.mission.outcome import MissionResult, StageRecord, check_ablation
 from pipeline.scenegraph.mission.recovery import lost_target, reobserve, retry_blocked
-from pipeline.scenegraph.navigation.approach import cell_boxes
 from pipeline.scenegraph.navigation.regions import graph_layout, interaction_candidates
+from pipeline.scenegraph.navigation.retreat import free_point, recover_legs
 from pipeline.scenegraph.navigation.routing import (
     RouteSettings,
     RoutingError,
@@ -103,7 +105,6 @@ from pipeline.scenegraph.navigation.transfer import (
 )
 from pipeline.sim.runner import EpisodeRunner
 from pipeline.tasks.contacts import StepInfoExtractor
-from pipeline.tasks.goals import interaction_goal
 from pipeline.tasks.monitors import build_collision_monitor, build_predicate
 from pipeline.tasks.skills import skill_spec
 
@@ -111,10 +112,6 @@ CARRY_ARM = (0.5, math.pi / 2 - 0.5, 0.0)  # the arm while holding (as regions.g
 _G_STREAM, _LATENCY_STREAM, _NOISE_STREAM = 0x6A, 0x7A7E, 0x0AC1E
 _LOOK_STREAM = 0x100C  # the re-observation's depth noise
 STOP_ON = (MISSED_GRASP, DROPPED_PAYLOAD, STALLED)  # with recovery, end the attempt there
-
-
-class SkillUnavailable(RuntimeError):
-    """The skill source cannot run a skill from here (e.g. the expert cannot plan it)."""
 
 
 @dataclass(frozen=True)
@@ -146,33 +143,6 @@ class ExecutorSettings:
             raise ValueError("ExecutorSettings: recovery needs the failure monitor (detection)")
 
 
-class OracleSkills:
-    """Chunk sources from the expert: each skill planned from the measured handoff state."""
-
-    renderer = None
-
-    def __init__(
-        self, settings: Runtime, params: UAMParams = DEFAULT_PARAMS, slack: float = 4.0
-    ) -> None:
-        self.settings, self.params, self.slack = settings, params, float(slack)
-
-    def __call__(self, layout: SceneLayout, instruction: str, t0: float, rng):
-
-        try:
-            plan = plan_skill(layout, interaction_goal(layout), self.params)
-        except ValueError as exc:
-            raise SkillUnavailable(f"the expert cannot plan {layout.task}: {exc}") from exc
-        noise = self.settings.config.oracle
-        src = OracleSource(
-            plan,
-            noise=noise,
-            rng=None if noise.exact else rng,
-            scales=self.settings.scales,
-            t0=t0,
-        )
-        return src, plan.duration + self.slack
-
-
 def _stream(seed: int, stream: int, step: int, attempt: int) -> list[int]:
     """A skill's random stream; a retry's own (the first try's is the paper executor's)."""
     return [int(seed), stream, step] + ([attempt] if attempt > 1 else [])
@@ -184,32 +154,6 @@ def _nth(attempt: int) -> dict:
 
 def _pose(state) -> RestPose:
     return RestPose(state.pos, state.yaw, state.theta)
-
-
-def recover_legs(here: RestPose, goal: RestPose, inside=None) -> list[RestPose]:
-    """The rest poses a recovery flies through: straight up to the goal's height first
-    when below it (arm and yaw as they are), the goal, then ``inside`` (a free point)."""
-    legs = [goal]
-    if here.pos[2] < goal.pos[2] - 1e-3:
-        up = np.array([here.pos[0], here.pos[1], goal.pos[2]])
-        legs.insert(0, RestPose(up, here.yaw, here.theta))
-    if inside is not None and np.linalg.norm(np.asarray(inside) - goal.pos) > 1e-6:
-        legs.append(RestPose(np.asarray(inside, float), goal.yaw, goal.theta))
-    return legs
-
-
-def free_point(graph: SceneGraph, pos, inset: float, reach: float) -> np.ndarray | None:
-    """The nearest point at least ``inset`` inside a free-space box cell, if within ``reach``."""
-    _, lo, hi = cell_boxes(graph)
-    lo, hi = lo + inset, hi - inset
-    ok = np.all(hi > lo, axis=1)
-    if not ok.any():
-        return None
-    p = np.asarray(pos, float)
-    near = np.clip(p, lo[ok], hi[ok])
-    d = np.linalg.norm(near - p, axis=1)
-    k = int(np.argmin(d))
-    return near[k] if d[k] <= reach else None
 
 
 def route_info(r, cands, purpose: str, step: int) -> dict:
