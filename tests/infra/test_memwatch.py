@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -14,15 +13,22 @@ pytestmark = pytest.mark.skipif(not memwatch.PROC.is_dir(), reason="needs Linux 
 
 
 def test_the_peak_counts_a_child_that_holds_memory_and_the_tree_sum_sees_it():
-    before = memwatch.tree_kib()
-    hold = "import time; x = b'\\x01' * (300 << 20); time.sleep(3)"
+    # the child says when its 300 MB are written and holds them until its stdin closes,
+    # so no sleep guesses how long a loaded machine takes to start it
+    hold = "import sys; x = b'\\x01' * (300 << 20); print('ready', flush=True); sys.stdin.read()"
     with memwatch.PeakMemory(interval=0.2) as mem:
-        child = subprocess.Popen([sys.executable, "-c", hold])
-        time.sleep(2.0)
+        child = subprocess.Popen(
+            [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
+        assert child.stdout.readline().strip() == "ready"
+        held = memwatch.tree_kib(child.pid)
         during = memwatch.tree_kib()
+        mem.sample()
+        child.stdin.close()
         child.wait()
-    assert during - before > 250 * 1024  # the child's 300 MB, in this process's tree
-    assert mem.peak_mb > before / 1024 + 250
+    assert held > 250 * 1024  # the child's 300 MB
+    assert during > held  # this process's tree holds the child and more
+    assert mem.peak_mb * 1024 > held  # a sample fell while the child held it
     assert memwatch.tree_kib(child.pid) == 0  # gone: nothing to count
 
 
