@@ -35,13 +35,13 @@ import argparse
 import json
 import tempfile
 import time
-from collections import Counter
 from pathlib import Path
 
 from benchmarks._scene import planned
 from pipeline.config.compose import load_config
 from pipeline.constants import SKILLS
-from pipeline.runtime.episode.detect import KINDS
+from pipeline.eval.mission_tables import DETECTIONS as ROWS
+from pipeline.eval.mission_tables import VERDICTS, confusion
 from pipeline.runtime.episode.latency import CONDITIONS
 from pipeline.runtime.episode.local import local_episode, oracle_source
 from pipeline.runtime.episode.loop import EpisodeSettings
@@ -50,8 +50,6 @@ from pipeline.sim.faults import removal
 from pipeline.sim.synthesis import build_scene
 
 SLACK = 4.0  # s past the plan, as oracle_episode's default
-ROWS = (*KINDS, "none")
-VERDICTS = ("success", "failure")
 
 
 def injections(layout, plan, lead: float) -> dict[str, tuple[str, float] | None]:
@@ -92,10 +90,8 @@ def run_one(scene, plan, fault, args, settings, seed: int) -> dict:
     }
 
 
-def confusion(rows: list[dict]) -> dict[str, dict[str, int]]:
-    """First detected kind -> verdict -> episodes."""
-    count = Counter((r["first"], r["verdict"]) for r in rows)
-    return {k: {v: count[(k, v)] for v in VERDICTS} for k in ROWS}
+def _tries(rows: list[dict]) -> list[tuple[str, bool]]:
+    return [(r["first"], r["verdict"] == "success") for r in rows]
 
 
 def print_table(title: str, table: dict[str, dict[str, int]]) -> None:
@@ -143,13 +139,13 @@ def main(argv: list[str] | None = None) -> dict:
         f"\npreset {args.preset}, {args.method} under {args.condition}: {len(rows)} episodes "
         f"on {len({(r['task'], r['seed']) for r in rows})} scenes in {wall:.0f} s"
     )
-    overall = confusion(rows)
+    overall = confusion(_tries(rows))
     print_table("first detected failure x predicate verdict (all episodes)", overall)
     by_injection = {}
     for name in ("clean", "moved", "removed"):
         some = [r for r in rows if r["injection"] == name]
         if some:
-            by_injection[name] = confusion(some)
+            by_injection[name] = confusion(_tries(some))
             print_table(f"injection '{name}' ({len(some)} episodes)", by_injection[name])
     report = {
         "args": {k: str(v) for k, v in vars(args).items()},

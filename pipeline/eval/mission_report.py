@@ -16,12 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.eval.mission_tables import (
+    DETECTIONS,
     FAMILY_NAMES,
     PAPER_ABLATION,
     PAPER_CROSS_SITE,
     SHOWN_VARIANTS,
     STAGES,
     VARIANT_NAMES,
+    VERDICTS,
 )
 
 
@@ -74,6 +76,24 @@ def recovery_markdown(table: Mapping) -> list[str]:
         f"| Success of the try after a retry | - | {second} |",
         "",
     ]
+
+
+def detection_markdown(table: Mapping[str, Mapping[str, int]]) -> list[str]:
+    """The onboard failure monitor against the predicates, over every local-skill try."""
+    lines = [
+        "## Onboard failure detection (beyond the paper)",
+        "",
+        "Every local-skill try of every mission trial: the failure monitor's first detection "
+        "(gripper joints, pad forces and the robot's state only) against the success "
+        "predicate's verdict. Without recovery the detections decide nothing.",
+        "",
+        "| First detection | " + " | ".join(v.capitalize() for v in VERDICTS) + " | Total |",
+        "|---" * (len(VERDICTS) + 2) + "|",
+    ]
+    for k in DETECTIONS:
+        row = [table[k][v] for v in VERDICTS]
+        lines.append(f"| {k} | " + " | ".join(map(str, row)) + f" | {sum(row)} |")
+    return [*lines, ""]
 
 
 def ablation_markdown(table: Mapping, families: Sequence[str]) -> list[str]:

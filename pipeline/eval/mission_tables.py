@@ -13,15 +13,18 @@ nav_collision, failure [stage, reason]).
   invoked), episode-level interface success (:func:`interface_ok`), per-family
   and overall mission success, and navigation collisions;
 * :func:`mission_failures` - every failed mission by the stage it failed in and
-  a coarse reason.
+  a coarse reason;
+* :func:`detection_table` - every local-skill try's first onboard detection against
+  the success predicate's verdict (:func:`confusion`).
 """
 
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 from pipeline.eval.stats import wilson
+from pipeline.runtime.episode.detect import KINDS
 
 STAGES = ("grounding", "transfer", "handoff", "local")
 RECOVERY = "full+recovery"  # beyond the paper: the full system with re-observe and retry
@@ -54,6 +57,8 @@ PAPER_ABLATION = {  # -G, -R, -H, Full
 }  # fmt: skip
 PAPER_VARIANTS = ("-G", "-R", "-H", "full")
 SHOWN_VARIANTS = (*PAPER_VARIANTS, RECOVERY)  # Table IV's columns, ours beside the paper's
+DETECTIONS = (*KINDS, "none")  # the confusion table's rows: the first detection's kind
+VERDICTS = ("success", "failure")  # its columns: the predicate's verdict
 
 
 def _of(entries, **match) -> list[Mapping]:
@@ -193,3 +198,24 @@ def mission_failures(entries: Sequence[Mapping]) -> dict[str, dict[str, int]]:
         cls = "crash" if stage == "crash" else _reason_class(stage, str(reason))
         out.setdefault(e["variant"], Counter())[f"{stage}: {cls}"] += 1
     return {v: dict(c.most_common()) for v, c in out.items()}
+
+
+def confusion(tries: Iterable[tuple[str | None, bool]]) -> dict[str, dict[str, int]]:
+    """(first detected kind or None, the predicate held) pairs -> {kind: {verdict: count}}."""
+    count = Counter((first or "none", VERDICTS[not ok]) for first, ok in tries)
+    return {k: {v: count[(k, v)] for v in VERDICTS} for k in DETECTIONS}
+
+
+def detection_table(entries: Sequence[Mapping]) -> dict[str, dict[str, int]]:
+    """The confusion of every mission trial's local-skill tries (``local_tries``)."""
+    return confusion((t["first"], t["ok"]) for e in entries for t in e.get("local_tries") or [])
+
+
+def detection_rates(table: Mapping[str, Mapping[str, int]]) -> dict[str, float | None]:
+    """Of the failed tries, the share with a detection; of the successful, the share with a
+    (false) one; None where there were no such tries."""
+    out = {}
+    for name, verdict in (("detection_recall", "failure"), ("detection_false_alarm", "success")):
+        n = sum(row[verdict] for row in table.values())
+        out[name] = round((n - table["none"][verdict]) / n, 4) if n else None
+    return out

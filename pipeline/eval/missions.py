@@ -24,12 +24,14 @@ import numpy as np
 
 from pipeline.eval.local_skills import _policy
 from pipeline.eval.mission_plot import plot_mission
-from pipeline.eval.mission_report import mission_section, recovery_markdown
+from pipeline.eval.mission_report import detection_markdown, mission_section, recovery_markdown
 from pipeline.eval.mission_tables import (
     FULL_VARIANTS,
     RECOVERY,
     ablation_table,
     cross_site_table,
+    detection_rates,
+    detection_table,
     mission_failures,
     recovery_table,
 )
@@ -200,7 +202,26 @@ def mission_summary(record: Mapping) -> dict:
         "instruction",
         "retries",
     )
-    return {k: record.get(k) for k in keys}
+    return {**{k: record.get(k) for k in keys}, "local_tries": local_tries(record)}
+
+
+def local_tries(record: Mapping) -> list[dict]:
+    """Every local-skill try of a mission record: its plan step, attempt, whether it
+    succeeded and the failure monitor's first detection (None: nothing detected)."""
+    out = []
+    for r in record.get("records") or []:
+        if r["stage"] != "local":
+            continue
+        first = min(r.get("detections") or [], key=lambda d: d["t"], default=None)
+        out.append(
+            {
+                "step": r["step"],
+                "attempt": (r.get("details") or {}).get("attempt", 1),
+                "ok": bool(r["ok"]),
+                "first": first["kind"] if first else None,
+            }
+        )
+    return out
 
 
 def crashed_mission(job: ShardJob, reason: str) -> dict:
@@ -265,6 +286,8 @@ def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]
         run.report_dir, missions, run.root, cross, ablation, failures, families, abl_fams
     )
     lines += recovery_markdown(recovery) if recovery else []
+    detections = detection_table(missions)
+    lines += detection_markdown(detections)
     ours = cross["overall"]["ours"]
     metrics = {
         "n_missions": len(missions),
@@ -274,6 +297,7 @@ def summarise_missions(run: EvalRun, trials: Trials, timings: Mapping[str, dict]
     if recovery:
         metrics["mission_success_recovery"] = round(recovery["success"].rate, 4)
         metrics["mission_retries_recovery"] = recovery["retries"]
+    metrics.update(detection_rates(detections))
     for v, row in (ablation or {}).items():
         for key in ABLATION_FIGURES:
             k, n = row[key]

@@ -9,11 +9,17 @@ import pytest
 from pipeline.config import load_config
 from pipeline.eval import missions as M
 from pipeline.eval.evaluate import run_evaluation
-from pipeline.eval.mission_report import cross_site_markdown, recovery_markdown
+from pipeline.eval.mission_report import (
+    cross_site_markdown,
+    detection_markdown,
+    recovery_markdown,
+)
 from pipeline.eval.mission_tables import (
     RECOVERY,
     ablation_table,
     cross_site_table,
+    detection_rates,
+    detection_table,
     mission_failures,
     recovery_table,
 )
@@ -67,6 +73,9 @@ def test_the_full_system_and_the_ablation_run_paired_on_the_scene(evaluated):
     assert metrics["mission_nav_collision_R"] == 1.0 and metrics["mission_transfer_full"] == 1.0
     record = json.loads((root / straight["key"] / M.MISSION_FILE).read_text())
     assert record["routes"][-1]["kind"] == "straight" and record["variant"] == "-R"
+    tries = full[0]["local_tries"]  # the oracle's skills, watched by the failure monitor
+    assert tries and all(t["ok"] and t["first"] is None and t["attempt"] == 1 for t in tries)
+    assert metrics["detection_false_alarm"] == 0.0
 
 
 def test_the_report_lays_out_tables_one_and_four(evaluated):
@@ -74,6 +83,7 @@ def test_the_report_lays_out_tables_one_and_four(evaluated):
     text = path.read_text()
     assert "## Cross-site missions (Table I)" in text
     assert "## Scene-graph ablation (Table IV)" in text
+    assert "## Onboard failure detection (beyond the paper)" in text
     assert "| Water plant | not run | 1/1 | 0/10, 5/10 |" in text
     assert "| Transfer | 1/2 | 2/2 | N/A, 27/34, 35/35, 34/35 |" in text  # -R, Full
     assert "| Nav. collision | 1/1 | 0/1 |" in text
@@ -237,3 +247,31 @@ def test_the_recovery_table_counts_retries_triggers_and_second_tries():
     assert "Ours + recovery" not in "\n".join(
         cross_site_markdown(cross_site_table(entries[:3], ["water_plant"]))
     )
+
+
+def test_the_detection_table_sets_each_tries_first_detection_against_its_verdict():
+    det = [{"kind": "local_timeout", "t": 9.0}, {"kind": "missed_grasp", "t": 4.0}]
+    record = {
+        "records": [
+            {"stage": "transfer", "step": 0, "ok": True, "details": {}, "detections": []},
+            {"stage": "local", "step": 1, "ok": False, "details": {}, "detections": det},
+            {"stage": "local", "step": 1, "ok": True, "details": {"attempt": 2}},
+        ]
+    }
+    tries = M.local_tries(record)
+    assert tries == [
+        {"step": 1, "attempt": 1, "ok": False, "first": "missed_grasp"},  # the earliest
+        {"step": 1, "attempt": 2, "ok": True, "first": None},
+    ]
+    silent = {"step": 3, "attempt": 1, "ok": False, "first": None}  # a failure undetected
+    table = detection_table([{"local_tries": tries}, {"local_tries": [silent]}, {}])
+    assert table["missed_grasp"] == {"success": 0, "failure": 1}
+    assert table["none"] == {"success": 1, "failure": 1}
+    assert sum(sum(row.values()) for row in table.values()) == 3
+    assert detection_rates(table) == {"detection_recall": 0.5, "detection_false_alarm": 0.0}
+    assert detection_rates(detection_table([])) == {
+        "detection_recall": None,
+        "detection_false_alarm": None,
+    }
+    lines = detection_markdown(table)
+    assert "| missed_grasp | 0 | 1 | 1 |" in lines and "| none | 1 | 1 | 2 |" in lines
