@@ -24,12 +24,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline.planning import jitswitch
 from pipeline.planning.bounds import ClearanceBounds
 from pipeline.planning.collision import (
     CollisionPenalty,
-    clearances,
     flat_rotation_vjp,
     local_spheres,
+    sphere_centers,
 )
 from pipeline.planning.penalties import DEFAULT_FN, SampledPenalty, SmoothL1, check_weight
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
@@ -155,7 +156,14 @@ class CollisionGroup:
 
     def clearance(self, params: UAMParams, pos, acc, yaw, theta) -> tuple[float, int, str]:
         """(smallest surface distance, sample index, obstacle name) over samples (T, ...)."""
-        d = clearances(self.scene, params, pos, acc, yaw, theta)[:, list(self.spheres), :]
+        return self.clearance_at(params, sphere_centers(params, pos, acc, yaw, theta))
+
+    def clearance_at(self, params: UAMParams, centres) -> tuple[float, int, str]:
+        """:meth:`clearance` from the world centres (T, S, 3) of all of ``params``' spheres
+        (one forward kinematics for every group of a phase)."""
+        idx = list(self.spheres)
+        radii = np.array([params.collision_spheres[i].radius for i in idx])
+        d = self.scene.signed_distance(centres[:, idx]) - radii[:, None]
         flat = d.min(axis=1)  # (T, O)
         k, o = np.unravel_index(int(np.argmin(flat)), flat.shape)
         return float(flat[k, o]), int(k), self.scene.names[o]
@@ -171,11 +179,9 @@ def groups_of(
 def rest_slack(groups: Sequence[CollisionGroup], params: UAMParams, pos, yaw, theta):
     """(smallest clearance minus margin, group, obstacle) at a hover pose (>= 0: all kept)."""
     best = (math.inf, "", "")
-    zero = np.zeros((1, 3))
+    centres = sphere_centers(params, np.asarray(pos)[None], np.zeros((1, 3)), [yaw], [theta])
     for g in groups:
-        c, _, obstacle = g.clearance(
-            params, np.asarray(pos)[None], zero, [yaw], np.asarray(theta)[None]
-        )
+        c, _, obstacle = g.clearance_at(params, centres)
         if c - g.margin < best[0]:
             best = (c - g.margin, g.name, obstacle)
     return best
@@ -204,7 +210,7 @@ class GroupedCollisionPenalty(SampledPenalty):
             idx = np.array(g.spheres, dtype=int)
             if idx.min() < 0 or idx.max() >= n_s or len(set(g.spheres)) != idx.size:
                 raise ValueError(f"group {g.name!r}: spheres must be distinct indices < {n_s}")
-            parts.append((g.scene, idx, radii[idx][:, None] + g.margin))
+            parts.append((g.scene, idx, np.ascontiguousarray(radii[idx][:, None] + g.margin)))
         object.__setattr__(self, "_parts", tuple(parts))
 
     def orders(self) -> dict[str, int]:
@@ -225,15 +231,28 @@ class GroupedCollisionPenalty(SampledPenalty):
             for sc, idx, th in self._parts
         )
 
+    def _clearance_terms(self, centres) -> tuple[np.ndarray, np.ndarray]:
+        """(sum over groups, spheres and obstacles of fn(threshold - distance), dC/d centre)."""
+        sdf = jitswitch.sdf()
+        code = None if sdf is None else sdf.fn_code(self.fn)
+        if code is None:  # the numpy reference
+            g_c = np.zeros_like(centres)
+            total = np.zeros(centres.shape[:-2])
+            for sc, idx, th in self._parts:
+                dist, grad = sc.signed_distance_and_grad(centres[..., idx, :])
+                f, df = self.fn(th - dist)
+                g_c[..., idx, :] -= np.einsum("...so,...soi->...si", df, grad)
+                total = total + f.sum((-1, -2))
+            return total, g_c
+        flat = np.ascontiguousarray(centres.reshape(-1, *centres.shape[-2:]))
+        total, g_c = np.zeros(flat.shape[0]), np.zeros_like(flat)
+        for sc, idx, th in self._parts:
+            sdf.group_penalty(flat, idx, th[:, 0], *sc.kernel_arrays(), *code, total, g_c)
+        return total.reshape(centres.shape[:-2]), g_c.reshape(centres.shape)
+
     def evaluate(self, samples):
         acc, yaw, rot, local, jac, centres = self._centres(samples)
-        g_c = np.zeros_like(centres)
-        total = np.zeros(centres.shape[:-2])
-        for sc, idx, th in self._parts:
-            dist, grad = sc.signed_distance_and_grad(centres[..., idx, :])
-            f, df = self.fn(th - dist)
-            g_c[..., idx, :] -= np.einsum("...so,...soi->...si", df, grad)
-            total = total + f.sum((-1, -2))
+        total, g_c = self._clearance_terms(centres)
         g_acc, g_yaw = flat_rotation_vjp(acc, yaw, np.einsum("...si,...sk->...ik", g_c, local))
         g_world = np.einsum("...si,...ik->...sk", g_c, rot)
         return total, {

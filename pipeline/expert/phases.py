@@ -28,6 +28,7 @@ import numpy as np
 from pipeline.constants import GRAVITY
 from pipeline.expert.obstacles import CollisionGroup, GroupedCollisionPenalty
 from pipeline.planning.bounds import ArmBounds, BaseBounds
+from pipeline.planning.collision import sphere_centers
 from pipeline.planning.feasibility import FeasibilityReport, check_feasibility
 from pipeline.planning.ik import RestPose
 from pipeline.planning.minco import Minco
@@ -239,9 +240,9 @@ def _report(spec, trajs, params, opt, iterations, attempts, message) -> PhaseRep
     )
     t, (pos, acc) = base.sample(opt.check_dt, orders=(0, 2))
     yaw_v, theta = yaw.evaluate(t)[:, 0], arm.evaluate(t)
-    cl = []
+    cl, centres = [], sphere_centers(params, pos, acc, yaw_v, theta)
     for g in spec.groups:
-        c, k, obstacle = g.clearance(params, pos, acc, yaw_v, theta)
+        c, k, obstacle = g.clearance_at(params, centres)
         cl.append(GroupClearance(g.name, c, float(t[k]), obstacle))
     return PhaseReport(feas, tuple(cl), iterations, attempts, message)
 

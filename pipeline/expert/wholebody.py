@@ -26,6 +26,7 @@ from pipeline.expert.obstacles import planning_params
 from pipeline.expert.phases import MotionProfile, PhaseOptions, PlannedPhase, solve_phase
 from pipeline.expert.sequences import SEQUENCES, Step
 from pipeline.expert.skillphases import Margins, Scenes, SkillContext
+from pipeline.planning.collision import sphere_centers
 from pipeline.planning.ik import RestPose
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 from pipeline.robot.state import WholeBodyReference
@@ -247,11 +248,11 @@ def _context(layout, goal, params, options) -> tuple[SkillContext, UAMParams, UA
 def _check_rest(step: Step) -> None:
     """ValueError if a rest pose of the step already violates a group (unreachable goal)."""
     for pose in (step.spec.start, step.spec.end):
-        zero = np.zeros((1, 3))
+        centres = sphere_centers(
+            step.params, pose.pos[None], np.zeros((1, 3)), [pose.yaw], pose.theta[None]
+        )
         for g in step.spec.groups:
-            c, _, obstacle = g.clearance(
-                step.params, pose.pos[None], zero, [pose.yaw], pose.theta[None]
-            )
+            c, _, obstacle = g.clearance_at(step.params, centres)
             if c < 0.0:
                 raise ValueError(
                     f"goal unreachable: in phase {step.spec.name!r} the rest pose at base "

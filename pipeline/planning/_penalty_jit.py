@@ -19,12 +19,23 @@ import math
 
 from numba import njit
 
+from pipeline.planning import penalties as pn
+
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
 # penalty functions (``fn``) and the statuses of the fused evaluation (also :mod:`._fused_jit`)
 SMOOTH_L1, CUBIC_HINGE = 0, 1
 ST_OK, ST_NONFINITE_X, ST_WILD, ST_SINGULAR, ST_FREE_FALL, ST_BAD_ACC, ST_BAD_JERK = range(7)
 MIN_THRUST = 1e-6  # as flatness._MIN_THRUST: below it the attitude is undefined
+
+
+def fn_code(fn) -> tuple[int, float] | None:
+    """(``fn``, ``mu``) of :func:`penalty_fn` for a penalty function, None for another kind."""
+    if type(fn) is pn.SmoothL1:
+        return SMOOTH_L1, float(fn.mu)
+    if type(fn) is pn.CubicHinge:
+        return CUBIC_HINGE, 0.0
+    return None
 
 
 @njit(**_JIT)

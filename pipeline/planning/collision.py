@@ -22,7 +22,7 @@ from pipeline.planning.bounds import ClearanceBounds
 from pipeline.planning.penalties import DEFAULT_FN, SampledPenalty, SmoothL1, check_weight
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot import flatness
-from pipeline.robot.kinematics import forward_kinematics, sphere_jacobians
+from pipeline.robot.kinematics import forward_kinematics, joint_columns, sphere_joints
 from pipeline.robot.linalg import cross
 from pipeline.robot.params import DEFAULT_PARAMS, UAMParams
 
@@ -58,10 +58,8 @@ def flat_rotation_vjp(acc, yaw, grad_rot) -> tuple[np.ndarray, np.ndarray]:
 
 def local_spheres(params: UAMParams, theta) -> tuple[np.ndarray, np.ndarray]:
     """Sphere centres in the base frame (..., S, 3) and their joint Jacobians (..., S, 3, 3)."""
-    th = np.asarray(theta, dtype=float)
-    zero, eye = np.zeros(3), np.eye(3)
-    local = forward_kinematics(params, zero, eye, th).sphere_centers
-    return local, sphere_jacobians(params, zero, eye, th)[..., 6:9]
+    f = forward_kinematics(params, np.zeros(3), np.eye(3), np.asarray(theta, dtype=float))
+    return f.sphere_centers, joint_columns(f, f.sphere_centers, sphere_joints(params))
 
 
 def sphere_centers(params: UAMParams, pos, acc, yaw, theta) -> np.ndarray:

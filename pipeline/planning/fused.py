@@ -27,14 +27,13 @@ from pipeline.planning import _penalty_jit
 from pipeline.planning import minco as mc
 from pipeline.planning import penalties as pn
 from pipeline.planning._penalty_jit import (
-    CUBIC_HINGE,
-    SMOOTH_L1,
     ST_BAD_ACC,
     ST_FREE_FALL,
     ST_NONFINITE_X,
     ST_OK,
     ST_SINGULAR,
     ST_WILD,
+    fn_code,
 )
 from pipeline.planning.poly import deriv_factors
 from pipeline.planning.sampling import alpha_basis, trapezoid
@@ -54,14 +53,6 @@ class KernelSpec:
     args: tuple
 
 
-def _fn_code(fn) -> tuple[int, float] | None:
-    if type(fn) is pn.SmoothL1:
-        return SMOOTH_L1, float(fn.mu)
-    if type(fn) is pn.CubicHinge:
-        return CUBIC_HINGE, 0.0
-    return None
-
-
 def _own(p, cls) -> bool:
     return isinstance(p, cls) and type(p).evaluate is cls.evaluate
 
@@ -72,7 +63,7 @@ def _floats(*v) -> np.ndarray:
 
 def kernel_spec(p, dims: Mapping[str, int], n_pieces: int) -> KernelSpec | None:
     """The compiled form of penalty ``p``, or None where only its numpy ``evaluate`` applies."""
-    if _fn_code(getattr(p, "fn", None)) is None:
+    if fn_code(getattr(p, "fn", None)) is None:
         return None
     traj = getattr(p, "traj", None)
     m = dims.get(traj)
@@ -176,7 +167,7 @@ class FusedEvaluator:
         self._calls = []  # (kernel, args) per compiled penalty, in the problem's order
         for p, ks in progs:
             if ks is not None:
-                fn, mu = _fn_code(p.fn)
+                fn, mu = fn_code(p.fn)
                 xs, gs = self._buffers[ks.traj]
                 args = (xs, gs, self._values, float(p.weight), fn, mu, *ks.args)
                 self._calls.append((getattr(_penalty_jit, ks.kernel), args))

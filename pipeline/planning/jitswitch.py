@@ -4,7 +4,8 @@ The MINCO fast-path functions (``minco._factor`` and friends,
 ``sampling.sample_hat``/``integrate``/``power_tables``) ask :func:`kernels`
 on every call: it returns the compiled kernel module, or None when the
 numpy path is in force; :meth:`.optimize.Problem.cost_and_grad` asks
-:func:`fused` for the one-call evaluation of :mod:`.fused`.  The kernels
+:func:`fused` for the one-call evaluation of :mod:`.fused`, and the scene's
+distances and the clearance penalty ask :func:`sdf` for :mod:`._sdf_jit`.  The kernels
 are on by default; set the
 environment variable ``UAM_NO_JIT=1`` before the first import, call
 :func:`set_enabled`, or use :func:`enabled` as a context manager to force
@@ -29,6 +30,7 @@ _state: dict[str, object] = {
     "on": os.environ.get(ENV_VAR, "").strip().lower() not in ("1", "true", "yes", "on"),
     "module": None,  # the kernel module once imported
     "fused": None,  # the fused-evaluation kernels (._fused_jit) once imported
+    "sdf": None,  # the signed-distance and clearance kernels (._sdf_jit) once imported
     "missing": False,  # numba failed to import: never try again
 }
 
@@ -63,6 +65,18 @@ def fused() -> ModuleType | None:
         from pipeline.planning import _fused_jit as mod  # lazy: numba, on first use
 
         _state["fused"] = mod
+    return mod
+
+
+def sdf() -> ModuleType | None:
+    """The :mod:`._sdf_jit` module (scene distances, clearance penalty) when the kernels are on."""
+    if kernels() is None:
+        return None
+    mod = _state["sdf"]
+    if mod is None:
+        from pipeline.planning import _sdf_jit as mod  # lazy: numba, on first use
+
+        _state["sdf"] = mod
     return mod
 
 

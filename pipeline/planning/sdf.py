@@ -5,7 +5,9 @@ and half extents per prim), so the planner represents the scene the same
 way, plus optional planes (``n . x >= offset`` is free space).  Distances
 are positive outside, negative inside; gradients are unit vectors
 (the outward normal of the nearest feature), exact wherever the distance
-is differentiable (everywhere except the medial surfaces of boxes).
+is differentiable (everywhere except the medial surfaces of boxes).  With the kernels
+on (:mod:`.jitswitch`) the distances come from :mod:`._sdf_jit`, the numpy code here
+being their reference.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from pipeline.planning import jitswitch
 
 
 def _vec3(v, what: str) -> np.ndarray:
@@ -131,11 +135,22 @@ class SceneGeometry:
     def n_obstacles(self) -> int:
         return len(self.boxes) + len(self.planes)
 
-    def signed_distance_and_grad(self, points) -> tuple[np.ndarray, np.ndarray]:
-        """Distances (..., n_obstacles) of ``points`` (..., 3), gradients (..., n_obstacles, 3)."""
+    def _points(self, points) -> np.ndarray:
         x = np.asarray(points, dtype=float)
         if x.shape[-1:] != (3,) or not np.all(np.isfinite(x)):
             raise ValueError(f"points must be finite with shape (..., 3), got {x.shape}")
+        return x
+
+    def signed_distance_and_grad(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (..., n_obstacles) of ``points`` (..., 3), gradients (..., n_obstacles, 3)."""
+        x = self._points(points)
+        k = jitswitch.sdf()
+        if k is not None:
+            flat = np.ascontiguousarray(x.reshape(-1, 3))
+            d = np.empty((flat.shape[0], self.n_obstacles))
+            g = np.empty((*d.shape, 3))
+            k.signed_distance(flat, self._c, self._r, self._h, self._n, self._o, d, g)
+            return d.reshape(*x.shape[:-1], -1), g.reshape(*x.shape[:-1], -1, 3)
         d_box, g_box = _box_sdf(x, self._c, self._r, self._h)
         d_pl = x @ self._n.T - self._o
         g_pl = np.broadcast_to(self._n, (*x.shape[:-1], *self._n.shape))
@@ -143,4 +158,15 @@ class SceneGeometry:
 
     def signed_distance(self, points) -> np.ndarray:
         """(..., n_obstacles) signed distances."""
-        return self.signed_distance_and_grad(points)[0]
+        k = jitswitch.sdf()
+        if k is None:
+            return self.signed_distance_and_grad(points)[0]
+        x = self._points(points)
+        flat = np.ascontiguousarray(x.reshape(-1, 3))
+        d = np.empty((flat.shape[0], self.n_obstacles))
+        k.distances(flat, self._c, self._r, self._h, self._n, self._o, d)
+        return d.reshape(*x.shape[:-1], -1)
+
+    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """(box centres, rotations, half extents, plane normals, offsets) for :mod:`._sdf_jit`."""
+        return self._c, self._r, self._h, self._n, self._o

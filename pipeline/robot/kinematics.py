@@ -108,17 +108,28 @@ def _point_jacobian(frames: ArmFrames, points: np.ndarray, n_joints: np.ndarray)
     """(..., m, 3, 9) Jacobians of world points; joint j moves point i iff j < n_joints[i]."""
     base_pos, base_rot = frames.body("base")
     rel = points - base_pos[..., None, :]  # (..., m, 3)
-    m = points.shape[-2]
     jac = np.zeros((*points.shape[:-1], 3, 9))
     jac[..., :, 0:3] = np.eye(3)
     # omega_body column i moves a point by (R e_i) x (x - p)
     for i in range(3):
         jac[..., :, 3 + i] = cross(base_rot[..., None, :, i], rel)
+    jac[..., :, 6:9] = joint_columns(frames, points, n_joints)
+    return jac
+
+
+def joint_columns(frames: ArmFrames, points: np.ndarray, n_joints) -> np.ndarray:
+    """(..., m, 3, 3) the theta_dot columns of the point Jacobians of :func:`_point_jacobian`."""
+    m = points.shape[-2]
+    cols = []
     for j in range(3):
         col = cross(frames.axes[..., None, j, :], points - frames.anchors[..., None, j, :])
-        mask = (np.asarray(n_joints) > j).reshape(m, 1)
-        jac[..., :, 6 + j] = col * mask
-    return jac
+        cols.append(col * (np.asarray(n_joints) > j).reshape(m, 1))
+    return np.stack(cols, -1)
+
+
+def sphere_joints(params: UAMParams) -> np.ndarray:
+    """Per collision sphere, the number of arm joints upstream of its body."""
+    return np.array([_JOINTS_MOVING[s.body] for s in params.collision_spheres], dtype=int)
 
 
 def tcp_jacobian(params: UAMParams, base_pos, base_rot, theta) -> np.ndarray:
@@ -130,8 +141,7 @@ def tcp_jacobian(params: UAMParams, base_pos, base_rot, theta) -> np.ndarray:
 def sphere_jacobians(params: UAMParams, base_pos, base_rot, theta) -> np.ndarray:
     """(..., n, 3, 9) Jacobians of the collision-sphere centres (same columns as TCP)."""
     f = forward_kinematics(params, base_pos, base_rot, theta)
-    n_joints = np.array([_JOINTS_MOVING[s.body] for s in params.collision_spheres], dtype=int)
-    return _point_jacobian(f, f.sphere_centers, n_joints)
+    return _point_jacobian(f, f.sphere_centers, sphere_joints(params))
 
 
 def to_flat_jacobian(jac: np.ndarray, points, base_pos) -> np.ndarray:
@@ -156,8 +166,7 @@ def tcp_jacobian_flat(params: UAMParams, base_pos, base_rot, theta) -> np.ndarra
 def sphere_jacobians_flat(params: UAMParams, base_pos, base_rot, theta) -> np.ndarray:
     """(..., n, 3, 7) Jacobians of the sphere centres wrt (p, yaw, theta)."""
     f = forward_kinematics(params, base_pos, base_rot, theta)
-    n_joints = np.array([_JOINTS_MOVING[s.body] for s in params.collision_spheres], dtype=int)
-    jac = _point_jacobian(f, f.sphere_centers, n_joints)
+    jac = _point_jacobian(f, f.sphere_centers, sphere_joints(params))
     return to_flat_jacobian(jac, f.sphere_centers, f.pos[..., None, 0, :])
 
 

@@ -13,6 +13,7 @@ from pipeline.expert.obstacles import (
     rest_slack,
     static_scene,
 )
+from pipeline.planning import jitswitch
 from pipeline.planning.poly import PolyTrajectory
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
 from pipeline.robot.kinematics import forward_kinematics
@@ -42,22 +43,24 @@ def _trajs(rng, n=2, s=3):
     }
 
 
+@pytest.mark.parametrize("jit", [True, False], ids=["kernels", "numpy"])
 @pytest.mark.parametrize("seed", (0, 1))
-def test_grouped_penalty_equals_one_collision_penalty_per_group_and_its_gradient(seed):
+def test_grouped_penalty_equals_one_collision_penalty_per_group_and_its_gradient(seed, jit):
     rng = np.random.default_rng(seed)
     layout = layout_for_seed("water_plant", 0)
     params, sets = planning_params(P, layout.asset(layout.held_id))
     groups = _groups(sets)
     trajs = _trajs(rng)
     grouped = GroupedCollisionPenalty(groups, params, weight=3.0)
-    total = grouped.cost_and_grad(trajs, K)
+    with jitswitch.enabled(jit):
+        total = grouped.cost_and_grad(trajs, K)
+        check_penalty_gradients(grouped, trajs, rtol=2e-6)
     parts = [g.penalty(params, 3.0).cost_and_grad(trajs, K) for g in groups]
     assert total.cost == pytest.approx(sum(p.cost for p in parts), rel=1e-12)
     for name in trajs:
         ref = sum(p.grad_coeffs.get(name, 0.0) for p in parts)
         np.testing.assert_allclose(total.grad_coeffs[name], ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(total.grad_durations, sum(p.grad_durations for p in parts))
-    check_penalty_gradients(grouped, trajs, rtol=2e-6)
 
 
 def test_planning_spheres_add_gripper_and_held_object_on_the_wrist():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.planning import jitswitch
 from pipeline.planning.bounds import ClearanceBounds
 from pipeline.planning.collision import (
     CollisionPenalty,
@@ -43,16 +44,18 @@ def test_box_distance_values():
     assert scene.names == ("b", "floor")
 
 
-def test_sdf_gradient_matches_finite_differences():
+@pytest.mark.parametrize("jit", [True, False], ids=["kernels", "numpy"])
+def test_sdf_gradient_matches_finite_differences(jit):
     rng = np.random.default_rng(0)
     scene = _scene(rng)
     pts = rng.uniform(-1.0, 1.0, (40, 3))
-    _, g = scene.signed_distance_and_grad(pts)
-    np.testing.assert_allclose(np.linalg.norm(g, axis=-1), 1.0, atol=1e-12)
-    for k in range(scene.n_obstacles):
-        for p in range(len(pts)):
-            num = central_diff(lambda x, k=k: scene.signed_distance(x)[k], pts[p], 1e-7)
-            np.testing.assert_allclose(g[p, k], num, atol=1e-6)
+    with jitswitch.enabled(jit):
+        _, g = scene.signed_distance_and_grad(pts)
+        np.testing.assert_allclose(np.linalg.norm(g, axis=-1), 1.0, atol=1e-12)
+        for k in range(scene.n_obstacles):
+            for p in range(len(pts)):
+                num = central_diff(lambda x, k=k: scene.signed_distance(x)[k], pts[p], 1e-7)
+                np.testing.assert_allclose(g[p, k], num, atol=1e-6)
 
 
 def test_flat_rotation_vjp():

@@ -1,0 +1,110 @@
+"""numba kernels of the scene's signed distance (:mod:`.sdf`) and of the clearance penalty
+that prices it (:class:`pipeline.expert.obstacles.GroupedCollisionPenalty`, issue 20).
+
+The compiled twins of ``sdf._box_sdf`` and of one collision group's term: per point
+and box, the local coordinates ``q = R^T (x - c)``, ``d = |q| - h``, the distance
+``|max(d, 0)| + min(max_k d_k, 0)`` and its gradient (the outward normal of the
+nearest feature, the first largest ``d_k``'s axis inside, numpy's ``argmax`` rule),
+rotated back by ``R``; planes are ``n . x - offset`` with gradient ``n``.  The sums
+run in numpy's order (over the three coordinates, left to right), so the kernels give
+numpy's numbers to rounding; the tests compare both.  Nothing here allocates: the
+callers pass the outputs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from pipeline.planning import jitswitch
+from pipeline.planning._penalty_jit import fn_code, penalty_fn
+
+__all__ = ["distances", "fn_code", "group_penalty", "signed_distance"]
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+@njit(**_JIT)
+def _box(x0, x1, x2, c, r, h, b, grad, out):
+    """Distance of point (x0, x1, x2) to box ``b``; its gradient into ``out`` if ``grad``."""
+    e0, e1, e2 = x0 - c[b, 0], x1 - c[b, 1], x2 - c[b, 2]
+    q0 = r[b, 0, 0] * e0 + r[b, 1, 0] * e1 + r[b, 2, 0] * e2
+    q1 = r[b, 0, 1] * e0 + r[b, 1, 1] * e1 + r[b, 2, 1] * e2
+    q2 = r[b, 0, 2] * e0 + r[b, 1, 2] * e1 + r[b, 2, 2] * e2
+    d0, d1, d2 = abs(q0) - h[b, 0], abs(q1) - h[b, 1], abs(q2) - h[b, 2]
+    p0, p1, p2 = max(d0, 0.0), max(d1, 0.0), max(d2, 0.0)
+    outside = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    k = 0 if d0 >= d1 and d0 >= d2 else (1 if d1 >= d2 else 2)
+    dmax = d0 if k == 0 else (d1 if k == 1 else d2)
+    if not grad:
+        return outside + min(dmax, 0.0)
+    if outside > 0.0:
+        g0, g1, g2 = p0 / outside, p1 / outside, p2 / outside
+    else:
+        g0, g1, g2 = 1.0 if k == 0 else 0.0, 1.0 if k == 1 else 0.0, 1.0 if k == 2 else 0.0
+    g0 = g0 if q0 >= 0.0 else -g0
+    g1 = g1 if q1 >= 0.0 else -g1
+    g2 = g2 if q2 >= 0.0 else -g2
+    for i in range(3):
+        out[i] = r[b, i, 0] * g0 + r[b, i, 1] * g1 + r[b, i, 2] * g2
+    return outside + min(dmax, 0.0)
+
+
+@njit(**_JIT)
+def signed_distance(x, c, r, h, n, o, dist, grad):
+    """Distances ``dist`` (P, B + L) of points ``x`` (P, 3) to B boxes then L planes, and
+    their gradients ``grad`` (P, B + L, 3)."""
+    n_b = c.shape[0]
+    for p in range(x.shape[0]):
+        x0, x1, x2 = x[p, 0], x[p, 1], x[p, 2]
+        for b in range(n_b):
+            dist[p, b] = _box(x0, x1, x2, c, r, h, b, True, grad[p, b])
+        for j in range(n.shape[0]):
+            dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+            for i in range(3):
+                grad[p, n_b + j, i] = n[j, i]
+
+
+@njit(**_JIT)
+def distances(x, c, r, h, n, o, dist):
+    """:func:`signed_distance` without the gradients."""
+    n_b, unused = c.shape[0], np.empty(3)
+    for p in range(x.shape[0]):
+        x0, x1, x2 = x[p, 0], x[p, 1], x[p, 2]
+        for b in range(n_b):
+            dist[p, b] = _box(x0, x1, x2, c, r, h, b, False, unused)
+        for j in range(n.shape[0]):
+            dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+
+
+@njit(**_JIT)
+def group_penalty(x, idx, thresh, c, r, h, n, o, fn, mu, total, g_c):
+    """One collision group: adds ``sum fn(thresh_s - dist)`` over its spheres ``idx`` and
+    the obstacles to ``total`` (P,) and ``-df * grad(dist)`` to ``g_c`` (P, S, 3), the
+    sphere centres being ``x`` (P, S, 3)."""
+    n_b, g, out = c.shape[0], np.zeros(3), np.zeros(3)
+    for p in range(x.shape[0]):
+        acc = 0.0
+        for a in range(idx.shape[0]):
+            s = idx[a]
+            x0, x1, x2 = x[p, s, 0], x[p, s, 1], x[p, s, 2]
+            g[0], g[1], g[2] = 0.0, 0.0, 0.0
+            for b in range(n_b + n.shape[0]):
+                if b < n_b:
+                    d = _box(x0, x1, x2, c, r, h, b, True, out)
+                else:
+                    j = b - n_b
+                    d = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+                    out[0], out[1], out[2] = n[j, 0], n[j, 1], n[j, 2]
+                f, df = penalty_fn(fn, mu, thresh[a] - d)
+                acc += f
+                for i in range(3):
+                    g[i] += df * out[i]
+            for i in range(3):
+                g_c[p, s, i] -= g[i]
+        total[p] += acc
+
+
+jitswitch.stamp_caches([signed_distance, distances, group_penalty], ("_penalty_jit", "_sdf_jit"))
