@@ -57,7 +57,7 @@ params: setup
 test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/pytest -q -m "not slow" -n 2 --dist loadgroup
+	$(BIN)/pytest -q -m "not slow" -n 2 --dist loadgroup --durations=25
 
 # Everything, the slow tests too (tests/test_dvc.py: the render change through a real
 # dvc repro on a copy of the smoke DAG, about 2 minutes more).

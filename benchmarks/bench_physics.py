@@ -4,7 +4,8 @@ Prints steps per second (simulated seconds per wall second in brackets) for
   * raw ``mj_step`` of the full scene (UAM + table + objects + room) holding
     the hover control,
   * the episode runner: controller + mj_step + predicate/collision snapshot,
-and the runner's cost as a ratio of raw physics, measured in one process.
+and the runner's cost as a ratio of raw physics, measured in one process; and the
+microseconds of one contact/predicate snapshot (``StepInfoExtractor``, median of 400).
 Run with ``python benchmarks/bench_physics.py``.
 """
 
@@ -39,6 +40,17 @@ def runner_steps_per_s(scene, n: int) -> float:
     return n / (time.perf_counter() - start)
 
 
+def snapshot_us(scene, n: int = 400) -> tuple[float, int]:
+    """(median microseconds of one snapshot extraction, contacts) at the scene's start."""
+    runner = scene_runner(scene)
+    samples = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        runner.snapshot.extract(runner.data, 0.1, 1.0)
+        samples.append(time.perf_counter() - t0)
+    return float(np.median(samples)) * 1e6, int(runner.data.ncon)
+
+
 def main() -> None:
     scene = bench_scene()
     m = scene.model
@@ -49,6 +61,8 @@ def main() -> None:
     print(f"raw mj_step          : {raw:9.0f} steps/s  ({raw * dt:6.1f}x real time)")
     print(f"episode runner step  : {run:9.0f} steps/s  ({run * dt:6.1f}x real time)")
     print(f"runner / raw physics : {run / raw:9.3f}")
+    us, ncon = snapshot_us(scene)
+    print(f"snapshot extraction  : {us:9.1f} us per call ({ncon} contacts)")
 
 
 if __name__ == "__main__":

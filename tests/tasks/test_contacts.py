@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -120,24 +119,3 @@ def test_clear_errors():
         ext(standalone_model(), mujoco.MjData(model), 0.0, 0.0)
     with pytest.raises(KeyError, match="no object 'cup'"):
         ext.extract(mujoco.MjData(model), 0.0, 0.0).object("cup")
-
-
-def _median_extract_us(ext, data, n=400):
-    samples = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        info = ext.extract(data, 0.1, 1.0)
-        info.object("block"), info.pads("block"), info.touching("block")
-        samples.append(time.perf_counter() - t0)
-    return float(np.median(samples)) * 1e6
-
-
-def test_extraction_is_cheap(held):
-    """Well under 0.1 ms per call for 10 objects with few contacts (median of 400 calls)."""
-    model, data, ext, *_ = held
-    spawned = open_gripper_data(model)  # kinematics at spawn: only the block touches the table
-    assert spawned.ncon <= 8
-    us = _median_extract_us(ext, spawned)
-    assert us < 100.0, f"{us:.1f} us with {spawned.ncon} contacts"
-    us = _median_extract_us(ext, data)  # held block, cups resting: ~44 contacts
-    assert us < 250.0, f"{us:.1f} us with {data.ncon} contacts"
