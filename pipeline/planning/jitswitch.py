@@ -17,6 +17,7 @@ for it; without numba installed the numpy path is used with one warning.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import warnings
 from collections.abc import Iterable, Iterator
@@ -29,9 +30,8 @@ ENV_VAR = "UAM_NO_JIT"
 _state: dict[str, object] = {
     "on": os.environ.get(ENV_VAR, "").strip().lower() not in ("1", "true", "yes", "on"),
     "module": None,  # the kernel module once imported
-    "fused": None,  # the fused-evaluation kernels (._fused_jit) once imported
-    "sdf": None,  # the signed-distance and clearance kernels (._sdf_jit) once imported
     "missing": False,  # numba failed to import: never try again
+    # and, once imported by _lazy, "fused", "sdf", ...: the other kernel modules
 }
 
 
@@ -56,28 +56,24 @@ def _load() -> ModuleType | None:
     return _minco_jit
 
 
-def fused() -> ModuleType | None:
-    """The :mod:`._fused_jit` module (one call per Problem evaluation) when the kernels are on."""
+def _lazy(name: str) -> ModuleType | None:
+    """The kernel module ``._<name>_jit`` when the kernels are on (numba, on first use)."""
     if kernels() is None:
         return None
-    mod = _state["fused"]
+    mod = _state.get(name)
     if mod is None:
-        from pipeline.planning import _fused_jit as mod  # lazy: numba, on first use
-
-        _state["fused"] = mod
+        mod = _state[name] = importlib.import_module(f"pipeline.planning._{name}_jit")
     return mod
+
+
+def fused() -> ModuleType | None:
+    """The :mod:`._fused_jit` module (one call per Problem evaluation) when the kernels are on."""
+    return _lazy("fused")
 
 
 def sdf() -> ModuleType | None:
     """The :mod:`._sdf_jit` module (scene distances, clearance penalty) when the kernels are on."""
-    if kernels() is None:
-        return None
-    mod = _state["sdf"]
-    if mod is None:
-        from pipeline.planning import _sdf_jit as mod  # lazy: numba, on first use
-
-        _state["sdf"] = mod
-    return mod
+    return _lazy("sdf")
 
 
 def stamp_caches(dispatchers: Iterable, module_names: Iterable[str]) -> None:
