@@ -7,21 +7,13 @@ import json
 import pytest
 
 from pipeline.config import load_config
+from pipeline.eval import mission_tables as T
 from pipeline.eval import missions as M
 from pipeline.eval.evaluate import run_evaluation
 from pipeline.eval.mission_report import (
     cross_site_markdown,
     detection_markdown,
     recovery_markdown,
-)
-from pipeline.eval.mission_tables import (
-    RECOVERY,
-    ablation_table,
-    cross_site_table,
-    detection_rates,
-    detection_table,
-    mission_failures,
-    recovery_table,
 )
 from pipeline.infra.executor import SerialExecutor
 from pipeline.scenegraph.mission.mission_set import build_mission_set
@@ -132,13 +124,13 @@ def test_tables_count_stages_per_entry_and_crashes_are_failures():
             "counts": {},
         },
     ]
-    t4 = ablation_table(entries, ["water_plant"], ["full", "-G"])
+    t4 = T.ablation_table(entries, ["water_plant"], ["full", "-G"])
     assert t4["full"]["interface"] == (1, 1) and t4["-G"]["interface"] == (0, 1)
     assert t4["full"]["grounding"] == (2, 2) and t4["-G"]["grounding"] == (1, 2)  # seed 1 only
     assert t4["-G"]["transfer"] == (0, 0) and t4["-G"]["mission"] == (0, 1)
-    t1 = cross_site_table(entries, ["water_plant"])
+    t1 = T.cross_site_table(entries, ["water_plant"])
     assert (t1["overall"]["ours"].successes, t1["overall"]["ours"].trials) == (1, 2)
-    assert mission_failures(entries) == {
+    assert T.mission_failures(entries) == {
         "-G": {"grounding: wrong_instance": 1},
         "full": {"crash: crash": 1},
     }
@@ -228,24 +220,24 @@ def test_the_recovery_table_counts_retries_triggers_and_second_tries():
         _entry(1, "full", False),
         _entry(2, "full", True),
         _entry(3, "full", False),  # no recovery trial on this scene: not paired
-        _entry(1, RECOVERY, True, [retried], local=2),
-        _entry(2, RECOVERY, True),
+        _entry(1, T.RECOVERY, True, [retried], local=2),
+        _entry(2, T.RECOVERY, True),
         _entry(2, "-R", False),
     ]
-    t = recovery_table(entries)
+    t = T.recovery_table(entries)
     assert (t["success"].successes, t["success"].trials) == (2, 2)
     assert (t["full"].successes, t["full"].trials) == (1, 2)  # the same two scenes
     assert t["missions_retrying"] == (1, 2) and t["retries"] == 1 and t["attempts"] == (1.0, 1.5)
     assert t["triggers"] == {"missed_grasp": 1} and t["second_try"] == (1, 1)
-    t = recovery_table([*entries, _entry(4, RECOVERY, False, [refused])])
+    t = T.recovery_table([*entries, _entry(4, T.RECOVERY, False, [refused])])
     assert t["not_retried"] == {"no route": 1} and t["second_try"] == (1, 1)
     lines = "\n".join(recovery_markdown(t))
     assert "Full + recovery" in lines and "missed_grasp 1" in lines and "| 1/1 |" in lines
-    cross = cross_site_table(entries, ["water_plant"])
+    cross = T.cross_site_table(entries, ["water_plant"])
     assert cross["overall"]["recovery"].successes == 2
     assert "Ours + recovery" in "\n".join(cross_site_markdown(cross))
     assert "Ours + recovery" not in "\n".join(
-        cross_site_markdown(cross_site_table(entries[:3], ["water_plant"]))
+        cross_site_markdown(T.cross_site_table(entries[:3], ["water_plant"]))
     )
 
 
@@ -264,12 +256,12 @@ def test_the_detection_table_sets_each_tries_first_detection_against_its_verdict
         {"step": 1, "attempt": 2, "ok": True, "first": None},
     ]
     silent = {"step": 3, "attempt": 1, "ok": False, "first": None}  # a failure undetected
-    table = detection_table([{"local_tries": tries}, {"local_tries": [silent]}, {}])
+    table = T.detection_table([{"local_tries": tries}, {"local_tries": [silent]}, {}])
     assert table["missed_grasp"] == {"success": 0, "failure": 1}
     assert table["none"] == {"success": 1, "failure": 1}
     assert sum(sum(row.values()) for row in table.values()) == 3
-    assert detection_rates(table) == {"detection_recall": 0.5, "detection_false_alarm": 0.0}
-    assert detection_rates(detection_table([])) == {
+    assert T.detection_rates(table) == {"detection_recall": 0.5, "detection_false_alarm": 0.0}
+    assert T.detection_rates(T.detection_table([])) == {
         "detection_recall": None,
         "detection_false_alarm": None,
     }
