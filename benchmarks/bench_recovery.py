@@ -40,6 +40,7 @@ import numpy as np
 from pipeline.config.compose import load_config
 from pipeline.runtime.settings import runtime_settings
 from pipeline.scenegraph.mission import mission_executor as X
+from pipeline.scenegraph.mission.oracle_skills import OracleSkills
 from pipeline.scenegraph.mission.run import (
     MISSION_TEXT_STREAM,
     compose,
@@ -96,7 +97,7 @@ def one(ms, plan, runtime, seed: int, variant: str, to) -> dict:
     target = ms.layout.target_id
     recovery = runtime.config.recovery if variant == "full+recovery" else None
     with injected(target, to):
-        res = run_mission(ms, plan, runtime, X.OracleSkills(runtime), seed, recovery=recovery)
+        res = run_mission(ms, plan, runtime, OracleSkills(runtime), seed, recovery=recovery)
     return {
         "success": res.success,
         "milestones": res.milestones,

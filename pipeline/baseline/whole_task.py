@@ -5,7 +5,7 @@ whole-body action chunks without relational grounding, topology-guided
 transfer, or feasible handoff ... trained on complete-task trajectories":
 its demonstrations are whole cross-site missions flown by the expert system (the full
 :class:`~pipeline.scenegraph.mission.mission_executor.MissionExecutor` with
-:class:`~pipeline.scenegraph.mission.mission_executor.OracleSkills`, MPAR under C0), recorded as
+:class:`~pipeline.scenegraph.mission.oracle_skills.OracleSkills`, MPAR under C0), recorded as
 *one* episode per mission, from the first physics step to the last, with the mission instruction
 (:func:`~pipeline.scenegraph.mission.run.mission_instruction`) as its text.
 
@@ -53,12 +53,9 @@ from pipeline.runtime.settings import runtime_settings
 from pipeline.scene.batch import INDEX_FILE
 from pipeline.scene.schema import STAGE_FILE
 from pipeline.scenegraph.language.composer import CompositionError
-from pipeline.scenegraph.mission.mission_executor import (
-    ExecutorSettings,
-    MissionExecutor,
-    OracleSkills,
-)
+from pipeline.scenegraph.mission.mission_executor import ExecutorSettings, MissionExecutor
 from pipeline.scenegraph.mission.mission_scene import mission_seeds
+from pipeline.scenegraph.mission.oracle_skills import OracleSkills
 from pipeline.scenegraph.mission.outcome import MissionResult
 from pipeline.scenegraph.mission.run import (
     MISSION_TEXT_STREAM,

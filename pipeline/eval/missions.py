@@ -139,8 +139,8 @@ def _run(folder: Path, inputs: Mapping) -> dict:
     from pipeline.scenegraph.mission.mission_executor import (  # lazy: loads mujoco, pxr, trimesh
         ExecutorSettings,
         MissionExecutor,
-        OracleSkills,
     )
+    from pipeline.scenegraph.mission.oracle_skills import OracleSkills  # lazy: as above
     from pipeline.sim.render import MultiViewRenderer  # lazy: loads mujoco
 
     seed, variant = int(inputs["seed"]), inputs["variant"]

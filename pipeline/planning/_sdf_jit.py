@@ -53,6 +53,12 @@ def _box(x0, x1, x2, c, r, h, b, grad, out):
 
 
 @njit(**_JIT)
+def _plane(x0, x1, x2, n, o, j):
+    """Distance of point (x0, x1, x2) above plane ``j``; its gradient is ``n[j]``."""
+    return x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+
+
+@njit(**_JIT)
 def signed_distance(x, c, r, h, n, o, dist, grad):
     """Distances ``dist`` (P, B + L) of points ``x`` (P, 3) to B boxes then L planes, and
     their gradients ``grad`` (P, B + L, 3)."""
@@ -62,7 +68,7 @@ def signed_distance(x, c, r, h, n, o, dist, grad):
         for b in range(n_b):
             dist[p, b] = _box(x0, x1, x2, c, r, h, b, True, grad[p, b])
         for j in range(n.shape[0]):
-            dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+            dist[p, n_b + j] = _plane(x0, x1, x2, n, o, j)
             for i in range(3):
                 grad[p, n_b + j, i] = n[j, i]
 
@@ -76,7 +82,7 @@ def distances(x, c, r, h, n, o, dist):
         for b in range(n_b):
             dist[p, b] = _box(x0, x1, x2, c, r, h, b, False, unused)
         for j in range(n.shape[0]):
-            dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+            dist[p, n_b + j] = _plane(x0, x1, x2, n, o, j)
 
 
 @njit(**_JIT)
@@ -96,7 +102,7 @@ def group_penalty(x, idx, thresh, c, r, h, n, o, fn, mu, total, g_c):
                     d = _box(x0, x1, x2, c, r, h, b, True, out)
                 else:
                     j = b - n_b
-                    d = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+                    d = _plane(x0, x1, x2, n, o, j)
                     out[0], out[1], out[2] = n[j, 0], n[j, 1], n[j, 2]
                 f, df = penalty_fn(fn, mu, thresh[a] - d)
                 acc += f

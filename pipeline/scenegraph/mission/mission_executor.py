@@ -22,7 +22,7 @@ last, a collision monitor over all of it):
    no route, an infeasible transfer or a rejected handoff is a TransferFailure and ends the mission.
 3. *ExecuteVLA*: the skill's success predicate is installed on the runner
    (:func:`~.mission_scene.step_layout`), a chunk source comes from the
-   ``skills`` factory (:class:`OracleSkills`: the expert planned from the
+   ``skills`` factory (:class:`~.oracle_skills.OracleSkills`: the expert planned from the
    handoff; the trained policy in the evaluate stage) and the runtime's
    :class:`~pipeline.runtime.episode.loop.AsyncEpisode` runs it through MPAR (or
    the method configured) on the same runner.  The milestone is what the
@@ -78,9 +78,6 @@ from pipeline.scenegraph.graph.model import SceneGraph
 from pipeline.scenegraph.language.plan import ExecuteVLA, MissionPlan, Navigate, Recover
 from pipeline.scenegraph.language.resolver import GroundingError, category_matches, resolve_unique
 from pipeline.scenegraph.mission.mission_scene import step_layout
-
-# OracleSkills: re-exported, its callers import it from here
-from pipeline.scenegraph.mission.oracle_skills import OracleSkills as OracleSkills
 from pipeline.scenegraph.mission.oracle_skills import SkillUnavailable
 from pipeline.scenegraph.mission.outcome import MissionResult, StageRecord, check_ablation
 from pipeline.scenegraph.mission.recovery import lost_target, reobserve, retry_blocked

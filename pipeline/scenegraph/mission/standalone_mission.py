@@ -72,7 +72,7 @@ def run_standalone_mission(
     bundle.
     """
     # lazy: loads mujoco, pxr, trimesh
-    from pipeline.scenegraph.mission.mission_executor import OracleSkills
+    from pipeline.scenegraph.mission.oracle_skills import OracleSkills
 
     if source == "policy" and bundle is None:
         raise ValueError("a mission with source 'policy' needs a bundle (its policy)")

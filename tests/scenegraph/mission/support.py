@@ -12,6 +12,7 @@ from pipeline.scenegraph.graph.builder import build_scene_graph
 from pipeline.scenegraph.language.composer import RuleComposer
 from pipeline.scenegraph.mission import mission_executor as X
 from pipeline.scenegraph.mission.mission_scene import mission_layout, receptacle_ids
+from pipeline.scenegraph.mission.oracle_skills import OracleSkills
 from pipeline.tasks.referring import NOUNS
 
 MISSION, SEED = "water_plant", 0
@@ -21,7 +22,7 @@ def executor(world, **settings):
     """The oracle-skilled executor of ``world`` with ``ExecutorSettings(**settings)``."""
     w = world
     return X.MissionExecutor(
-        w.scene, w.graph, w.runtime, X.OracleSkills(w.runtime), X.ExecutorSettings(**settings)
+        w.scene, w.graph, w.runtime, OracleSkills(w.runtime), X.ExecutorSettings(**settings)
     )
 
 

@@ -14,6 +14,7 @@ from pipeline.scenegraph.language.composer import plan_for
 from pipeline.scenegraph.language.plan import MissionPlan
 from pipeline.scenegraph.language.resolver import Query
 from pipeline.scenegraph.mission import mission_executor as X
+from pipeline.scenegraph.mission.oracle_skills import OracleSkills, SkillUnavailable
 from pipeline.scenegraph.mission.outcome import MissionResult
 from pipeline.sim.faults import removal
 from tests.scenegraph.mission.support import MISSION, SEED, executor
@@ -158,9 +159,9 @@ def test_a_skill_the_source_cannot_run_is_a_local_failure(world, monkeypatch):
     plan, expected = world.plan, world.expected
 
     def refuse(self, layout, instruction, t0, rng):
-        raise X.SkillUnavailable(f"cannot run {layout.task}")
+        raise SkillUnavailable(f"cannot run {layout.task}")
 
-    monkeypatch.setattr(X.OracleSkills, "__call__", refuse)
+    monkeypatch.setattr(OracleSkills, "__call__", refuse)
     res = executor(world, continue_after_failure=False).run(plan, SEED, expected)
     assert [(r.stage, r.ok) for r in res.records][-1] == ("local", False)
     assert res.failure == ("local", "cannot run grasp_bottle") and res.milestones == [False]
