@@ -25,7 +25,7 @@ from pipeline.aggregate.stage import RoundRecipe, aggregate_stage
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.runtime import RUNTIME_CODE
-from pipeline.train.stage import FINAL_DIR
+from pipeline.train.layout import FINAL_DIR
 
 STAGE = "aggregate"
 # config keys read (dvc.yaml params: their leaf keys); the rollouts use the runtime group

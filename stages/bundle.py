@@ -24,7 +24,7 @@ from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime.bundle.core import build_bundle, indexed_scene_graphs, timed_load, write_tar
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 from pipeline.train.checkpoint import TRAINING_ONLY_FILES
-from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
+from pipeline.train.layout import DEPLOYED_STATS, FINAL_DIR
 
 STAGE = "bundle"
 PARAMS = ("runtime", "robot")  # config keys read (dvc.yaml params: their leaf keys)

@@ -25,7 +25,7 @@ from pipeline.eval.local_skills import EVAL_CODE
 from pipeline.infra.executor import make_executor
 from pipeline.infra.workflow import gated, stage_main
 from pipeline.runtime.bundle.core import load_bundle
-from pipeline.train.stage import FINAL_DIR
+from pipeline.train.layout import FINAL_DIR
 
 STAGE = "evaluate"
 PARAMS = ("eval",)  # config keys read (dvc.yaml params: their leaf keys); runtime: the bundle's

@@ -44,7 +44,7 @@ from pipeline.infra.shards import (
     forced_rebuild,
     shard_hash,
 )
-from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
+from pipeline.train.layout import DEPLOYED_STATS, FINAL_DIR
 
 if TYPE_CHECKING:  # annotations only
     from pipeline.config.schema import (

@@ -6,7 +6,7 @@ cosine), ``data`` (episode split, frame cache, seeded resumable sampler, frozen-
 hook), ``features`` (the features stage: frozen vision features on disk, read by row),
 ``loop`` (AdamW, clipping, accelerate, bf16 on CUDA), ``checkpoint`` (safetensors + JSON,
 exact resume), ``offline_eval`` (held-out error of decoded chunks), ``plots`` (the loss
-plot) and ``stage`` (the train stage).
+plot), ``layout`` (the run folder's names, without torch) and ``stage`` (the train stage).
 
 From this project it imports only :mod:`pipeline.constants`, :mod:`pipeline.config` (the
 ``train`` group's ``TrainConfig`` is the recipe), :mod:`pipeline.data`,

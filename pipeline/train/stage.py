@@ -26,11 +26,9 @@ from pipeline.policy.settings import policy_kwargs
 from pipeline.train.checkpoint import final_checkpoint
 from pipeline.train.data import TrainData, feature_hook
 from pipeline.train.features import build_feature_store
+from pipeline.train.layout import FINAL_DIR
 from pipeline.train.loop import train
 from pipeline.train.offline_eval import offline_eval
-
-FINAL_DIR = "final"
-DEPLOYED_STATS = "stats.json"  # beside a deployed policy's final/: its dataset's stats
 
 
 def train_stage(

@@ -14,7 +14,7 @@ from pipeline.data.lerobot_read import load_dataset
 from pipeline.infra.executor import SerialExecutor
 from pipeline.policy.registry import load_policy
 from pipeline.train.features import open_store
-from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
+from pipeline.train.layout import DEPLOYED_STATS, FINAL_DIR
 from stages.aggregate import aggregate
 
 SMOKE = load_config(["preset=smoke"])

@@ -11,7 +11,7 @@ from pipeline.config import config_hash, load_config, to_dict
 from pipeline.runtime.bundle.core import load_bundle
 from pipeline.runtime.bundle.manifest import MANIFEST_FILE
 from pipeline.scenegraph.graph.codec import load as load_graph
-from pipeline.train.stage import DEPLOYED_STATS, FINAL_DIR
+from pipeline.train.layout import DEPLOYED_STATS, FINAL_DIR
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])

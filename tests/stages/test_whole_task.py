@@ -7,7 +7,7 @@ import json
 from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.policy.registry import load_policy
-from pipeline.train.stage import FINAL_DIR
+from pipeline.train.layout import FINAL_DIR
 from tests.mlflow_query import runs_of
 
 SMOKE = load_config(["preset=smoke"])
