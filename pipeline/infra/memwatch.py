@@ -5,6 +5,11 @@ in the tree is summed: a page shared by a pool of workers is split among them, n
 counted once per worker.  Where PSS cannot be read the resident set size stands in.
 A sample every ``interval`` seconds, so the peak is a lower bound of the true one
 between samples.  Without ``/proc`` nothing is measured and the peak is None.
+
+The tree is walked through each process's ``/proc/<pid>/task/<tid>/children`` (Linux
+3.5 and later), which reads only the tree's own entries; where the kernel has no such
+file the parent of every process on the machine is read instead (about 5-50 ms a
+sample, depending on how many processes run).
 """
 
 from __future__ import annotations
@@ -30,6 +35,25 @@ def _children() -> dict[int, list[int]]:
     return kids
 
 
+def _kids(pid: int) -> list[int] | None:
+    """The children of ``pid`` from its threads' ``children`` files; None where the
+    kernel has none ([] if the process is gone)."""
+    try:
+        tasks = list((PROC / str(pid) / "task").iterdir())
+    except OSError:
+        return []
+    out: list[int] = []
+    for task in tasks:
+        try:
+            out.extend(int(c) for c in (task / "children").read_text().split())
+        except FileNotFoundError:
+            if (task / "stat").exists():  # the thread is there, its children file is not
+                return None
+        except OSError:
+            continue  # the thread ended meanwhile
+    return out
+
+
 def _kib(pid: int) -> int:
     """PSS (else RSS) of one process in KiB; 0 if it is gone or unreadable."""
     for name, key in (("smaps_rollup", "Pss:"), ("status", "VmRSS:")):
@@ -45,11 +69,16 @@ def _kib(pid: int) -> int:
 def tree_kib(root: int | None = None) -> int:
     """The summed PSS of ``root`` (default this process) and all its descendants, KiB."""
     root = os.getpid() if root is None else root
-    kids, todo, total = _children(), [root], 0
+    scanned: dict[int, list[int]] | None = None  # the machine-wide scan, made only if needed
+    todo, total = [root], 0
     while todo:
         pid = todo.pop()
         total += _kib(pid)
-        todo.extend(kids.get(pid, ()))
+        kids = _kids(pid) if scanned is None else None
+        if kids is None:
+            scanned = _children() if scanned is None else scanned
+            kids = scanned.get(pid, [])
+        todo.extend(kids)
     return total
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -36,3 +37,29 @@ def test_a_block_shorter_than_the_interval_is_still_sampled_on_entry_and_exit():
     with memwatch.PeakMemory(interval=10.0) as mem:  # no background sample in time
         pass
     assert mem.peak_mb > 10  # this Python process, pytest and numpy loaded
+
+
+def test_the_children_files_and_the_machine_wide_scan_find_the_same_tree():
+    hold = "import sys; print('ready', flush=True); sys.stdin.read()"
+    child = subprocess.Popen(
+        [sys.executable, "-c", hold], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout.readline().strip() == "ready"
+        kids = memwatch._kids(os.getpid())
+        if kids is None:
+            pytest.skip("this kernel has no /proc/<pid>/task/<tid>/children")
+        assert child.pid in kids
+        assert sorted(kids) == sorted(memwatch._children().get(os.getpid(), []))
+    finally:
+        child.stdin.close()
+        child.wait()
+    assert memwatch._kids(child.pid) == []  # gone: no children, no error
+
+
+def test_without_children_files_the_walk_falls_back_to_the_scan(monkeypatch):
+    # the same sum either way: where the kernel lacks the files, every parent is read
+    walked = memwatch.tree_kib()
+    monkeypatch.setattr(memwatch, "_kids", lambda pid: None)
+    scanned = memwatch.tree_kib()
+    assert scanned == pytest.approx(walked, rel=0.2)  # this process's PSS moves a little
