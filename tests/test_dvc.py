@@ -249,7 +249,8 @@ def test_a_render_change_reruns_in_dvc_repro_and_the_dataset_takes_the_width(smo
 
 def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(smoke_repo):
     # --temp: the experiment runs in a copy DVC makes, so the workspace stays as committed;
-    # an evaluation-only override keeps it to the one stage it changes
+    # an evaluation-only override of the one baseline mission keeps it to one stage and one
+    # shard (the cheapest change DVC and the shards can be seen to handle)
     before = json.loads((smoke_repo.root / "metrics/evaluate.json").read_text())
     out = dvc(
         smoke_repo.root,
@@ -259,29 +260,30 @@ def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(
         "-S",
         "preset=smoke",
         "-S",
-        "eval.trials_per_cell=2",
+        "eval.missions.baseline_timeout=3.5",
         "-n",
-        "two",
+        "longer",
     )
     assert {s for s in STAGES if f"Running stage '{s}'" in out} == {"check_params", "evaluate"}
-    assert load_params(smoke_repo.root / "params.yaml").eval.trials_per_cell == 1
+    assert load_params(smoke_repo.root / "params.yaml").eval.missions.baseline_timeout == 3.0
     shown = json.loads(dvc(smoke_repo.root, "exp", "show", "--json"))
     exps = [e for rev in shown for e in (rev.get("experiments") or [])]
-    [exp] = [e for e in exps if e.get("name") == "two"]
+    [exp] = [e for e in exps if e.get("name") == "longer"]
     data = exp["revs"][0]["data"]
-    assert data["params"]["params.yaml"]["data"]["eval"]["trials_per_cell"] == 2
+    assert data["params"]["params.yaml"]["data"]["eval"]["missions"]["baseline_timeout"] == 3.5
     after = data["metrics"]["metrics/headline/evaluate.json"]["data"]
-    assert after["n_trials"] > before["n_trials"]
     from mlflow import MlflowClient
 
     client = MlflowClient(tracking_uri=smoke_repo.uri)
     exp_id = client.get_experiment_by_name("uam-pipeline").experiment_id
     [run] = client.search_runs(
-        [exp_id], "tags.`dvc.exp_name` = 'two' and tags.`dvc.stage` = 'evaluate'"
+        [exp_id], "tags.`dvc.exp_name` = 'longer' and tags.`dvc.stage` = 'evaluate'"
     )
-    assert run.data.params["eval.trials_per_cell"] == "2"
-    shards = before["n_built"] + before["n_cached"]  # every committed trial and mission reused
-    assert run.data.metrics["n_cached"] == shards and run.data.metrics["n_built"] > 0
+    assert run.data.params["eval.missions.baseline_timeout"] == "3.5"
+    assert after["seconds"] == run.data.metrics["seconds"]  # exp show has this run's metrics
+    shards = before["n_built"] + before["n_cached"]  # every other committed shard reused
+    assert run.data.metrics["n_built"] == before["n_whole_task"] == 1
+    assert run.data.metrics["n_cached"] == shards - 1
 
 
 def test_a_bad_value_stops_dvc_exp_run_at_the_gate_before_any_output_is_deleted(smoke_repo):
