@@ -12,7 +12,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from tests import smoke_dag
+from tests import smoke_dag, warm_kernels
 
 SMOKE_DIR = "UAM_TEST_SMOKE_DAG_DIR"  # the folder every test process of a run shares
 _SMOKE: dict = {}  # this process's part: the build it started, whether it made the folder
@@ -20,10 +20,14 @@ _SMOKE: dict = {}  # this process's part: the build it started, whether it made 
 
 def pytest_configure(config):
     """One folder for the run's smoke DAG, made by the first pytest process (the only one,
-    or pytest-xdist's controller, whose workers inherit the variable)."""
+    or pytest-xdist's controller, whose workers inherit the variable).  With workers and a
+    clean tree the numba kernels are compiled once first (:mod:`tests.warm_kernels`)."""
     if SMOKE_DIR not in os.environ:
         os.environ[SMOKE_DIR] = tempfile.mkdtemp(prefix="uam-smoke-dag-")
         _SMOKE["owner"] = True
+        if getattr(config.option, "numprocesses", None) and not warm_kernels.cached():
+            seconds = warm_kernels.warm_in_a_process()
+            print(f"numba kernels compiled once for every test process ({seconds:.0f} s)")
 
 
 def _needs_smoke(item) -> bool:
