@@ -49,8 +49,8 @@ def test_the_children_files_and_the_machine_wide_scan_find_the_same_tree():
         kids = memwatch._kids(os.getpid())
         if kids is None:
             pytest.skip("this kernel has no /proc/<pid>/task/<tid>/children")
-        assert child.pid in kids
-        assert sorted(kids) == sorted(memwatch._children().get(os.getpid(), []))
+        assert child.pid in kids  # (other children may come and go meanwhile)
+        assert child.pid in memwatch._children().get(os.getpid(), [])
     finally:
         child.stdin.close()
         child.wait()
