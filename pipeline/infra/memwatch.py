@@ -69,14 +69,14 @@ def _kib(pid: int) -> int:
 def tree_kib(root: int | None = None) -> int:
     """The summed PSS of ``root`` (default this process) and all its descendants, KiB."""
     root = os.getpid() if root is None else root
-    scanned: dict[int, list[int]] | None = None  # the machine-wide scan, made only if needed
+    scanned: dict[int, list[int]] | None = None  # made once, where a children file is missing
     todo, total = [root], 0
     while todo:
         pid = todo.pop()
         total += _kib(pid)
-        kids = _kids(pid) if scanned is None else None
+        kids = _kids(pid) if scanned is None else scanned.get(pid, [])
         if kids is None:
-            scanned = _children() if scanned is None else scanned
+            scanned = _children()
             kids = scanned.get(pid, [])
         todo.extend(kids)
     return total
