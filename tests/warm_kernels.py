@@ -11,7 +11,6 @@ controller, when nothing is cached: the workers then load the kernels from
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 import time
@@ -27,14 +26,16 @@ def cached() -> bool:
 
 def warm() -> None:
     """Plan one skill (MINCO, the fused penalties, the scene distances), one transfer
-    through a corridor of two boxes (the corridor penalty), and realize one chunk against
-    a wall and a table (the tracking and progress kernels)."""
+    through a corridor of two boxes (the corridor penalty), and realize one chunk
+    (:func:`pipeline.runtime.realization.warm.warm_once`: the tracking, progress and
+    clearance kernels)."""
     import numpy as np
 
     from pipeline.planning.bounds import BaseBounds
     from pipeline.planning.corridor import plan_corridor_transfer
     from pipeline.planning.polytope import Polyhedron
-    from pipeline.runtime.realization import realize as R
+    from pipeline.runtime.realization.warm import warm_once
+    from pipeline.runtime.settings import runtime_settings
     from tests.expert.plans import planned
     from tests.runtime import support as S
 
@@ -46,12 +47,8 @@ def warm() -> None:
         Polyhedron.box([1.5, 0, 0.2], [3, 2, 2], "b"),
     ]
     plan_corridor_transfer(start, goal, boxes, BaseBounds(v_max=2.0, a_max=3.0))
-    path = S.make_path()
-    lim = dataclasses.replace(
-        S.limits(S.wall_beside(path, 0.05)), envelope=S.table_below(path, -0.01)
-    )
-    weights = S.runtime_config().realize
-    R.ProgressProblem(path, S.state_on(path, 0.55, rate=0.9), 0.55, 0.8, 0.25, lim, weights).solve()
+    runtime = runtime_settings(S.runtime_config())
+    warm_once(runtime.config, *runtime.limits(None))
 
 
 def warm_in_a_process() -> float:

@@ -9,7 +9,9 @@ an OmegaConf node or the plain mapping a bundle stores) through the schema's own
 collision spheres against the static scene, and with ``limits.whole_body`` the
 skill's whole-body envelope, its margins times ``limits.whole_body_check`` in
 the dense check), and :meth:`Runtime.method` the takeover of one
-method under one latency condition.
+method under one latency condition (an MPAR or nominal-time one after
+:func:`~pipeline.runtime.realization.warm.warm_once` has loaded the realization's compiled
+kernels in this process).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from pipeline.runtime.realization.mpar import Takeover
 from pipeline.runtime.realization.path import DEFAULT_SCALES, DisagreementScales
 from pipeline.runtime.realization.realize import Limits
 from pipeline.runtime.realization.rtc_direct import RtcDirect
+from pipeline.runtime.realization.warm import warm_once
 
 METHODS = ("rtc_direct", "nominal_time", "mpar")
 BODY_GROUPS = ("static/body", "support/body")  # the base body against the static scene
@@ -103,6 +106,7 @@ class Runtime:
             rt = self.config
             return RtcDirect(expected_latency(rt.latency, condition), rt.rtc_exec_horizon)
         opt, check = self.limits(layout, params)
+        warm_once(self.config, opt, check)  # the kernels loaded before the first chunk
         return Takeover(self.config, opt, check, align=name == "mpar", scales=self.scales)
 
 
