@@ -23,7 +23,7 @@ import dataclasses
 
 import numpy as np
 
-from pipeline.planning.collision import clearances, local_spheres
+from pipeline.planning.collision import local_spheres, sphere_centers
 from pipeline.planning.feasibility import FeasibilityReport, LimitCheck
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.robot import flatness
@@ -64,17 +64,22 @@ def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: 
     return t, clr.min(axis=(1, 2)), clr.min(axis=(0, 1))
 
 
-def _group_clearance(group, params, t, base, yaw, arm):
-    """(per-sample minimum clearance (T,), per-obstacle minimum (O,)) of one group."""
-    d = clearances(
-        group.scene,
-        params,
-        base.evaluate(t),
-        base.evaluate(t, 2),
-        yaw.evaluate(t)[:, 0],
-        arm.evaluate(t),
-    )[:, list(group.spheres), :]
-    return d.min(axis=(1, 2)), d.min(axis=(0, 1))
+class _Samples:
+    """The whole-body sphere centres of a trajectory on a time grid, computed once and
+    shared by every envelope group (each group then prices only its own spheres)."""
+
+    def __init__(self, params: UAMParams, t, base, yaw, arm) -> None:
+        self.t = t
+        self.centres = sphere_centers(
+            params, base.evaluate(t), base.evaluate(t, 2), yaw.evaluate(t)[:, 0], arm.evaluate(t)
+        )
+        self.radii = np.array([sp.radius for sp in params.collision_spheres])
+
+    def clearance(self, group):
+        """(per-sample minimum clearance (T,), per-obstacle minimum (O,)) of one group."""
+        idx = list(group.spheres)
+        d = group.scene.signed_distance(self.centres[:, idx]) - self.radii[idx, None]
+        return d.min(axis=(1, 2)), d.min(axis=(0, 1))
 
 
 def with_envelope(
@@ -89,15 +94,18 @@ def with_envelope(
     if envelope is None or not envelope.groups:
         return report
     total = base.total_duration
-    coarse = np.append(np.arange(0.0, total, 0.1), total)
-    dense = np.append(np.arange(0.0, total, report.dt), total)
+    coarse = _Samples(envelope.params, np.append(np.arange(0.0, total, 0.1), total), base, yaw, arm)
+    dense = None
     checks = []
     for g in envelope.groups:
-        t, (per_t, per_o) = coarse, _group_clearance(g, envelope.params, coarse, base, yaw, arm)
+        at, (per_t, per_o) = coarse, coarse.clearance(g)
         near = np.flatnonzero(per_o < g.margin + cull)
         if near.size:
+            if dense is None:
+                t = np.append(np.arange(0.0, total, report.dt), total)
+                dense = _Samples(envelope.params, t, base, yaw, arm)
             g = dataclasses.replace(g, scene=obstacle_subset(g.scene, near))
-            t, (per_t, _) = dense, _group_clearance(g, envelope.params, dense, base, yaw, arm)
+            at, (per_t, _) = dense, dense.clearance(g)
         k = int(np.argmin(per_t))
         checks.append(
             LimitCheck(
@@ -105,7 +113,7 @@ def with_envelope(
                 float(g.margin),
                 float(per_t[k]),
                 float(g.margin - per_t[k]),
-                float(t[k]),
+                float(at.t[k]),
             )
         )
     return dataclasses.replace(report, checks=(*report.checks, *checks))

@@ -48,7 +48,7 @@ from pipeline.expert.obstacles import GroupedCollisionPenalty
 from pipeline.planning import jitswitch
 from pipeline.planning import minco as mc
 from pipeline.planning.bounds import ArmBounds, BaseBounds, ClearanceBounds
-from pipeline.planning.collision import CollisionPenalty, clearances, sphere_centers
+from pipeline.planning.collision import CollisionPenalty, sphere_centers
 from pipeline.planning.optimize import (
     SEARCH_DURATIONS,
     LbfgsOptions,
@@ -98,10 +98,13 @@ def _near_groups(path, head: CommandState, s_join: float, envelope, within: floa
     """The envelope's groups cut to the obstacles the reference comes within ``within`` m of
     (their margin added); groups with none that close are left out (see _near_obstacles)."""
     pos, yaw, theta = _reference_samples(path, head, s_join)
+    centres = sphere_centers(envelope.params, pos, np.zeros_like(pos), yaw, theta)
+    radii = np.array([sp.radius for sp in envelope.params.collision_spheres])
     out = []
     for g in envelope.groups:
-        d = clearances(g.scene, envelope.params, pos, np.zeros_like(pos), yaw, theta)
-        keep = np.flatnonzero(d[:, list(g.spheres), :].min(axis=(0, 1)) < g.margin + within)
+        idx = list(g.spheres)
+        d = g.scene.signed_distance(centres[:, idx]) - radii[idx, None]
+        keep = np.flatnonzero(d.min(axis=(0, 1)) < g.margin + within)
         if keep.size:
             out.append(replace(g, scene=obstacle_subset(g.scene, keep)))
     return tuple(out)
