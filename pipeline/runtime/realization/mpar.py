@@ -141,22 +141,44 @@ def _hermite(head: np.ndarray, tail: np.ndarray, t_b: float) -> PolyTrajectory:
     return PolyTrajectory(coef[None], np.array([t_b]))
 
 
-def _bridge_pieces(path: WholeBodyPath, cmd: CommandState, s_join: float, t_b: float, r: float):
-    """C2 base (quintic) and C1 yaw/arm (cubic) bridges from the command onto q(s_join)."""
-    q = [path.evaluate(np.array([s_join]), d)[0] for d in range(3)]
-    base_tail = np.stack([q[0][POS], r * q[1][POS], r * r * q[2][POS]])
-    base = _hermite(np.stack([cmd.pos, cmd.vel, cmd.acc]), base_tail, t_b)
+def _join(path: WholeBodyPath, s_join: float) -> list[np.ndarray]:
+    """q(s_join) and its first two phase derivatives."""
+    return [path.evaluate(np.array([s_join]), d)[0] for d in range(3)]
+
+
+def _base_piece(q, cmd: CommandState, t_b: float, r: float) -> PolyTrajectory:
+    """The C2 (quintic) base bridge from the command onto ``q`` at progress rate ``r``."""
+    tail = np.stack([q[0][POS], r * q[1][POS], r * r * q[2][POS]])
+    return _hermite(np.stack([cmd.pos, cmd.vel, cmd.acc]), tail, t_b)
+
+
+def _yaw_arm_pieces(q, cmd: CommandState, t_b: float, r: float):
+    """The C1 (cubic) yaw and arm bridges from the command onto ``q`` at rate ``r``."""
     yaw = _hermite(np.array([[cmd.yaw], [cmd.yaw_rate]]), np.stack([q[0][YAW], r * q[1][YAW]]), t_b)
     arm = _hermite(np.stack([cmd.theta, cmd.theta_dot]), np.stack([q[0][ARM], r * q[1][ARM]]), t_b)
-    return base, yaw, arm
+    return yaw, arm
 
 
-def _bridge_ok(base, yaw, arm, limits: Limits, dt: float) -> bool:
-    t = np.arange(0.0, base.total_duration + 1e-9, dt)
+def _bridge_pieces(path: WholeBodyPath, cmd: CommandState, s_join: float, t_b: float, r: float):
+    """C2 base (quintic) and C1 yaw/arm (cubic) bridges from the command onto q(s_join)."""
+    q = _join(path, s_join)
+    return (_base_piece(q, cmd, t_b, r), *_yaw_arm_pieces(q, cmd, t_b, r))
+
+
+def _grid(piece: PolyTrajectory, dt: float) -> np.ndarray:
+    return np.arange(0.0, piece.total_duration + 1e-9, dt)
+
+
+def _base_ok(base: PolyTrajectory, limits: Limits, dt: float) -> bool:
+    t = _grid(base, dt)
     vel, acc = base.evaluate(t, 1), base.evaluate(t, 2)
     b = limits.base
-    if np.max((vel * vel).sum(1)) > b.v_max**2 or np.max((acc * acc).sum(1)) > b.a_max**2:
-        return False
+    return not (np.max((vel * vel).sum(1)) > b.v_max**2 or np.max((acc * acc).sum(1)) > b.a_max**2)
+
+
+def _yaw_arm_ok(yaw: PolyTrajectory, arm: PolyTrajectory, limits: Limits, dt: float) -> bool:
+    t = _grid(yaw, dt)
+    b = limits.base
     if b.yaw_rate_max is not None and np.max(np.abs(yaw.evaluate(t, 1))) > b.yaw_rate_max:
         return False
     return bool(np.all(np.abs(arm.evaluate(t, 1)) <= np.asarray(limits.arm.rate)))
@@ -165,15 +187,22 @@ def _bridge_ok(base, yaw, arm, limits: Limits, dt: float) -> bool:
 def search_bridge(
     path: WholeBodyPath, cmd: CommandState, s_from: float, bs: BridgeConfig, limits: Limits
 ) -> Bridge | None:
-    """The shortest admissible bridge from the command at t_h onto the path (module doc)."""
+    """The shortest admissible bridge from the command at t_h onto the path (module doc).
+
+    Candidates are tried in order, durations first; the yaw and arm pieces of one are
+    built only once its base piece keeps the limits (most candidates fail there)."""
     for t_b in bs.durations:
         for rate in bs.rates:
             s_join = max(s_from + rate * t_b, path.s0)
             if s_join > path.s_end - bs.min_suffix:
                 continue
-            pieces = _bridge_pieces(path, cmd, s_join, t_b, rate)
-            if _bridge_ok(*pieces, limits, bs.check_dt):
-                return Bridge(t_b, s_join, rate, *pieces)
+            q = _join(path, s_join)
+            base = _base_piece(q, cmd, t_b, rate)
+            if not _base_ok(base, limits, bs.check_dt):
+                continue
+            yaw, arm = _yaw_arm_pieces(q, cmd, t_b, rate)
+            if _yaw_arm_ok(yaw, arm, limits, bs.check_dt):
+                return Bridge(t_b, s_join, rate, base, yaw, arm)
     return None
 
 
