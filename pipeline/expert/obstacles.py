@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline.constants import GRAVITY
 from pipeline.planning import jitswitch
 from pipeline.planning.bounds import ClearanceBounds
 from pipeline.planning.collision import (
@@ -35,6 +36,7 @@ from pipeline.planning.collision import (
 from pipeline.planning.penalties import DEFAULT_FN, SampledPenalty, SmoothL1, check_weight
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
 from pipeline.robot import flatness
+from pipeline.robot.kinematics import BODIES, sphere_joints
 from pipeline.robot.params import CollisionSphere, UAMParams
 from pipeline.scene.layout import AssetPlacement, SceneLayout
 from pipeline.tasks import geometry as G
@@ -212,6 +214,14 @@ class GroupedCollisionPenalty(SampledPenalty):
                 raise ValueError(f"group {g.name!r}: spheres must be distinct indices < {n_s}")
             parts.append((g.scene, idx, np.ascontiguousarray(radii[idx][:, None] + g.margin)))
         object.__setattr__(self, "_parts", tuple(parts))
+        p = self.params
+        arm = (np.array(p.shoulder_pos, float), np.array([p.l1, p.l2, GRAVITY]))
+        spheres = (
+            np.array([BODIES.index(s.body) for s in p.collision_spheres], dtype=np.int64),
+            np.array([s.offset for s in p.collision_spheres], dtype=float).reshape(-1, 3),
+            sphere_joints(p).astype(np.int64),
+        )
+        object.__setattr__(self, "_kernel_args", (arm, spheres, *self._tables()))
 
     def orders(self) -> dict[str, int]:
         return {"base": 2, "yaw": 0, "arm": 0}
@@ -231,28 +241,59 @@ class GroupedCollisionPenalty(SampledPenalty):
             for sc, idx, th in self._parts
         )
 
-    def _clearance_terms(self, centres) -> tuple[np.ndarray, np.ndarray]:
-        """(sum over groups, spheres and obstacles of fn(threshold - distance), dC/d centre)."""
-        sdf = jitswitch.sdf()
-        code = None if sdf is None else sdf.fn_code(self.fn)
-        if code is None:  # the numpy reference
-            g_c = np.zeros_like(centres)
-            total = np.zeros(centres.shape[:-2])
-            for sc, idx, th in self._parts:
-                dist, grad = sc.signed_distance_and_grad(centres[..., idx, :])
-                f, df = self.fn(th - dist)
-                g_c[..., idx, :] -= np.einsum("...so,...soi->...si", df, grad)
-                total = total + f.sum((-1, -2))
-            return total, g_c
-        flat = np.ascontiguousarray(centres.reshape(-1, *centres.shape[-2:]))
-        total, g_c = np.zeros(flat.shape[0]), np.zeros_like(flat)
+    def _tables(self) -> tuple:
+        """The groups as the flat arrays of :func:`._clearance_jit.grouped_penalty`."""
+        sph, thr, sptr, bptr, lptr, boxes, planes = [], [], [0], [0], [0], [], []
         for sc, idx, th in self._parts:
-            sdf.group_penalty(flat, idx, th[:, 0], *sc.kernel_arrays(), *code, total, g_c)
-        return total.reshape(centres.shape[:-2]), g_c.reshape(centres.shape)
+            sph.extend(idx.tolist())
+            thr.extend(th[:, 0].tolist())
+            c, r, h, n, o = sc.kernel_arrays()
+            boxes.append((c, r, h))
+            planes.append((n, o))
+            sptr.append(len(sph))
+            bptr.append(bptr[-1] + len(c))
+            lptr.append(lptr[-1] + len(o))
+        ints = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
+        tables = (ints(sph), np.array(thr, float), ints(sptr), ints(bptr), ints(lptr))
+        cat = lambda parts, k, shape: np.ascontiguousarray(  # noqa: E731
+            np.concatenate([p[k] for p in parts]).reshape(shape), dtype=float
+        )
+        box_arrays = (cat(boxes, 0, (-1, 3)), cat(boxes, 1, (-1, 3, 3)), cat(boxes, 2, (-1, 3)))
+        return tables, box_arrays, (cat(planes, 0, (-1, 3)), cat(planes, 1, (-1,)))
+
+    def _compiled(self, kernel, code, samples):
+        """:meth:`evaluate` in one kernel call (:mod:`pipeline.planning._clearance_jit`)."""
+        base = samples["base"]
+        shape = base[0].shape[:-1]
+        flat = tuple(
+            np.ascontiguousarray(a.reshape(-1, 3) if a.shape[-1:] == (3,) else a.reshape(-1))
+            for a in (base[0], base[2], samples["yaw"][0][..., 0], samples["arm"][0])
+        )
+        n = flat[0].shape[0]
+        out = (np.empty(n), np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty((n, 3)))
+        status = kernel.grouped_penalty(flat, *self._kernel_args, *code, out)
+        if status != kernel.ST_OK:
+            raise ValueError("acceleration is free fall (|acc + g e_z| ~ 0): attitude undefined")
+        cost, g_p, g_acc, g_yaw, g_th = out
+        return cost.reshape(shape), {
+            "base": {0: g_p.reshape(*shape, 3), 2: g_acc.reshape(*shape, 3)},
+            "yaw": {0: g_yaw.reshape(*shape, 1)},
+            "arm": {0: g_th.reshape(*shape, 3)},
+        }
 
     def evaluate(self, samples):
-        acc, yaw, rot, local, jac, centres = self._centres(samples)
-        total, g_c = self._clearance_terms(centres)
+        kernel = jitswitch.clearance()
+        code = None if kernel is None else kernel.fn_code(self.fn)
+        if code is not None:
+            return self._compiled(kernel, code, samples)
+        acc, yaw, rot, local, jac, centres = self._centres(samples)  # the numpy reference
+        g_c = np.zeros_like(centres)
+        total = np.zeros(centres.shape[:-2])
+        for sc, idx, th in self._parts:
+            dist, grad = sc.signed_distance_and_grad(centres[..., idx, :])
+            f, df = self.fn(th - dist)
+            g_c[..., idx, :] -= np.einsum("...so,...soi->...si", df, grad)
+            total = total + f.sum((-1, -2))
         g_acc, g_yaw = flat_rotation_vjp(acc, yaw, np.einsum("...si,...sk->...ik", g_c, local))
         g_world = np.einsum("...si,...ik->...sk", g_c, rot)
         return total, {

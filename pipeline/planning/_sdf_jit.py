@@ -1,7 +1,7 @@
-"""numba kernels of the scene's signed distance (:mod:`.sdf`) and of the clearance penalty
-that prices it (:class:`pipeline.expert.obstacles.GroupedCollisionPenalty`, issue 20).
+"""numba kernels of the scene's signed distance (:mod:`.sdf`, issue 20); :mod:`._clearance_jit`
+prices it for the whole-body clearance penalty.
 
-The compiled twins of ``sdf._box_sdf`` and of one collision group's term: per point
+The compiled twin of ``sdf._box_sdf``: per point
 and box, the local coordinates ``q = R^T (x - c)``, ``d = |q| - h``, the distance
 ``|max(d, 0)| + min(max_k d_k, 0)`` and its gradient (the outward normal of the
 nearest feature, the first largest ``d_k``'s axis inside, numpy's ``argmax`` rule),
@@ -19,9 +19,6 @@ import numpy as np
 from numba import njit
 
 from pipeline.planning import jitswitch
-from pipeline.planning._penalty_jit import fn_code, penalty_fn
-
-__all__ = ["distances", "fn_code", "group_penalty", "signed_distance"]
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -79,32 +76,4 @@ def distances(x, c, r, h, n, o, dist):
             dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
 
 
-@njit(**_JIT)
-def group_penalty(x, idx, thresh, c, r, h, n, o, fn, mu, total, g_c):
-    """One collision group: adds ``sum fn(thresh_s - dist)`` over its spheres ``idx`` and
-    the obstacles to ``total`` (P,) and ``-df * grad(dist)`` to ``g_c`` (P, S, 3), the
-    sphere centres being ``x`` (P, S, 3)."""
-    n_b, g, out = c.shape[0], np.zeros(3), np.zeros(3)
-    for p in range(x.shape[0]):
-        acc = 0.0
-        for a in range(idx.shape[0]):
-            s = idx[a]
-            x0, x1, x2 = x[p, s, 0], x[p, s, 1], x[p, s, 2]
-            g[0], g[1], g[2] = 0.0, 0.0, 0.0
-            for b in range(n_b + n.shape[0]):
-                if b < n_b:
-                    d = _box(x0, x1, x2, c, r, h, b, True, out)
-                else:
-                    j = b - n_b
-                    d = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
-                    out[0], out[1], out[2] = n[j, 0], n[j, 1], n[j, 2]
-                f, df = penalty_fn(fn, mu, thresh[a] - d)
-                acc += f
-                for i in range(3):
-                    g[i] += df * out[i]
-            for i in range(3):
-                g_c[p, s, i] -= g[i]
-        total[p] += acc
-
-
-jitswitch.stamp_caches([signed_distance, distances, group_penalty], ("_penalty_jit", "_sdf_jit"))
+jitswitch.stamp_caches([signed_distance, distances], ("_sdf_jit",))

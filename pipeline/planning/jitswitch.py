@@ -5,7 +5,8 @@ The MINCO fast-path functions (``minco._factor`` and friends,
 on every call: it returns the compiled kernel module, or None when the
 numpy path is in force; :meth:`.optimize.Problem.cost_and_grad` asks
 :func:`fused` for the one-call evaluation of :mod:`.fused`, and the scene's
-distances and the clearance penalty ask :func:`sdf` for :mod:`._sdf_jit`.  The kernels
+distances ask :func:`sdf` for :mod:`._sdf_jit`, the expert's clearance penalty
+:func:`clearance` for :mod:`._clearance_jit`.  The kernels
 are on by default; set the
 environment variable ``UAM_NO_JIT=1`` before the first import, call
 :func:`set_enabled`, or use :func:`enabled` as a context manager to force
@@ -72,8 +73,14 @@ def fused() -> ModuleType | None:
 
 
 def sdf() -> ModuleType | None:
-    """The :mod:`._sdf_jit` module (scene distances, clearance penalty) when the kernels are on."""
+    """The :mod:`._sdf_jit` module (the scene's distances) when the kernels are on."""
     return _lazy("sdf")
+
+
+def clearance() -> ModuleType | None:
+    """The :mod:`._clearance_jit` module (the whole-body clearance penalty with its
+    kinematics) when the kernels are on."""
+    return _lazy("clearance")
 
 
 def stamp_caches(dispatchers: Iterable, module_names: Iterable[str]) -> None:

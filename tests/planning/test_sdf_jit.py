@@ -5,14 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.expert.obstacles import CollisionGroup, GroupedCollisionPenalty, planning_params
 from pipeline.planning import jitswitch
-from pipeline.planning.penalties import CubicHinge, SmoothL1
-from pipeline.planning.poly import PolyTrajectory
 from pipeline.planning.sdf import OrientedBox, Plane, SceneGeometry, quat_to_matrix
-from pipeline.robot.params import DEFAULT_PARAMS
-from tests.planning.helpers import assert_matches_numpy, both_paths
-from tests.planning.test_penalties import K
+from tests.planning.helpers import both_paths
 
 pytestmark = pytest.mark.skipif(not jitswitch.available(), reason="needs numba")
 
@@ -57,28 +52,3 @@ def test_the_kernels_refuse_what_numpy_refuses():
             scene.signed_distance(np.array([[0.0, np.nan, 0.0]]))
         with pytest.raises(ValueError, match="finite with shape"):
             scene.signed_distance_and_grad(np.zeros((4, 2)))
-
-
-@pytest.mark.parametrize("fn", [SmoothL1(0.05), CubicHinge()], ids=["smooth_l1", "cubic"])
-def test_the_grouped_clearance_penalty_compiled_equals_numpy(fn):
-    rng = np.random.default_rng(3)
-    params, sets = planning_params(DEFAULT_PARAMS)
-    groups = (
-        CollisionGroup("near/body", _scene(rng, 4, False), sets.body, 0.3),
-        CollisionGroup("near/grip", _scene(rng, 3, True), sets.gripper, 0.2),
-        CollisionGroup("far/all", _scene(rng, 2, True), sets.all, 0.25),
-    )
-    pen = GroupedCollisionPenalty(groups, params, weight=2.0, fn=fn)
-    n, s = 3, 3
-    T = rng.uniform(0.7, 1.2, n)
-    trajs = {
-        "base": PolyTrajectory(rng.normal(0.0, 0.3, (n, 2 * s, 3)), T),
-        "yaw": PolyTrajectory(rng.normal(0.0, 0.8, (n, 2 * s, 1)), T),
-        "arm": PolyTrajectory(rng.normal(0.0, 0.5, (n, 2 * s, 3)), T),
-    }
-    fast, ref = both_paths(lambda: pen.cost_and_grad(trajs, K))
-    assert ref.cost > 0.0  # the spheres come within the margins
-    assert fast.cost == pytest.approx(ref.cost, rel=1e-13)
-    for name in trajs:
-        assert_matches_numpy(fast.grad_coeffs[name], ref.grad_coeffs[name], name, tol=1e-12)
-    assert_matches_numpy(fast.grad_durations, ref.grad_durations, "durations", tol=1e-12)
