@@ -14,13 +14,13 @@ from pipeline.expert.obstacles import (
     static_scene,
 )
 from pipeline.planning import jitswitch
-from pipeline.planning.poly import PolyTrajectory
 from pipeline.planning.sdf import OrientedBox, SceneGeometry
 from pipeline.robot.kinematics import forward_kinematics
 from pipeline.robot.params import DEFAULT_PARAMS as P
 from pipeline.robot.state import rot_z
 from pipeline.scene.randomiser import layout_for_seed
 from pipeline.tasks import geometry as G
+from tests.planning.helpers import whole_body_trajs
 from tests.planning.test_penalties import K, check_penalty_gradients
 
 
@@ -34,15 +34,6 @@ def _groups(sets) -> tuple[CollisionGroup, ...]:
     )
 
 
-def _trajs(rng, n=2, s=3):
-    T = rng.uniform(0.7, 1.2, n)
-    return {
-        "base": PolyTrajectory(rng.normal(0.0, 0.2, (n, 2 * s, 3)), T),
-        "yaw": PolyTrajectory(rng.normal(0.0, 0.8, (n, 2 * s, 1)), T),
-        "arm": PolyTrajectory(rng.normal(0.0, 0.5, (n, 2 * s, 3)), T),
-    }
-
-
 @pytest.mark.parametrize("jit", [True, False], ids=["kernels", "numpy"])
 @pytest.mark.parametrize("seed", (0, 1))
 def test_grouped_penalty_equals_one_collision_penalty_per_group_and_its_gradient(seed, jit):
@@ -50,7 +41,7 @@ def test_grouped_penalty_equals_one_collision_penalty_per_group_and_its_gradient
     layout = layout_for_seed("water_plant", 0)
     params, sets = planning_params(P, layout.asset(layout.held_id))
     groups = _groups(sets)
-    trajs = _trajs(rng)
+    trajs = whole_body_trajs(rng)
     grouped = GroupedCollisionPenalty(groups, params, weight=3.0)
     with jitswitch.enabled(jit):
         total = grouped.cost_and_grad(trajs, K)

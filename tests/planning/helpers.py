@@ -6,6 +6,7 @@ import numpy as np
 
 from pipeline.planning import jitswitch
 from pipeline.planning.minco import Minco
+from pipeline.planning.poly import PolyTrajectory
 
 
 def central_diff(fun, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -67,4 +68,14 @@ def valid_solve_args() -> dict:
         "tail": np.ones((3, 3)),
         "waypoints": np.zeros((2, 3)),
         "durations": [1.0, 1.0, 1.0],
+    }
+
+
+def whole_body_trajs(rng, n: int = 2, s: int = 3, spread: float = 0.2) -> dict:
+    """Random base, yaw and arm trajectories of ``n`` shared pieces (the collision tests')."""
+    T = rng.uniform(0.7, 1.2, n)
+    return {
+        "base": PolyTrajectory(rng.normal(0.0, spread, (n, 2 * s, 3)), T),
+        "yaw": PolyTrajectory(rng.normal(0.0, 0.8, (n, 2 * s, 1)), T),
+        "arm": PolyTrajectory(rng.normal(0.0, 0.5, (n, 2 * s, 3)), T),
     }

@@ -8,10 +8,9 @@ import pytest
 from pipeline.expert.obstacles import CollisionGroup, GroupedCollisionPenalty, planning_params
 from pipeline.planning import jitswitch
 from pipeline.planning.penalties import CubicHinge, SmoothL1
-from pipeline.planning.poly import PolyTrajectory
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.scene.randomiser import layout_for_seed
-from tests.planning.helpers import assert_matches_numpy, both_paths
+from tests.planning.helpers import assert_matches_numpy, both_paths, whole_body_trajs
 from tests.planning.test_penalties import K
 from tests.planning.test_sdf_jit import _scene
 
@@ -30,20 +29,11 @@ def _penalty(rng, fn, held: bool):
     return GroupedCollisionPenalty(groups, params, weight=2.0, fn=fn)
 
 
-def _trajs(rng, n=3, s=3):
-    T = rng.uniform(0.7, 1.2, n)
-    return {
-        "base": PolyTrajectory(rng.normal(0.0, 0.3, (n, 2 * s, 3)), T),
-        "yaw": PolyTrajectory(rng.normal(0.0, 0.8, (n, 2 * s, 1)), T),
-        "arm": PolyTrajectory(rng.normal(0.0, 0.5, (n, 2 * s, 3)), T),
-    }
-
-
 @pytest.mark.parametrize("held", [True, False], ids=["held", "empty"])
 @pytest.mark.parametrize("fn", [SmoothL1(0.05), CubicHinge()], ids=["smooth_l1", "cubic"])
 def test_the_compiled_clearance_penalty_equals_numpy(fn, held):
     rng = np.random.default_rng(3 + held)
-    pen, trajs = _penalty(rng, fn, held), _trajs(rng)
+    pen, trajs = _penalty(rng, fn, held), whole_body_trajs(rng, n=3, spread=0.3)
     fast, ref = both_paths(lambda: pen.cost_and_grad(trajs, K))
     assert ref.cost > 0.0  # the spheres come within the margins
     assert fast.cost == pytest.approx(ref.cost, rel=1e-13)
