@@ -50,6 +50,12 @@ def _box(x0, x1, x2, c, r, h, b, grad, out):
 
 
 @njit(**_JIT)
+def _plane(x0, x1, x2, n, o, j):
+    """Distance of point (x0, x1, x2) above plane ``j``; its gradient is ``n[j]``."""
+    return x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+
+
+@njit(**_JIT)
 def signed_distance(x, c, r, h, n, o, dist, grad):
     """Distances ``dist`` (P, B + L) of points ``x`` (P, 3) to B boxes then L planes, and
     their gradients ``grad`` (P, B + L, 3)."""
@@ -59,7 +65,7 @@ def signed_distance(x, c, r, h, n, o, dist, grad):
         for b in range(n_b):
             dist[p, b] = _box(x0, x1, x2, c, r, h, b, True, grad[p, b])
         for j in range(n.shape[0]):
-            dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+            dist[p, n_b + j] = _plane(x0, x1, x2, n, o, j)
             for i in range(3):
                 grad[p, n_b + j, i] = n[j, i]
 
@@ -73,7 +79,7 @@ def distances(x, c, r, h, n, o, dist):
         for b in range(n_b):
             dist[p, b] = _box(x0, x1, x2, c, r, h, b, False, unused)
         for j in range(n.shape[0]):
-            dist[p, n_b + j] = x0 * n[j, 0] + x1 * n[j, 1] + x2 * n[j, 2] - o[j]
+            dist[p, n_b + j] = _plane(x0, x1, x2, n, o, j)
 
 
 jitswitch.stamp_caches([signed_distance, distances], ("_sdf_jit",))
