@@ -33,9 +33,12 @@ first = warm_once(rt.config, opt, check)
 after = loaded()
 again = warm_once(rt.config, opt, check)
 path = S.make_path()
-lim = dataclasses.replace(S.limits(S.wall_beside(path, 0.05)), envelope=S.table_below(path, -0.01))
-R.ProgressProblem(path, S.state_on(path, 0.55, rate=0.9), 0.55, 0.8, 0.25, lim, rt.config.realize).solve()
-print(json.dumps({"before": before, "after": after, "used": loaded(), "first": first, "again": again}))
+wall, table = S.wall_beside(path, 0.05), S.table_below(path, -0.01)
+lim = dataclasses.replace(S.limits(wall), envelope=table)
+head = S.state_on(path, 0.55, rate=0.9)
+R.ProgressProblem(path, head, 0.55, 0.8, 0.25, lim, rt.config.realize).solve()
+got = {"before": before, "after": after, "used": loaded(), "first": first, "again": again}
+print(json.dumps(got))
 """
 
 
