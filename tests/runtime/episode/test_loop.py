@@ -83,12 +83,17 @@ def pooled(tmp_path_factory):
 
 def test_mpar_aligns_progress_better_than_nominal_time(runs, pooled):
     # over 4 episodes per method (about 50 handoffs), not one: a single episode's median
-    # phase error moves with the BLAS summation order, and nominal-time's can be near zero
-    # on one seed (measured here: pooled mean 0.050 s against 0.119 s, arcs 0.11 against 0.56 m)
+    # phase error moves with the plan's last bits, and nominal-time's can be near zero on
+    # one seed.  The pooled mean is carried by a handoff or two (one MPAR error of 0.69 s
+    # here), so the margins are on the median and the 90th percentile.  Measured on scene
+    # seeds 0-1 (these), 2-3 and 4-5, MPAR against nominal-time: median 0.53, 0.58, 0.48
+    # of it; 90th percentile 0.42, 0.27, 0.21; mean 0.60, 0.43, 0.30; arcs 0.20, 0.17, 0.15
     errors, arcs = pooled
     mpar, nominal = errors["mpar"], errors["nominal_time"]
     assert mpar.size >= 40 and nominal.size >= 40
-    assert mpar.mean() < 0.6 * nominal.mean() and np.median(mpar) <= np.median(nominal)
+    assert np.median(mpar) < 0.75 * np.median(nominal)
+    assert np.percentile(mpar, 90) < 0.6 * np.percentile(nominal, 90)
+    assert mpar.mean() < 0.8 * nominal.mean()
     assert arcs["mpar"] < 0.5 * arcs["nominal_time"]
     assert runs["mpar"].metrics.unsafe_publications == 0
     assert runs["nominal_time"].metrics.unsafe_publications == 0
