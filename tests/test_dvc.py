@@ -248,25 +248,24 @@ def test_a_render_change_reruns_in_dvc_repro_and_the_dataset_takes_the_width(smo
 
 
 def test_dvc_exp_run_recomposes_params_with_s_overrides_and_tags_the_experiment(smoke_repo):
-    # --temp: the experiment runs in a copy DVC makes, so the workspace stays as committed;
-    # an evaluation-only override of the one baseline mission keeps it to one stage and one
+    # in the workspace, restored after (a --temp copy is a fresh checkout: the numba kernels'
+    # caches are not in git, so its evaluate stage compiled them again, about 30 s); an
+    # evaluation-only override of the one baseline mission keeps it to one stage and one
     # shard (the cheapest change DVC and the shards can be seen to handle)
-    before = json.loads((smoke_repo.root / "metrics/evaluate.json").read_text())
-    out = dvc(
-        smoke_repo.root,
-        "exp",
-        "run",
-        "--temp",
-        "-S",
-        "preset=smoke",
-        "-S",
-        "eval.missions.baseline_timeout=3.5",
-        "-n",
-        "longer",
-    )
+    from tests import smoke_dag
+
+    root = smoke_repo.root
+    before = json.loads((root / "metrics/evaluate.json").read_text())
+    try:
+        overrides = ["-S", "preset=smoke", "-S", "eval.missions.baseline_timeout=3.5"]
+        out = dvc(root, "exp", "run", *overrides, "-n", "longer")
+        assert load_params(root / "params.yaml").eval.missions.baseline_timeout == 3.5
+    finally:
+        smoke_dag.sh(root, "git", "checkout", "--", ".")
+        dvc(root, "checkout", "--force")
+    assert "evaluate" not in dvc(root, "status")  # the restored workspace is as it was
     assert {s for s in STAGES if f"Running stage '{s}'" in out} == {"check_params", "evaluate"}
-    assert load_params(smoke_repo.root / "params.yaml").eval.missions.baseline_timeout == 3.0
-    shown = json.loads(dvc(smoke_repo.root, "exp", "show", "--json"))
+    shown = json.loads(dvc(root, "exp", "show", "--json"))
     exps = [e for rev in shown for e in (rev.get("experiments") or [])]
     [exp] = [e for e in exps if e.get("name") == "longer"]
     data = exp["revs"][0]["data"]
