@@ -6,7 +6,7 @@ own (about 35 s of one core each).  ``tests/conftest.py`` runs this module first
 controller, when nothing is cached: the workers then load the kernels from
 ``__pycache__``, and so does the smoke DAG, whose copy of the tree takes them along.
 
-    python -m tests.warm_kernels [core | clearance | rest]   (rest: all of them, alone)
+    python -m tests.warm_kernels [core | clearance | rest ...]   (none named: all three)
 """
 
 from __future__ import annotations
@@ -97,4 +97,5 @@ def warm_in_a_process() -> float:
 
 
 if __name__ == "__main__":
-    PARTS[sys.argv[1] if len(sys.argv) > 1 else "rest"]()
+    for name in sys.argv[1:] or PARTS:  # no part named: every part, one after the other
+        PARTS[name]()

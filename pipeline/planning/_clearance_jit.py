@@ -28,9 +28,9 @@ from numba import njit
 
 from pipeline.planning import jitswitch
 from pipeline.planning._penalty_jit import MIN_THRUST, ST_FREE_FALL, ST_OK, fn_code, penalty_fn
+from pipeline.planning._sdf_jit import _box, _plane
 
 __all__ = ["ST_OK", "fn_code", "grouped_penalty"]
-from pipeline.planning._sdf_jit import _box
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -137,7 +137,7 @@ def _group_terms(g, w, tables, boxes, planes, fn, mu, gw):
             cost += f
             gsum += df * tmp
         for j in range(glptr[g], glptr[g + 1]):
-            d = x0 * pn[j, 0] + x1 * pn[j, 1] + x2 * pn[j, 2] - po[j]
+            d = _plane(x0, x1, x2, pn, po, j)
             f, df = penalty_fn(fn, mu, gthr[a] - d)
             cost += f
             gsum += df * pn[j]

@@ -64,6 +64,15 @@ def sample_clearance(spheres: BodySpheres, scene: SceneGeometry, base, yaw, dt: 
     return t, clr.min(axis=(1, 2)), clr.min(axis=(0, 1))
 
 
+def group_clearance(group, centres, radii) -> tuple[np.ndarray, np.ndarray]:
+    """(per-sample minimum clearance (T,), per-obstacle minimum (O,)) of one envelope group
+    at whole-body sphere centres (T, S, 3) with the spheres' ``radii`` (S,): only the
+    group's own spheres are priced."""
+    idx = list(group.spheres)
+    d = group.scene.signed_distance(centres[:, idx]) - radii[idx, None]
+    return d.min(axis=(1, 2)), d.min(axis=(0, 1))
+
+
 class _Samples:
     """The whole-body sphere centres of a trajectory on a time grid, computed once and
     shared by every envelope group (each group then prices only its own spheres)."""
@@ -76,10 +85,8 @@ class _Samples:
         self.radii = np.array([sp.radius for sp in params.collision_spheres])
 
     def clearance(self, group):
-        """(per-sample minimum clearance (T,), per-obstacle minimum (O,)) of one group."""
-        idx = list(group.spheres)
-        d = group.scene.signed_distance(self.centres[:, idx]) - self.radii[idx, None]
-        return d.min(axis=(1, 2)), d.min(axis=(0, 1))
+        """:func:`group_clearance` of ``group`` on this grid."""
+        return group_clearance(group, self.centres, self.radii)
 
 
 def with_envelope(

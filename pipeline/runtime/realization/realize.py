@@ -61,7 +61,7 @@ from pipeline.planning.sampling import trapezoid
 from pipeline.planning.sdf import SceneGeometry
 from pipeline.planning.timemap import duration_to_tau, tau_map
 from pipeline.robot.params import UAMParams
-from pipeline.runtime.realization.clearance import BodySpheres, obstacle_subset
+from pipeline.runtime.realization.clearance import BodySpheres, group_clearance, obstacle_subset
 from pipeline.runtime.realization.envelope import SkillEnvelope
 from pipeline.runtime.realization.path import ARM, POS, YAW, WholeBodyPath
 from pipeline.runtime.realization.trajectory import CommandState
@@ -102,9 +102,7 @@ def _near_groups(path, head: CommandState, s_join: float, envelope, within: floa
     radii = np.array([sp.radius for sp in envelope.params.collision_spheres])
     out = []
     for g in envelope.groups:
-        idx = list(g.spheres)
-        d = g.scene.signed_distance(centres[:, idx]) - radii[idx, None]
-        keep = np.flatnonzero(d.min(axis=(0, 1)) < g.margin + within)
+        keep = np.flatnonzero(group_clearance(g, centres, radii)[1] < g.margin + within)
         if keep.size:
             out.append(replace(g, scene=obstacle_subset(g.scene, keep)))
     return tuple(out)
