@@ -43,6 +43,16 @@ def dvc(repo: Path, *args: str) -> str:
     return sh(repo, str(DVC), *args)
 
 
+def dvc_status(repo: Path) -> dict:
+    """What ``dvc status --json`` prints, through DVC's own API in this process: the same
+    ``Repo.status`` the command calls, under the same repository lock, without the
+    command's 2 s of start-up."""
+    from dvc.repo import Repo, lock_repo  # lazy: DVC, only for the tests that read status
+
+    with Repo(str(repo)) as r, lock_repo(r):
+        return r.status()
+
+
 # fixed dates: the same tree and message give the same commit id in every copy, so two
 # copies' outputs that record the commit (the bundle's manifest) can be compared
 GIT_DATES = {

@@ -20,7 +20,7 @@ import yaml
 from pipeline.config import flatten, load_params, select
 from tests.imports import pipeline_imports
 from tests.mlflow_query import runs_of
-from tests.smoke_dag import dvc
+from tests.smoke_dag import dvc, dvc_status
 
 REPO = Path(__file__).resolve().parent.parent
 DVC_YAML = yaml.safe_load((REPO / "dvc.yaml").read_text())
@@ -154,7 +154,7 @@ def _changed_after(repo: Path, path: str, old: str, new: str, gate: bool = False
     assert old in text
     file.write_text(text.replace(old, new, 1))
     try:
-        changed = set(json.loads(dvc(repo, "status", "--json")))
+        changed = set(dvc_status(repo))
     finally:
         file.write_text(text)
     return changed if gate else changed - {"check_params"}
@@ -201,7 +201,7 @@ def test_a_change_reruns_exactly_the_stages_that_depend_on_it(smoke_repo):
         "aggregate",
         "evaluate",
     }
-    assert json.loads(dvc(smoke_repo.root, "status", "--json")) == {}
+    assert dvc_status(smoke_repo.root) == {}
 
 
 def _downstream(repo: Path, stages: set[str]) -> set[str]:

@@ -1,6 +1,7 @@
 # @package _global_
 defaults:
   - override /policy: compact
+  - override /executor: serial
 # Tests and CI: one scene per skill, tiny images, a few training steps, serial.
 preset: smoke
 scene:

@@ -23,7 +23,6 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from pipeline import constants as C
 from pipeline.aggregate.relabel import (
@@ -36,6 +35,7 @@ from pipeline.aggregate.relabel import (
 from pipeline.data.frames import write_frames_shard
 from pipeline.data.windows import EpisodeWindows
 from pipeline.infra.atomic import write_json
+from pipeline.infra.threads import one_thread
 from pipeline.robot.params import DEFAULT_PARAMS
 from pipeline.runtime import RUNTIME_CODE
 from pipeline.runtime.episode.latency import LatencyModel
@@ -137,10 +137,7 @@ def _inference(policy_dir: str, sha: str):
 
 def run_rollout(folder: Path, inputs: Mapping) -> dict:
     """One rollout into ``folder`` (module doc); its record.  One BLAS/torch thread."""
-    import torch  # lazy: only this path needs torch
-
-    torch.set_num_threads(1)
-    with threadpool_limits(1):
+    with one_thread():
         return _run_rollout(Path(folder), inputs)
 
 

@@ -1,8 +1,8 @@
-"""The evaluation's trials run one to a core: one torch and one BLAS thread in each.
+"""The evaluation's trials run one to a core: one torch and one BLAS thread in each
+(:func:`pipeline.infra.threads.one_thread`).
 
-The executor already runs one trial per core, and oversubscribed threads made the
-realization several times slower.  The thread count does not change a trial's result,
-so this module is not part of the trials' code fingerprints.
+The thread count does not change a trial's result, so this module is not part of the
+trials' code fingerprints.
 """
 
 from __future__ import annotations
@@ -10,13 +10,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from threadpoolctl import threadpool_limits
+from pipeline.infra.threads import one_thread
 
 
 def single_threaded(build: Callable[[Path, Mapping], dict], folder: Path, inputs: Mapping) -> dict:
     """``build(folder, inputs)`` with one torch thread and one BLAS thread."""
-    import torch  # lazy: only the trials need torch
-
-    torch.set_num_threads(1)
-    with threadpool_limits(1):
+    with one_thread():
         return build(folder, inputs)

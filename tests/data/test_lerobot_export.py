@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -221,43 +218,8 @@ def test_images_of_another_size_are_refused(source, tmp_path):
     assert not root.exists()
 
 
-def test_stock_act_policy_trains_on_the_export(exported, tmp_path):
-    """``lerobot-train`` with a stock ACT policy: 2 CPU steps, batch 2, no hub, no wandb."""
-    root, _ = exported
-    out = tmp_path / "train"
-    cmd = [
-        str(Path(sys.executable).with_name("lerobot-train")),
-        "--policy.type=act",
-        f"--dataset.repo_id={REPO}",
-        f"--dataset.root={root}",
-        "--dataset.video_backend=pyav",
-        "--policy.device=cpu",
-        "--policy.push_to_hub=false",
-        "--policy.pretrained_backbone_weights=null",  # torchvision weights: unreachable here
-        "--policy.chunk_size=10",
-        "--policy.n_action_steps=10",
-        "--policy.dim_model=64",
-        "--policy.n_heads=2",
-        "--policy.dim_feedforward=128",
-        "--policy.n_encoder_layers=1",
-        "--policy.n_decoder_layers=1",
-        "--policy.latent_dim=8",
-        "--steps=2",
-        "--batch_size=2",
-        "--num_workers=0",
-        "--save_freq=2",
-        "--log_freq=1",
-        "--wandb.enable=false",
-        f"--output_dir={out}",
-    ]
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    model = out / "checkpoints" / "000002" / "pretrained_model"
-    assert (model / "model.safetensors").is_file()
-    config = json.loads((model / "config.json").read_text())
-    assert set(config["input_features"]) == {C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST, C.OBS_STATE}
-    assert set(config["output_features"]) == {C.ACTION}
+# ``lerobot-train`` with a stock ACT policy on an export, its checkpoint's features and the
+# runtime serving it: tests/runtime/serving/test_lerobot_stock.py (one training serves both).
 
 
 def test_round_robin_interleaves_skills_so_a_budget_thins_each_alike(tmp_path):

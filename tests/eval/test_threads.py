@@ -13,10 +13,6 @@ def test_the_build_gets_its_arguments_and_one_thread_of_each(tmp_path):
         blas = {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
         return {"folder": folder, "torch": torch.get_num_threads(), "blas": blas, **inputs}
 
-    before = torch.get_num_threads()
-    try:
-        out = single_threaded(build, tmp_path, {"seed": 3})
-    finally:
-        torch.set_num_threads(before)
+    out = single_threaded(build, tmp_path, {"seed": 3})
     assert out["folder"] == tmp_path and out["seed"] == 3
     assert out["torch"] == 1 and out["blas"] <= {1}

@@ -5,8 +5,10 @@ Ray's own commands, ``ray start --head`` and ``ray start --address``, each node 
 CPU, so the stages' tasks must spread over both.  A copy of the session's smoke
 repository points ``executor`` at it (``executor=ray executor.ray_address=auto``,
 ``$RAY_ADDRESS`` naming the head) and ``dvc repro --force`` runs the sharded stages again
-there; what DVC records of their outputs must equal the process pool's.  Then a node is
-killed in the middle of the plan stage.
+there; what DVC records of their outputs must equal the process pool's (a second copy,
+``executor=process``, runs them again in a local pool of two workers) and the smoke
+repository's own (its preset runs them in process).  Then a node is killed in the middle
+of the plan stage.
 """
 
 from __future__ import annotations
@@ -138,21 +140,28 @@ def cluster(tmp_path_factory):
     c.stop()
 
 
+def _copy_with(smoke_repo, folder: Path, *overrides: str) -> Path:
+    """A copy of the smoke repository whose params.yaml has ``overrides`` on smoke."""
+    root = folder / "repo"
+    shutil.copytree(smoke_repo.root, root, symlinks=True)
+    cmd = (sys.executable, "-m", "pipeline.config", "--write-params", "preset=smoke")
+    smoke_dag.sh(root, *cmd, *overrides)
+    return root
+
+
 @pytest.fixture(scope="module")
 def ray_repo(smoke_repo, cluster, tmp_path_factory):
     """A copy of the smoke repository whose params send sharded work to the cluster."""
-    root = tmp_path_factory.mktemp("ray_repo") / "repo"
-    shutil.copytree(smoke_repo.root, root, symlinks=True)
-    smoke_dag.sh(
-        root,
-        sys.executable,
-        "-m",
-        "pipeline.config",
-        "--write-params",
-        "preset=smoke",
-        "executor=ray",
-        "executor.ray_address=auto",
-    )
+    overrides = ("executor=ray", "executor.ray_address=auto")
+    return _copy_with(smoke_repo, tmp_path_factory.mktemp("ray_repo"), *overrides)
+
+
+@pytest.fixture(scope="module")
+def pool_repo(smoke_repo, tmp_path_factory):
+    """A copy whose sharded stages ran again in a local pool of two worker processes."""
+    overrides = ("executor=process", "executor.workers=2")
+    root = _copy_with(smoke_repo, tmp_path_factory.mktemp("pool_repo"), *overrides)
+    smoke_dag.dvc(root, "repro", "--force", "--single-item", *SHARDED)
     return root
 
 
@@ -173,14 +182,15 @@ def _repro(repo: Path, cluster: Cluster, *stages: str, **popen) -> subprocess.Po
 
 @pytest.mark.slow
 def test_the_sharded_stages_on_two_nodes_give_the_process_pools_bytes(
-    smoke_repo, ray_repo, cluster
+    smoke_repo, pool_repo, ray_repo, cluster
 ):
     p = _repro(ray_repo, cluster, *SHARDED, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     out, _ = p.communicate(timeout=900)
     assert p.returncode == 0, out[-4000:]
     used = [int(n) for n in re.findall(r"ray: \d+ tasks ran on (\d+) nodes", out)]
     assert len(used) >= len(SHARDED) and max(used) == 2, out[-4000:]
-    assert _outs(ray_repo, SHARDED) == _outs(smoke_repo.root, SHARDED)
+    assert _outs(ray_repo, SHARDED) == _outs(pool_repo, SHARDED)
+    assert _outs(pool_repo, SHARDED) == _outs(smoke_repo.root, SHARDED)  # and in process
 
 
 @pytest.mark.slow

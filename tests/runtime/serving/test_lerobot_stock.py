@@ -251,6 +251,10 @@ def test_lerobot_train_on_an_exported_dataset_gives_a_checkpoint_the_runtime_ser
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").is_file()
+    config = json.loads((ckpt / "config.json").read_text())
+    assert set(config["input_features"]) == {C.OBS_IMAGE_BASE, C.OBS_IMAGE_WRIST, C.OBS_STATE}
+    assert set(config["output_features"]) == {C.ACTION}
     inference = LeRobotInference.from_pretrained(ckpt, seed=0)
     stats = json.loads((tmp_path / "dataset" / "meta" / "stats.json").read_text())
     post = inference.post.steps[0]  # the unnormaliser, with the dataset's action stats
