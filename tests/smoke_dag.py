@@ -9,6 +9,7 @@ re-run it (restoring what they change): one build serves both.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -44,12 +45,13 @@ def dvc(repo: Path, *args: str) -> str:
 
 
 def dvc_status(repo: Path) -> dict:
-    """What ``dvc status --json`` prints, through DVC's own API in this process: the same
-    ``Repo.status`` the command calls, under the same repository lock, without the
-    command's 2 s of start-up."""
+    """What ``dvc status --json`` prints in ``repo``, through DVC's own API in this process:
+    the same ``Repo.status`` the command calls, under the same repository lock, without the
+    command's 2 s of start-up.  In ``repo`` as the command is (DVC names a stage from the
+    working directory: ``scenes`` there, ``../repo/dvc.yaml:scenes`` from beside it)."""
     from dvc.repo import Repo, lock_repo  # lazy: DVC, only for the tests that read status
 
-    with Repo(str(repo)) as r, lock_repo(r):
+    with contextlib.chdir(repo), Repo(".") as r, lock_repo(r):
         return r.status()
 
 
