@@ -37,9 +37,12 @@ def _needs_smoke(item) -> bool:
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
 def pytest_collection_modifyitems(items):
     """With pytest-xdist the tests that need the smoke DAG run on one worker, in order
-    (some edit the repository and restore it)."""
-    for item in filter(_needs_smoke, items):
-        item.add_marker(pytest.mark.xdist_group("smoke_dag"))
+    (some edit the repository and restore it); every other module's tests run together on
+    one worker, so a module's fixtures (a demo run, a built bundle, paired episodes) are
+    built once, not once on each worker that drew one of its tests."""
+    for item in items:
+        group = "smoke_dag" if _needs_smoke(item) else item.nodeid.split("::", 1)[0]
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 def pytest_collection_finish(session):

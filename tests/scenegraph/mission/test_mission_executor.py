@@ -128,7 +128,7 @@ def test_without_the_region_the_handoff_set_is_the_nominal_point(world, monkeypa
 
     monkeypatch.setattr(X, "interaction_candidates", spy)
     ex = executor(world, ablation="-H", continue_after_failure=False)
-    res = ex.run(plan, SEED, expected)
+    res = ex.run(MissionPlan(plan.steps[:2]), SEED, expected)  # site A's transfer and grasp
     assert len(seen[0].candidates) > 1 and len(res.routes[0]["region"]) == 1
     assert res.routes[0]["handoff"] == np.round(seen[0].nominal.pos, 4).tolist()
 
