@@ -5,9 +5,11 @@ the CPU it starts on (``DYNAMIC_ARCH``): "Haswell" kernels on this project's AMD
 machines, "SkylakeX" ones on an Intel CPU with AVX-512.  The kernels round differently in
 the last bits, and the planner's optimisation amplifies that: the plan stage's rollouts
 on the smoke scenes differ in every file between ``OPENBLAS_CORETYPE=Haswell`` and
-``=SkylakeX`` (or ``=Sandybridge``) on one machine, while 1, 2 or 8 BLAS threads give the
-same bytes.  A borderline episode (pad forces just under the 0.20 N keep threshold) can
-then be kept on one machine and rejected on another.
+``=SkylakeX`` (or ``=Sandybridge``) on one machine.  A borderline episode (pad forces
+just under the 0.20 N keep threshold) can then be kept on one machine and rejected on
+another.  The thread count matters too: 1, 2 or 8 BLAS threads gave the same bytes when
+this was first measured, but on 2026-12-25 (1725c48) the smoke episode ``grasp_bottle/0``
+planned with two threads differed in its last bits from the one-thread plan.
 
 :func:`pin_blas_kernel` sets ``OPENBLAS_CORETYPE=Haswell`` (what this project's machines
 pick by themselves, so their outputs do not change) before numpy loads, on x86-64 CPUs
@@ -19,7 +21,7 @@ two cores, each with OpenBLAS's default of a thread per core, once made an evalu
 400 times slower: its expert plan spent minutes in scipy's threaded ``dtrtrs`` waiting for
 descheduled BLAS threads (py-spy: ``exec_blas_async_wait``), because ``threadpool_limits(1)``
 in the trial had run before scipy's OpenBLAS was loaded.  The work is spread over
-processes, not BLAS threads, and 1, 2 or 8 threads give the same bytes.
+processes, not BLAS threads (and one thread everywhere gives everywhere the same bytes).
 
 The DVC stages call :func:`pin_blas` first (``stages/__init__.py``), and worker processes
 inherit the variables.  This module imports nothing outside the standard library.

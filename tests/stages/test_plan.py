@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 
 import numpy as np
@@ -11,7 +12,8 @@ import pytest
 from pipeline import constants as C
 from pipeline.config import load_config
 from pipeline.data.windows import RECORD_FIELDS, build_windows
-from pipeline.infra.executor import SerialExecutor
+from pipeline.infra import blas
+from pipeline.infra.executor import ProcessExecutor, SerialExecutor
 from pipeline.sim import rollouts
 from pipeline.sim.synthesis import load_record
 from tests.mlflow_query import runs_of
@@ -47,7 +49,9 @@ def test_every_scene_is_planned_and_kept_rollouts_are_recorded_from_t0(smoke_run
     assert run.data.metrics["n_kept"] == float(len(kept))
 
 
-def test_a_second_run_reuses_every_shard_and_a_lost_one_is_replanned(smoke_run, tmp_path):
+def test_a_second_run_reuses_every_shard_and_a_lost_one_is_replanned(
+    smoke_run, tmp_path, monkeypatch
+):
     work = tmp_path / "w"
     shutil.copytree(smoke_run.root / "data", work / "data")
     scenes, root = work / SMOKE.paths.scenes, work / SMOKE.paths.rollouts
@@ -59,10 +63,19 @@ def test_a_second_run_reuses_every_shard_and_a_lost_one_is_replanned(smoke_run, 
     assert (report.built, report.cached, report.pruned) == (0, 1, len(C.SKILLS) - 1)
     assert report.index[0] == first[0]
     shutil.rmtree(root / report.index[0]["key"])  # lost, e.g. an interrupted run
-    again = rollouts.build_rollout_set(scenes, root, SMOKE.planner, SerialExecutor())
-    assert (again.built, again.cached) == (1, 0)
-    a, b = (load_record(root / e["key"] / e["file"])[1] for e in (first[0], again.index[0]))
-    assert np.array_equal(a["qpos"], b["qpos"])  # replanning is deterministic
+    # replanned in a spawned worker, as the default preset plans (the smoke DAG plans in
+    # process): the task and its inputs travel to a fresh process and give the same bytes,
+    # with the BLAS variables a stage process hands its workers (pipeline.infra.blas: two
+    # BLAS threads change this episode's last bits)
+    monkeypatch.setenv(blas.THREADS_ENV, "1")
+    if blas.ENV not in os.environ and blas.NEEDS <= blas.cpu_flags():
+        monkeypatch.setenv(blas.ENV, blas.CORETYPE)
+    with ProcessExecutor(workers=1) as pool:
+        again = rollouts.build_rollout_set(scenes, root, SMOKE.planner, pool)
+    assert (again.built, again.cached) == (1, 0) and again.index[0] == first[0]
+    name = f"{first[0]['key']}/{first[0]['file']}"
+    original = smoke_run.root / SMOKE.paths.rollouts / name  # the smoke DAG's, in process
+    assert (root / name).read_bytes() == original.read_bytes()  # replanning is deterministic
 
 
 def test_a_missing_scene_index_names_the_stage_to_run(tmp_path):
