@@ -58,6 +58,23 @@ def episodes(workdir: Path) -> list[tuple[str, Path, dict]]:
 
 def measure(eps, size: int, workdir: Path) -> dict[str, float]:
     """Seconds of each step over all episodes at ``size`` x ``size``; n windows."""
+    folders, n, render_s, shard_s = write_frames(eps, size, workdir)
+    t0 = time.perf_counter()
+    shards = [read_frames_shard(f) for f in folders]
+    report = export_dataset(shards, workdir / f"ds{size}", repo_id="bench/uam", progress=False)
+    export_s = time.perf_counter() - t0
+    return {
+        "n": n,
+        "render": render_s,
+        "shard": shard_s,
+        "export": export_s,
+        "bytes": report.n_bytes,
+    }
+
+
+def write_frames(eps, size: int, workdir: Path) -> tuple[list[Path], int, float, float]:
+    """The episodes' frame shards at ``size`` x ``size`` under ``workdir``: (their folders,
+    windows, seconds rendering, seconds rendering and writing)."""
     render_s = shard_s = 0.0
     folders, n = [], 0
     for name, stage, arrays in eps:
@@ -83,17 +100,7 @@ def measure(eps, size: int, workdir: Path) -> dict[str, float]:
         shard_s += time.perf_counter() - t0
         folders.append(folder)
         n += len(windows)
-    t0 = time.perf_counter()
-    shards = [read_frames_shard(f) for f in folders]
-    report = export_dataset(shards, workdir / f"ds{size}", repo_id="bench/uam", progress=False)
-    export_s = time.perf_counter() - t0
-    return {
-        "n": n,
-        "render": render_s,
-        "shard": shard_s,
-        "export": export_s,
-        "bytes": report.n_bytes,
-    }
+    return folders, n, render_s, shard_s
 
 
 def main() -> None:
