@@ -51,6 +51,24 @@ def cpu_flags(cpuinfo: str = "/proc/cpuinfo") -> frozenset[str]:
     return frozenset()
 
 
+def worker_variables(cpuinfo: str = "/proc/cpuinfo") -> dict[str, str]:
+    """The BLAS variables a stage process hands its workers (what :func:`pin_blas` sets
+    there, or the user's own values), without setting them: for a process whose numpy is
+    loaded already and which starts workers of its own (a test, a benchmark)."""
+    out = {THREADS_ENV: os.environ.get(THREADS_ENV, "1")}
+    kernel = os.environ.get(ENV) or _kernel_for(cpuinfo)
+    if kernel is not None:
+        out[ENV] = kernel
+    return out
+
+
+def _kernel_for(cpuinfo: str) -> str | None:
+    """:data:`CORETYPE` on an x86-64 CPU with the flags its kernels need, else None."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None
+    return CORETYPE if NEEDS <= cpu_flags(cpuinfo) else None
+
+
 def pin_blas(cpuinfo: str = "/proc/cpuinfo") -> str | None:
     """One BLAS thread (``OPENBLAS_NUM_THREADS=1`` unless set) and :func:`pin_blas_kernel`;
     returns the kernel in force (or None)."""
@@ -66,9 +84,7 @@ def pin_blas_kernel(cpuinfo: str = "/proc/cpuinfo") -> str | None:
         return os.environ[ENV]
     if "numpy" in sys.modules:
         return None
-    if platform.machine().lower() not in ("x86_64", "amd64"):
-        return None
-    if not NEEDS <= cpu_flags(cpuinfo):
-        return None
-    os.environ[ENV] = CORETYPE
-    return CORETYPE
+    kernel = _kernel_for(cpuinfo)
+    if kernel is not None:
+        os.environ[ENV] = kernel
+    return kernel

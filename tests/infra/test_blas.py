@@ -57,6 +57,20 @@ def test_one_blas_thread_unless_the_user_chose(fresh, tmp_path):
     assert os.environ[blas.THREADS_ENV] == "4"
 
 
+def test_the_workers_variables_are_what_a_stage_sets_and_nothing_is_set(fresh, tmp_path):
+    fresh.setitem(sys.modules, "numpy", object())  # loaded: pin_blas would set nothing here
+    info = _cpuinfo(tmp_path, "avx2 fma")
+    assert blas.worker_variables(info) == {blas.THREADS_ENV: "1", blas.ENV: "Haswell"}
+    assert blas.worker_variables(_cpuinfo(tmp_path, "avx2")) == {blas.THREADS_ENV: "1"}
+    fresh.setenv(blas.THREADS_ENV, "4")
+    fresh.setenv(blas.ENV, "SkylakeX")
+    assert blas.worker_variables(info) == {blas.THREADS_ENV: "4", blas.ENV: "SkylakeX"}
+    fresh.delenv(blas.THREADS_ENV)
+    fresh.delenv(blas.ENV)
+    blas.worker_variables(info)
+    assert blas.THREADS_ENV not in os.environ and blas.ENV not in os.environ
+
+
 def test_the_users_choice_is_kept(fresh, tmp_path):
     fresh.setenv(blas.ENV, "SkylakeX")
     assert blas.pin_blas_kernel(_cpuinfo(tmp_path, "avx2 fma")) == "SkylakeX"

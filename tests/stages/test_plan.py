@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 
 import numpy as np
@@ -67,9 +66,8 @@ def test_a_second_run_reuses_every_shard_and_a_lost_one_is_replanned(
     # process): the task and its inputs travel to a fresh process and give the same bytes,
     # with the BLAS variables a stage process hands its workers (pipeline.infra.blas: two
     # BLAS threads change this episode's last bits)
-    monkeypatch.setenv(blas.THREADS_ENV, "1")
-    if blas.ENV not in os.environ and blas.NEEDS <= blas.cpu_flags():
-        monkeypatch.setenv(blas.ENV, blas.CORETYPE)
+    for name, value in blas.worker_variables().items():
+        monkeypatch.setenv(name, value)
     with ProcessExecutor(workers=1) as pool:
         again = rollouts.build_rollout_set(scenes, root, SMOKE.planner, pool)
     assert (again.built, again.cached) == (1, 0) and again.index[0] == first[0]
